@@ -1,0 +1,92 @@
+"""The `screenflow` command.
+
+    screenflow run CONFIG [--out DIR] [--threads N] [--resume] [--set key=value ...]
+    screenflow validate RUN.h5 [...]
+
+User errors (bad config, missing files) print one line and exit non-zero, no traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+
+def _err(msg, code=2):
+    print("screenflow: error: %s" % msg, file=sys.stderr)
+    return code
+
+
+def cmd_run(a):
+    from . import config as cfgmod
+    from .launcher import run_config
+    if not os.path.isfile(a.config):
+        return _err("configuration file %s does not exist" % a.config)
+    overrides = dict(kv.split("=", 1) for kv in a.set if "=" in kv)
+    bad = [kv for kv in a.set if "=" not in kv]
+    if bad:
+        return _err("--set expects key=value, got %r" % bad[0])
+    try:  # validate before YADE starts: errors surface in a second, not after an import
+        cfgmod.load(a.config, overrides or None)
+    except cfgmod.ConfigError as e:
+        return _err(str(e))
+    out = a.out or os.path.join("runs", os.path.splitext(os.path.basename(a.config))[0])
+    return run_config(a.config, out, threads=a.threads, resume=a.resume, overrides=a.set)
+
+
+def cmd_validate(a):
+    from .schema import SchemaError, validate
+    code = 0
+    for p in a.files:
+        try:
+            s = validate(p, allow_incomplete_last=a.allow_incomplete)
+            print("%s: ok (%d frames, %d passage rows, status %s%s)" % (
+                p, s["n_frames"], s["n_passage"], s["status"],
+                ", last frame incomplete" if s["incomplete"] else ""))
+        except SchemaError as e:
+            print("%s: INVALID: %s" % (p, e))
+            code = 1
+    return code
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="screenflow", description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a YADE scene from a TOML configuration")
+    r.add_argument("config")
+    r.add_argument("--out", help="output folder (default runs/<config name>)")
+    r.add_argument("--threads", type=int, default=1)
+    r.add_argument("--resume", action="store_true", help="continue a killed run")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a configuration value (leaf name or section.key)")
+    r.set_defaults(func=cmd_run)
+    v = sub.add_parser("validate", help="check run files against the HDF5 contract")
+    v.add_argument("files", nargs="+")
+    v.add_argument("--allow-incomplete", action="store_true",
+                   help="accept a last frame cut off by a killed run")
+    v.set_defaults(func=cmd_validate)
+    for name, mod in _EXTRA_COMMANDS:
+        try:
+            __import__(mod, fromlist=["add_parser"]).add_parser(sub)
+        except ImportError:
+            pass
+    return p
+
+
+# subcommands living in other modules: (name, module exposing add_parser(subparsers))
+_EXTRA_COMMANDS = [("batch", "screenlib.batch"), ("post", "postproc.cli")]
+
+
+def main(argv=None):
+    p = build_parser()
+    a = p.parse_args(argv)
+    if getattr(a, "threads", 1) is not None and getattr(a, "threads", 1) < 1:
+        return _err("--threads must be >= 1")
+    try:
+        return a.func(a)
+    except KeyboardInterrupt:
+        return _err("interrupted", 130)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,363 @@
+"""Run configuration: a tree of dataclasses, read from TOML or a batch-table row, validated
+before YADE starts.  Defaults are the thesis base case (Table 3.1).  Every field carries its
+unit in its name (``_m``, ``_s``, ``_hz``, ``_deg``, ``_pa``, ``_kg_m3``) or is dimensionless.
+
+Leaf names are unique across sections, so a batch table may name a column by its leaf
+(``frequency_hz``) or by its dotted path (``vibration.frequency_hz``).
+
+Pure standard library: imported by both Pythons.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from typing import Optional
+
+
+class ConfigError(ValueError):
+    """An invalid configuration; the message names the key, the value and the allowed range."""
+
+
+@dataclass
+class ScreenConfig:
+    """The perforated plate (thesis ch. 3.1: 450 mm x 308 mm, 3.5 mm square apertures, 25 deg)."""
+    length_m: float = 0.450
+    width_m: float = 0.308
+    aperture_m: float = 3.5e-3
+    bar_m: float = 1.0e-3          # bar width between holes: not given by the thesis
+    inclination_deg: float = 25.0
+    side_walls: bool = True
+    back_wall: bool = True
+    wall_height_m: float = 0.04
+    expect_screening: bool = True  # then the small diameter must be below the aperture
+
+
+@dataclass
+class MaterialConfig:
+    """Hertz-Mindlin (no slip) parameters, thesis Table 3.1; pairs p-p and p-s (p-screen)."""
+    particle_shear_modulus_pa: float = 23e6
+    particle_poisson: float = 0.3
+    particle_density_kg_m3: float = 2678.0
+    screen_shear_modulus_pa: float = 79.92e9
+    screen_poisson: float = 0.29
+    screen_density_kg_m3: float = 7861.0
+    restitution_pp: float = 0.1
+    restitution_ps: float = 0.2
+    friction_pp: float = 0.545
+    friction_ps: float = 0.5
+    rolling_friction: float = 0.01          # YADE's eta (one value for all pairs)
+    rolling_stiffness: float = 1e-4         # YADE's krot (large values are unstable)
+
+
+@dataclass
+class FeedConfig:
+    """Continuous binary feed (thesis: 7000 particles/s, v0 = 0.05 m/s downwards)."""
+    d_small_m: float = 3e-3
+    d_large_m: float = 5e-3
+    small_volume_fraction: float = 0.5      # 50 % of the feed volume is small particles
+    rate_per_s: float = 7000.0              # for the full width; a strip gets its share
+    feed_velocity_m_s: float = 0.05         # downward (vertical) speed at creation
+    feed_until_s: float = -1.0              # stop feeding at this time; < 0: feed all run
+    feed_zone_length_m: float = 0.03        # extent of the feed zone along the slope
+    feed_height_m: float = 0.02             # height of the feed zone's bottom above the plate
+    initial_particles: int = 0              # optional bed placed at t = 0 (tests, strips)
+    seed: int = 1
+
+
+@dataclass
+class VibrationConfig:
+    """Sinusoidal translation y(t) = a sin(2 pi f t) of the rigid screen (eq. 5.3)."""
+    frequency_hz: float = 4.0
+    amplitude_m: float = 1e-3
+    direction: str = "vertical"             # vertical | normal | throw
+    throw_angle_deg: float = 45.0           # from the plate, for direction = "throw"
+    method: str = "moving"                  # moving: move the facets; frame: plate frame, g(t)
+
+
+@dataclass
+class SceneConfig:
+    """`full`: the whole screen with an open discharge end; `strip`: periodic across the width."""
+    kind: str = "strip"                     # full | strip
+    strip_width_m: float = 0.0225           # strip only: across-width period (~5 holes)
+    periodic_flow: bool = False             # strip only: periodic along the flow too
+    strip_length_m: float = 0.0             # strip only; 0: the screen length
+
+
+@dataclass
+class TimeConfig:
+    """Time step: a fraction of YADE's P-wave estimate (stable with e = 0.1 up to ~1.2x)."""
+    duration_s: float = 3.0
+    dt_s: float = 0.0                       # 0: dt_safety * PWaveTimeStep
+    dt_safety: float = 0.7
+    force_dt: bool = False                  # accept a dt above the stability limit
+    threads: int = 1
+
+
+@dataclass
+class ExportConfig:
+    """The HDF5 export hook (a PyRunner) and progress output."""
+    every_s: float = 0.01                   # simulated time between frames
+    every_steps: int = 0                    # > 0: use an iteration period instead
+    contacts: bool = True
+    vtk: bool = False                       # also write particle .vtu + .pvd for ParaView
+    checkpoint_every_frames: int = 20       # O.save every K frames (resume); 0: never
+    progress_every_s: float = 10.0          # wall-clock seconds between progress lines
+    file_name: str = "run.h5"
+
+
+@dataclass
+class GuardConfig:
+    """The run guard: stop cleanly when the integration blows up."""
+    max_speed_m_s: float = 20.0
+    max_kinetic_energy_per_mass_j_kg: float = 50.0
+    check_every_steps: int = 200
+
+
+@dataclass
+class RunConfig:
+    name: str = "run"
+    screen: ScreenConfig = field(default_factory=ScreenConfig)
+    material: MaterialConfig = field(default_factory=MaterialConfig)
+    feed: FeedConfig = field(default_factory=FeedConfig)
+    vibration: VibrationConfig = field(default_factory=VibrationConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    time: TimeConfig = field(default_factory=TimeConfig)
+    export: ExportConfig = field(default_factory=ExportConfig)
+    guard: GuardConfig = field(default_factory=GuardConfig)
+
+    # ---- conversion ----
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+    def to_json(self):
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    def validate(self):
+        """Raise ConfigError naming the first invalid value; returns self."""
+        validate(self)
+        return self
+
+
+SECTIONS = {f.name: f.type for f in fields(RunConfig) if f.name != "name"}
+_SECTION_CLASSES = {f.name: f.default_factory for f in fields(RunConfig) if f.name != "name"}
+
+
+def _leaf_index():
+    idx = {}
+    for sec, cls in _SECTION_CLASSES.items():
+        for f in fields(cls):
+            if f.name in idx:
+                raise RuntimeError("leaf name %r is not unique" % f.name)
+            idx[f.name] = sec
+    return idx
+
+
+LEAVES = _leaf_index()
+
+
+def _coerce(key, value, default):
+    """Convert value to the type of default, refusing anything that does not fit."""
+    if isinstance(default, bool):
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.strip().lower() in ("true", "false", "1", "0", "yes", "no"):
+            return value.strip().lower() in ("true", "1", "yes")
+        if isinstance(value, int) and value in (0, 1):
+            return bool(value)
+        raise ConfigError("%s = %r: expected true or false" % (key, value))
+    if isinstance(default, int):
+        if isinstance(value, bool):
+            raise ConfigError("%s = %r: expected an integer" % (key, value))
+        if isinstance(value, int):
+            return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        if isinstance(value, str):
+            try:
+                return int(value.strip())
+            except ValueError:
+                pass
+        raise ConfigError("%s = %r: expected an integer" % (key, value))
+    if isinstance(default, float):
+        if isinstance(value, bool):
+            raise ConfigError("%s = %r: expected a number" % (key, value))
+        if isinstance(value, (int, float)):
+            return float(value)
+        if isinstance(value, str):
+            try:
+                return float(value.strip())
+            except ValueError:
+                pass
+        raise ConfigError("%s = %r: expected a number" % (key, value))
+    if isinstance(default, str):
+        if isinstance(value, str):
+            return value
+        raise ConfigError("%s = %r: expected a string" % (key, value))
+    raise ConfigError("%s: unsupported type" % key)
+
+
+def from_dict(d, base: Optional[RunConfig] = None, validate_now=True) -> RunConfig:
+    """Build a RunConfig from a nested dict (TOML layout); unknown keys are refused."""
+    cfg = base if base is not None else RunConfig()
+    if not isinstance(d, dict):
+        raise ConfigError("configuration must be a table of sections, got %r" % type(d).__name__)
+    for key, val in d.items():
+        if key == "name":
+            cfg.name = _coerce("name", val, "")
+            continue
+        if key not in _SECTION_CLASSES:
+            raise ConfigError("unknown key %r (sections: name, %s)" % (key, ", ".join(_SECTION_CLASSES)))
+        if not isinstance(val, dict):
+            raise ConfigError("[%s] must be a table, got %r" % (key, val))
+        sec = getattr(cfg, key)
+        names = {f.name for f in fields(sec)}
+        for k, v in val.items():
+            if k not in names:
+                raise ConfigError("unknown key %s.%s (allowed: %s)" % (key, k, ", ".join(sorted(names))))
+            setattr(sec, k, _coerce("%s.%s" % (key, k), v, getattr(sec, k)))
+    if validate_now:
+        validate(cfg)
+    return cfg
+
+
+def from_flat(params, base: Optional[RunConfig] = None, validate_now=True) -> RunConfig:
+    """Build from flat key/value pairs (a batch-table row): keys are leaf names or dotted
+    paths; values may be strings (parsed as numbers/booleans by the field's type, never
+    evaluated as Python)."""
+    nested = {}
+    for key, val in params.items():
+        key = str(key).strip()
+        if key in ("name", "description"):
+            nested["name"] = str(val)
+            continue
+        if "." in key:
+            sec, leaf = key.split(".", 1)
+        elif key in LEAVES:
+            sec, leaf = LEAVES[key], key
+        else:
+            raise ConfigError("unknown key %r" % key)
+        nested.setdefault(sec, {})[leaf] = val
+    return from_dict(nested, base=base, validate_now=validate_now)
+
+
+def load(path, overrides=None) -> RunConfig:
+    """Read a TOML file (and optional flat overrides), validate, return the RunConfig."""
+    try:
+        with open(path, "rb") as fh:
+            d = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError("configuration file %s does not exist" % path) from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError("%s: not valid TOML: %s" % (path, e)) from None
+    cfg = from_dict(d, validate_now=not overrides)
+    if overrides:
+        cfg = from_flat(overrides, base=cfg)
+    return cfg
+
+
+def from_json(text) -> RunConfig:
+    return from_dict(json.loads(text))
+
+
+# ---------------------------------------------------------------- validation
+def _need(cond, key, value, allowed):
+    if not cond:
+        raise ConfigError("%s = %r is invalid: allowed %s" % (key, value, allowed))
+
+
+def _finite(key, v):
+    _need(isinstance(v, (int, float)) and math.isfinite(v), key, v, "a finite number")
+
+
+def validate(cfg: RunConfig):
+    """Raise ConfigError for the first invalid value (key, value, allowed range)."""
+    for sec in _SECTION_CLASSES:
+        obj = getattr(cfg, sec)
+        for f in fields(obj):
+            v = getattr(obj, f.name)
+            if isinstance(v, float):
+                _finite("%s.%s" % (sec, f.name), v)
+    s, m, fd, v, sc, t, e, g = (cfg.screen, cfg.material, cfg.feed, cfg.vibration, cfg.scene,
+                                cfg.time, cfg.export, cfg.guard)
+    _need(s.aperture_m > 0, "screen.aperture_m", s.aperture_m, "> 0")
+    _need(s.bar_m > 0, "screen.bar_m", s.bar_m, "> 0")
+    _need(s.length_m >= s.aperture_m + 2 * s.bar_m, "screen.length_m", s.length_m,
+          ">= one aperture plus two bars")
+    _need(s.width_m >= s.aperture_m + 2 * s.bar_m, "screen.width_m", s.width_m,
+          ">= one aperture plus two bars")
+    _need(0 <= s.inclination_deg < 90, "screen.inclination_deg", s.inclination_deg, "0 <= x < 90")
+    _need(s.wall_height_m > 0, "screen.wall_height_m", s.wall_height_m, "> 0")
+    for k in ("particle_shear_modulus_pa", "screen_shear_modulus_pa",
+              "particle_density_kg_m3", "screen_density_kg_m3"):
+        _need(getattr(m, k) > 0, "material." + k, getattr(m, k), "> 0")
+    for k in ("particle_poisson", "screen_poisson"):
+        _need(-1 < getattr(m, k) < 0.5, "material." + k, getattr(m, k), "-1 < x < 0.5")
+    for k in ("restitution_pp", "restitution_ps"):
+        _need(0 < getattr(m, k) <= 1, "material." + k, getattr(m, k), "0 < e <= 1")
+    for k in ("friction_pp", "friction_ps", "rolling_friction", "rolling_stiffness"):
+        _need(getattr(m, k) >= 0, "material." + k, getattr(m, k), ">= 0")
+    _need(fd.d_small_m > 0, "feed.d_small_m", fd.d_small_m, "> 0")
+    _need(fd.d_large_m > fd.d_small_m, "feed.d_large_m", fd.d_large_m,
+          "> feed.d_small_m (%g)" % fd.d_small_m)
+    if s.expect_screening:
+        _need(fd.d_small_m < s.aperture_m, "feed.d_small_m", fd.d_small_m,
+              "< screen.aperture_m (%g) when screen.expect_screening" % s.aperture_m)
+    _need(fd.d_large_m > s.aperture_m, "feed.d_large_m", fd.d_large_m,
+          "> screen.aperture_m (%g): large particles must not pass" % s.aperture_m)
+    _need(0 <= fd.small_volume_fraction <= 1, "feed.small_volume_fraction",
+          fd.small_volume_fraction, "0 <= x <= 1")
+    _need(fd.rate_per_s >= 0, "feed.rate_per_s", fd.rate_per_s, ">= 0")
+    _need(fd.feed_velocity_m_s >= 0, "feed.feed_velocity_m_s", fd.feed_velocity_m_s, ">= 0")
+    _need(fd.feed_zone_length_m > fd.d_large_m, "feed.feed_zone_length_m", fd.feed_zone_length_m,
+          "> feed.d_large_m")
+    _need(fd.feed_height_m > 0, "feed.feed_height_m", fd.feed_height_m, "> 0")
+    _need(fd.initial_particles >= 0, "feed.initial_particles", fd.initial_particles, ">= 0")
+    _need(v.frequency_hz > 0, "vibration.frequency_hz", v.frequency_hz, "> 0")
+    _need(v.amplitude_m >= 0, "vibration.amplitude_m", v.amplitude_m, ">= 0")
+    _need(v.direction in ("vertical", "normal", "throw"), "vibration.direction", v.direction,
+          "one of vertical, normal, throw")
+    _need(0 < v.throw_angle_deg < 180, "vibration.throw_angle_deg", v.throw_angle_deg, "0 < x < 180")
+    _need(v.method in ("moving", "frame"), "vibration.method", v.method, "one of moving, frame")
+    _need(sc.kind in ("full", "strip"), "scene.kind", sc.kind, "one of full, strip")
+    pitch = s.aperture_m + s.bar_m
+    if sc.kind == "strip":
+        _need(sc.strip_width_m >= 2 * fd.d_large_m and sc.strip_width_m >= pitch,
+              "scene.strip_width_m", sc.strip_width_m,
+              ">= 2 large diameters and >= one pitch (%g m)" % pitch)
+        _need(sc.strip_length_m >= 0, "scene.strip_length_m", sc.strip_length_m, ">= 0")
+    _need(t.duration_s > 0, "time.duration_s", t.duration_s, "> 0")
+    _need(t.dt_s >= 0, "time.dt_s", t.dt_s, ">= 0 (0 = automatic)")
+    _need(0 < t.dt_safety <= 4, "time.dt_safety", t.dt_safety, "0 < x <= 4")
+    _need(1 <= t.threads <= 256, "time.threads", t.threads, "1..256")
+    _need(e.every_s >= 0 and e.every_steps >= 0 and (e.every_s > 0 or e.every_steps > 0),
+          "export.every_s", e.every_s, "> 0 (or export.every_steps > 0)")
+    _need(e.checkpoint_every_frames >= 0, "export.checkpoint_every_frames",
+          e.checkpoint_every_frames, ">= 0")
+    _need(e.progress_every_s > 0, "export.progress_every_s", e.progress_every_s, "> 0")
+    _need(e.file_name.endswith(".h5") and "/" not in e.file_name and not e.file_name.startswith("."),
+          "export.file_name", e.file_name, "a plain file name ending in .h5")
+    _need(g.max_speed_m_s > 0, "guard.max_speed_m_s", g.max_speed_m_s, "> 0")
+    _need(g.max_kinetic_energy_per_mass_j_kg > 0, "guard.max_kinetic_energy_per_mass_j_kg",
+          g.max_kinetic_energy_per_mass_j_kg, "> 0")
+    _need(g.check_every_steps >= 1, "guard.check_every_steps", g.check_every_steps, ">= 1")
+    return cfg
+
+
+def dump_toml(cfg: RunConfig) -> str:
+    """The configuration as TOML text (round-trips through load)."""
+    def fmt(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return json.dumps(v)
+        return repr(v)
+    lines = ["name = %s" % fmt(cfg.name)]
+    for sec in _SECTION_CLASSES:
+        lines.append("\n[%s]" % sec)
+        obj = getattr(cfg, sec)
+        for f in fields(obj):
+            lines.append("%s = %s" % (f.name, fmt(getattr(obj, f.name))))
+    return "\n".join(lines) + "\n"

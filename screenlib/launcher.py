@@ -1,0 +1,79 @@
+"""Start the YADE side as a subprocess of the system Python with a clean environment.
+
+The venv's variables and site-packages never reach YADE (numpy 2 from the venv breaks
+Debian's h5py/scipy under YADE): the child gets PATH, HOME, LANG, TMPDIR, OMP_NUM_THREADS and
+a PYTHONPATH holding only this project's folder (screenlib + yade_scripts).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+
+from .yadeenv import SYSTEM_PYTHON
+
+PROJECT_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RUN_SCRIPT = os.path.join(PROJECT_ROOT, "yade_scripts", "run_screen.py")
+KEEP_VARS = ("HOME", "LANG", "LC_ALL", "TMPDIR", "USER", "LOGNAME", "TERM")
+
+
+def clean_env(threads=1, extra=None):
+    """The environment for a YADE child: nothing of the venv, PYTHONPATH = the project."""
+    env = {"PATH": "/usr/local/bin:/usr/bin:/bin"}
+    for k in KEEP_VARS:
+        if k in os.environ:
+            env[k] = os.environ[k]
+    env["PYTHONPATH"] = PROJECT_ROOT
+    env["PYTHONNOUSERSITE"] = "1"
+    env["PYTHONUNBUFFERED"] = "1"
+    env["OMP_NUM_THREADS"] = str(int(threads))
+    env["HDF5_USE_FILE_LOCKING"] = "FALSE"
+    if extra:
+        env.update(extra)
+    return env
+
+
+def yade_command(script, args=()):
+    return [SYSTEM_PYTHON, "-s", script, *map(str, args)]
+
+
+def run_yade_script(script, args=(), threads=1, stream=True, timeout=None, extra_env=None,
+                    cwd=None):
+    """Run `script` under /usr/bin/python3 (YADE in module mode); stream its output.
+
+    Returns the exit code (stream=True) or a CompletedProcess (stream=False, output
+    captured).  Ctrl-C is passed on to the child, which then stops cleanly."""
+    if not os.path.exists(SYSTEM_PYTHON):
+        raise RuntimeError("%s not found: YADE needs Debian's system Python" % SYSTEM_PYTHON)
+    cmd = yade_command(script, args)
+    env = clean_env(threads, extra_env)
+    if not stream:
+        return subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True,
+                              timeout=timeout)
+    proc = subprocess.Popen(cmd, env=env, cwd=cwd)
+    try:
+        return proc.wait(timeout=timeout)
+    except KeyboardInterrupt:
+        proc.send_signal(signal.SIGINT)
+        try:
+            return proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            return proc.wait()
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        print("screenflow: the run exceeded its timeout of %s s and was killed" % timeout,
+              file=sys.stderr)
+        return 124
+
+
+def run_config(config, out, threads=1, resume=False, overrides=(), timeout=None, stream=True):
+    """`screenflow run`: the scene entry script on a TOML configuration."""
+    args = [os.path.abspath(config), "--out", os.path.abspath(out), "--threads", str(threads)]
+    if resume:
+        args.append("--resume")
+    for o in overrides:
+        args += ["--set", o]
+    return run_yade_script(RUN_SCRIPT, args, threads=threads, stream=stream, timeout=timeout)

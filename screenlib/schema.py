@@ -1,0 +1,333 @@
+"""The HDF5 contract between the YADE side and postproc: defined here, once.
+
+One run = one HDF5 file, SI units, global coordinates.  Layout (schema "screenflow/1"):
+
+root attributes
+    schema          "screenflow/1"
+    config          the full run configuration as JSON text
+    yade_version    YADE's version string ("" if written without YADE)
+    dt              time step [s]
+    gravity         (3,) gravitational acceleration [m/s^2]
+    screen_origin   (3,) a point of the screen's mean surface [m]
+    screen_axes     (3, 3) rows: unit vectors down-slope, across the width, and normal to the
+                    screen pointing into the bed
+    cell            (3,) periodic cell lengths along the global axes [m], 0 = not periodic
+    status          "running", "finished" or "failed: <reason>"
+/species            name (S,) str, radius (S,) [m], density (S,) [kg/m^3]; a particle's
+                    `species` is the row index
+/frames/<6-digit index>
+    attrs           time [s], iteration, complete (1 once every dataset is written),
+                    fed (S,) particles fed so far per species
+    particles/      id, species, radius [m], mass [kg], pos (N,3) [m], vel (N,3) [m/s],
+                    angvel (N,3) [rad/s]
+    contacts/       id1, id2, point (M,3) [m], force (M,3) [N] (force on id1 from id2),
+                    branch1 (M,3), branch2 (M,3) [m] (from each centre to the contact point,
+                    periodic images resolved); id2 = -1: a contact with the screen or a wall
+                    (then branch2 is zero and id1 is the particle)
+    screen/         displacement (3,) [m], velocity (3,) [m/s] of the screen's rigid motion
+/passage            one row per particle that left: time (K,), id, species, radius, pos (K,3),
+                    kind (0 = through the apertures, 1 = over the discharge end), all resizable
+
+This module imports only the standard library, numpy and h5py: both Pythons use it.
+"""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+SCHEMA = "screenflow/1"
+FRAME_DIGITS = 6
+
+ROOT_ATTRS = {  # name -> shape (None = scalar or text)
+    "schema": None, "config": None, "yade_version": None, "dt": None,
+    "gravity": (3,), "screen_origin": (3,), "screen_axes": (3, 3), "cell": (3,), "status": None,
+}
+# name -> (dtype kind, trailing shape); leading dimension N (particles) / M (contacts) / K (rows)
+PARTICLE_FIELDS = {
+    "id": ("i", ()), "species": ("i", ()), "radius": ("f", ()), "mass": ("f", ()),
+    "pos": ("f", (3,)), "vel": ("f", (3,)), "angvel": ("f", (3,)),
+}
+CONTACT_FIELDS = {
+    "id1": ("i", ()), "id2": ("i", ()), "point": ("f", (3,)), "force": ("f", (3,)),
+    "branch1": ("f", (3,)), "branch2": ("f", (3,)),
+}
+SCREEN_FIELDS = {"displacement": ("f", (3,)), "velocity": ("f", (3,))}
+PASSAGE_FIELDS = {
+    "time": ("f", ()), "id": ("i", ()), "species": ("i", ()), "radius": ("f", ()),
+    "pos": ("f", (3,)), "kind": ("i", ()),
+}
+SPECIES_FIELDS = {"name": ("S", ()), "radius": ("f", ()), "density": ("f", ())}
+PASSAGE_THROUGH, PASSAGE_DISCHARGE = 0, 1
+WALL_ID = -1
+
+
+class SchemaError(ValueError):
+    """A file violates the screenflow HDF5 contract; the message names the item."""
+
+
+def frame_name(index: int) -> str:
+    return "%0*d" % (FRAME_DIGITS, index)
+
+
+def _dtype(kind):
+    return {"i": np.int64, "f": np.float64}[kind]
+
+
+def empty_particles(n=0):
+    return {k: np.zeros((n,) + shp, _dtype(kind)) for k, (kind, shp) in PARTICLE_FIELDS.items()}
+
+
+def empty_contacts(m=0):
+    return {k: np.zeros((m,) + shp, _dtype(kind)) for k, (kind, shp) in CONTACT_FIELDS.items()}
+
+
+def _check_table(name, table, fields, n=None):
+    """Check a dict of arrays against `fields`; returns the common leading length."""
+    missing = [k for k in fields if k not in table]
+    if missing:
+        raise SchemaError("%s: missing dataset %r" % (name, missing[0]))
+    for k, (kind, shp) in fields.items():
+        a = np.asarray(table[k])
+        if a.ndim != 1 + len(shp) or a.shape[1:] != shp:
+            raise SchemaError("%s/%s: shape %s, expected (n%s)" % (
+                name, k, a.shape, "".join(", %d" % s for s in shp)))
+        if kind == "f" and a.dtype.kind not in "fiu":
+            raise SchemaError("%s/%s: dtype %s, expected float" % (name, k, a.dtype))
+        if kind == "i" and a.dtype.kind not in "iu":
+            raise SchemaError("%s/%s: dtype %s, expected integer" % (name, k, a.dtype))
+        if kind == "f" and a.size and not np.all(np.isfinite(a)):
+            raise SchemaError("%s/%s: non-finite values" % (name, k))
+        if n is None:
+            n = a.shape[0]
+        elif a.shape[0] != n:
+            raise SchemaError("%s/%s: length %d, expected %d like the other datasets" % (
+                name, k, a.shape[0], n))
+    return n if n is not None else 0
+
+
+class RunWriter:
+    """Writes one run file of the contract.  Each frame is flushed to disk when written, so
+    a killed run loses at most the frame being written (which stays marked incomplete).
+
+    mode "w" creates (refuses to overwrite unless overwrite=True); mode "a" appends to an
+    existing file (resume): the frame numbering continues after the last complete frame and
+    an incomplete last frame is deleted.
+    """
+
+    def __init__(self, path, *, config=None, yade_version="", dt=None, gravity=None,
+                 screen_origin=None, screen_axes=None, species=None, cell=(0.0, 0.0, 0.0),
+                 mode="w", overwrite=False):
+        import h5py
+        self.path = os.fspath(path)
+        if mode == "a":
+            self.f = h5py.File(self.path, "a")
+            if self.f.attrs.get("schema") != SCHEMA:
+                self.f.close()
+                raise SchemaError("%s: not a %s file, cannot append" % (self.path, SCHEMA))
+            frames = self.f["frames"]
+            names = sorted(frames.keys())
+            while names and not frames[names[-1]].attrs.get("complete", 0):
+                del frames[names[-1]]
+                names.pop()
+            self.next_index = int(names[-1]) + 1 if names else 0
+            self.f.attrs["status"] = "running"
+            self.f.flush()
+            return
+        if mode != "w":
+            raise ValueError("mode must be 'w' or 'a', got %r" % (mode,))
+        if os.path.exists(self.path) and not overwrite:
+            raise FileExistsError("%s exists; refusing to overwrite it" % self.path)
+        if species is None or dt is None:
+            raise ValueError("a new run file needs species and dt")
+        self.f = h5py.File(self.path, "w")
+        a = self.f.attrs
+        a["schema"] = SCHEMA
+        a["config"] = config if isinstance(config, str) else json.dumps(config or {}, sort_keys=True)
+        a["yade_version"] = str(yade_version)
+        a["dt"] = float(dt)
+        a["gravity"] = np.asarray(gravity if gravity is not None else (0, 0, -9.81), float)
+        a["screen_origin"] = np.asarray(screen_origin if screen_origin is not None else (0, 0, 0), float)
+        a["screen_axes"] = np.asarray(screen_axes if screen_axes is not None else np.eye(3), float)
+        a["cell"] = np.asarray(cell, float)
+        a["status"] = "running"
+        sp = self.f.create_group("species")
+        sp["name"] = np.array([s["name"] for s in species], dtype="S")
+        sp["radius"] = np.array([s["radius"] for s in species], float)
+        sp["density"] = np.array([s["density"] for s in species], float)
+        self.f.create_group("frames")
+        pg = self.f.create_group("passage")
+        for k, (kind, shp) in PASSAGE_FIELDS.items():
+            pg.create_dataset(k, shape=(0,) + shp, maxshape=(None,) + shp, dtype=_dtype(kind),
+                              chunks=(1024,) + shp)
+        self.next_index = 0
+        self.f.flush()
+
+    def write_frame(self, time, iteration, particles, contacts, screen=None, fed=None):
+        """Write one frame; returns its index.  Arrays are checked against the contract first."""
+        _check_table("particles", particles, PARTICLE_FIELDS)
+        _check_table("contacts", contacts, CONTACT_FIELDS)
+        screen = screen or {"displacement": np.zeros(3), "velocity": np.zeros(3)}
+        g = self.f["frames"].create_group(frame_name(self.next_index))
+        g.attrs["time"] = float(time)
+        g.attrs["iteration"] = int(iteration)
+        g.attrs["complete"] = 0
+        if fed is not None:
+            g.attrs["fed"] = np.asarray(fed, np.int64)
+        for grp, table, fields in (("particles", particles, PARTICLE_FIELDS),
+                                   ("contacts", contacts, CONTACT_FIELDS)):
+            sub = g.create_group(grp)
+            for k, (kind, _) in fields.items():
+                sub.create_dataset(k, data=np.asarray(table[k], _dtype(kind)))
+        sg = g.create_group("screen")
+        for k in SCREEN_FIELDS:
+            sg.create_dataset(k, data=np.asarray(screen[k], float).reshape(3))
+        g.attrs["complete"] = 1
+        self.f.flush()
+        self.next_index += 1
+        return self.next_index - 1
+
+    def append_passage(self, rows):
+        """Append rows (dict of arrays with PASSAGE_FIELDS) to /passage."""
+        n = _check_table("passage", rows, PASSAGE_FIELDS)
+        if n == 0:
+            return
+        pg = self.f["passage"]
+        for k, (kind, shp) in PASSAGE_FIELDS.items():
+            d = pg[k]
+            k0 = d.shape[0]
+            d.resize((k0 + n,) + shp)
+            d[k0:] = np.asarray(rows[k], _dtype(kind))
+        self.f.flush()
+
+    def truncate_passage(self, time_max):
+        """Drop passage rows later than time_max (used on resume from a checkpoint)."""
+        pg = self.f["passage"]
+        keep = int(np.sum(pg["time"][...] <= time_max))
+        for k, (kind, shp) in PASSAGE_FIELDS.items():
+            pg[k].resize((keep,) + shp)
+        self.f.flush()
+
+    def truncate_frames(self, time_max):
+        """Drop frames later than time_max (used on resume from a checkpoint)."""
+        frames = self.f["frames"]
+        for name in sorted(frames.keys()):
+            if frames[name].attrs["time"] > time_max + 1e-12:
+                del frames[name]
+        names = sorted(frames.keys())
+        self.next_index = int(names[-1]) + 1 if names else 0
+        self.f.flush()
+
+    def set_status(self, status):
+        self.f.attrs["status"] = str(status)
+        self.f.flush()
+
+    def close(self):
+        if self.f.id.valid:
+            self.f.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def validate(path, allow_incomplete_last=False):
+    """Check a run file against the contract.
+
+    Returns a summary dict (n_frames, n_passage, status, incomplete) if the file conforms;
+    raises SchemaError with the first violation in words otherwise.  A last frame that was
+    being written when the run was killed is a violation unless allow_incomplete_last.
+    """
+    import h5py
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise SchemaError("%s: no such file" % path)
+    try:
+        f = h5py.File(path, "r", locking=False)
+    except OSError as e:
+        raise SchemaError("%s: not a readable HDF5 file (%s)" % (path, e)) from None
+    with f:
+        for k, shp in ROOT_ATTRS.items():
+            if k not in f.attrs:
+                raise SchemaError("root attribute %r is missing" % k)
+            if shp is not None and np.shape(f.attrs[k]) != shp:
+                raise SchemaError("root attribute %r: shape %s, expected %s" % (
+                    k, np.shape(f.attrs[k]), shp))
+        schema = f.attrs["schema"]
+        schema = schema.decode() if isinstance(schema, bytes) else str(schema)
+        if schema != SCHEMA:
+            raise SchemaError("root attribute 'schema' is %r, expected %r" % (schema, SCHEMA))
+        try:
+            json.loads(f.attrs["config"])
+        except (TypeError, ValueError) as e:
+            raise SchemaError("root attribute 'config' is not JSON: %s" % e) from None
+        if not (np.isfinite(f.attrs["dt"]) and f.attrs["dt"] > 0):
+            raise SchemaError("root attribute 'dt' must be a positive number, got %r" % f.attrs["dt"])
+        axes = np.asarray(f.attrs["screen_axes"], float)
+        if not np.allclose(axes @ axes.T, np.eye(3), atol=1e-6):
+            raise SchemaError("root attribute 'screen_axes' is not orthonormal")
+        for grp in ("species", "frames", "passage"):
+            if grp not in f:
+                raise SchemaError("group /%s is missing" % grp)
+        missing = [k for k in SPECIES_FIELDS if k not in f["species"]]
+        if missing:
+            raise SchemaError("species: missing dataset %r" % missing[0])
+        ns = _check_table("species", {k: f["species"][k][...] for k in ("radius", "density")},
+                          {k: SPECIES_FIELDS[k] for k in ("radius", "density")})
+        if len(f["species"]["name"]) != ns:
+            raise SchemaError("species/name: length %d, expected %d" % (len(f["species"]["name"]), ns))
+        names = sorted(f["frames"].keys())
+        incomplete = False
+        last_time = -np.inf
+        for i, name in enumerate(names):
+            where = "frames/%s" % name
+            if len(name) != FRAME_DIGITS or not name.isdigit():
+                raise SchemaError("%s: frame names must be %d digits" % (where, FRAME_DIGITS))
+            g = f["frames"][name]
+            if not g.attrs.get("complete", 0):
+                if allow_incomplete_last and i == len(names) - 1:
+                    incomplete = True
+                    break
+                raise SchemaError("%s: incomplete frame (the run was killed while writing it)" % where)
+            for k in ("time", "iteration"):
+                if k not in g.attrs:
+                    raise SchemaError("%s: attribute %r is missing" % (where, k))
+            if not g.attrs["time"] > last_time:
+                raise SchemaError("%s: time %g does not increase (previous %g)" % (
+                    where, g.attrs["time"], last_time))
+            last_time = g.attrs["time"]
+            for grp, fields in (("particles", PARTICLE_FIELDS), ("contacts", CONTACT_FIELDS),
+                                ("screen", SCREEN_FIELDS)):
+                if grp not in g:
+                    raise SchemaError("%s/%s is missing" % (where, grp))
+                sub = g[grp]
+                table = {k: sub[k][...] for k in fields if k in sub}
+                if grp == "screen":
+                    for k in fields:
+                        if k not in table:
+                            raise SchemaError("%s/screen: missing dataset %r" % (where, k))
+                        if table[k].shape != (3,):
+                            raise SchemaError("%s/screen/%s: shape %s, expected (3,)" % (
+                                where, k, table[k].shape))
+                    continue
+                n = _check_table("%s/%s" % (where, grp), table, fields)
+                if grp == "particles" and n:
+                    sp = table["species"]
+                    if sp.min() < 0 or sp.max() >= ns:
+                        raise SchemaError("%s/particles/species: index out of range 0..%d" % (where, ns - 1))
+        passage = {k: f["passage"][k][...] for k in PASSAGE_FIELDS if k in f["passage"]}
+        npass = _check_table("passage", passage, PASSAGE_FIELDS)
+        status = f.attrs["status"]
+        status = status.decode() if isinstance(status, bytes) else str(status)
+        return {"n_frames": len(names) - int(incomplete), "n_passage": npass,
+                "status": status, "incomplete": incomplete}
+
+
+def read_config(path):
+    """The run configuration (dict) stored in a run file."""
+    import h5py
+    with h5py.File(os.fspath(path), "r", locking=False) as f:
+        return json.loads(f.attrs["config"])
