@@ -1,0 +1,296 @@
+"""Shared least-squares fitting helper for the model side of screenflow.
+
+One wrapper around :func:`scipy.optimize.curve_fit` used by the rheology,
+partition, scaling and screening fits, so that every fit reports the same
+things: best-fit parameters, their standard errors from the covariance
+matrix, a confidence interval (Student-t from the covariance, and optionally
+a bootstrap over frames), and goodness of fit (R^2, RMSE, reduced chi^2).
+
+Input checks are shared too: every array is checked for NaN/inf and for
+enough points, and a failing check raises a ValueError naming the argument
+and the offending value.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy import optimize, stats
+
+__all__ = [
+    "FitResult",
+    "fit_curve",
+    "as_float_array",
+    "check_finite",
+    "check_positive",
+    "check_min_points",
+    "check_same_length",
+]
+
+
+# --------------------------------------------------------------------------
+# input validation
+# --------------------------------------------------------------------------
+def as_float_array(name: str, value, ndim: int | None = None) -> np.ndarray:
+    """Convert ``value`` to a float ndarray; ValueError names ``name`` on failure."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be numeric, got {value!r}") from exc
+    if ndim is not None and arr.ndim != ndim:
+        raise ValueError(f"{name} must be {ndim}-D, got shape {arr.shape}")
+    return arr
+
+
+def check_finite(name: str, arr) -> np.ndarray:
+    """Raise ValueError if ``arr`` holds NaN or inf (reports the first bad value)."""
+    arr = as_float_array(name, arr)
+    bad = ~np.isfinite(arr)
+    if np.any(bad):
+        idx = np.argwhere(bad)[0]
+        raise ValueError(
+            f"{name} contains non-finite values ({int(bad.sum())} of {arr.size}); "
+            f"first at index {tuple(int(i) for i in idx)}: {arr[tuple(idx)]}"
+        )
+    return arr
+
+
+def check_positive(name: str, arr, strict: bool = True) -> np.ndarray:
+    """Raise ValueError unless every element is > 0 (or >= 0 if not ``strict``)."""
+    arr = check_finite(name, arr)
+    bad = arr <= 0 if strict else arr < 0
+    if np.any(bad):
+        idx = np.argwhere(bad)[0] if arr.ndim else ()
+        val = arr[tuple(idx)] if arr.ndim else float(arr)
+        rel = "> 0" if strict else ">= 0"
+        raise ValueError(f"{name} must be {rel}; got {name} = {val} "
+                         f"({int(np.sum(bad))} offending values)")
+    return arr
+
+
+def check_min_points(name: str, n: int, n_min: int) -> None:
+    """Raise ValueError when fewer than ``n_min`` points are supplied."""
+    if n < n_min:
+        raise ValueError(f"too few points in {name}: got {n}, need at least {n_min}")
+
+
+def check_same_length(**arrays) -> int:
+    """All arrays must share their first dimension; returns it."""
+    lengths = {k: len(np.atleast_1d(v)) for k, v in arrays.items()}
+    if len(set(lengths.values())) > 1:
+        raise ValueError(f"arrays must have the same length, got {lengths}")
+    return next(iter(lengths.values()))
+
+
+# --------------------------------------------------------------------------
+# result container
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FitResult:
+    """Result of :func:`fit_curve`.
+
+    ``params``, ``stderr`` and ``ci`` are dicts keyed by parameter name;
+    ``ci`` holds (low, high) at confidence ``level`` -- the bootstrap
+    percentile interval if a bootstrap was run, else the Student-t interval
+    from the covariance (``ci_t`` always holds the latter).
+    """
+
+    names: tuple
+    values: np.ndarray
+    covariance: np.ndarray
+    stderr_values: np.ndarray
+    ci_t_values: np.ndarray
+    ci_boot_values: np.ndarray | None
+    r2: float
+    rmse: float
+    chi2_reduced: float
+    n_points: int
+    dof: int
+    level: float
+    n_boot: int = 0
+    boot_samples: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def params(self) -> dict:
+        return dict(zip(self.names, self.values.tolist()))
+
+    @property
+    def stderr(self) -> dict:
+        return dict(zip(self.names, self.stderr_values.tolist()))
+
+    @property
+    def ci_t(self) -> dict:
+        return {k: tuple(v) for k, v in zip(self.names, self.ci_t_values.tolist())}
+
+    @property
+    def ci_bootstrap(self) -> dict | None:
+        if self.ci_boot_values is None:
+            return None
+        return {k: tuple(v) for k, v in zip(self.names, self.ci_boot_values.tolist())}
+
+    @property
+    def ci(self) -> dict:
+        return self.ci_bootstrap if self.ci_boot_values is not None else self.ci_t
+
+    def contains(self, name: str, value: float) -> bool:
+        lo, hi = self.ci[name]
+        return lo <= value <= hi
+
+
+# --------------------------------------------------------------------------
+# the fit
+# --------------------------------------------------------------------------
+def _r2(y, yhat) -> float:
+    ss_res = float(np.sum((y - yhat) ** 2))
+    ss_tot = float(np.sum((y - np.mean(y)) ** 2))
+    return 1.0 - ss_res / ss_tot if ss_tot > 0 else (1.0 if ss_res == 0 else 0.0)
+
+
+def fit_curve(
+    model: Callable,
+    x,
+    y,
+    p0: Sequence[float],
+    names: Sequence[str],
+    bounds: tuple | None = None,
+    sigma=None,
+    frames=None,
+    n_boot: int = 0,
+    level: float = 0.95,
+    rng=None,
+    x_name: str = "x",
+    y_name: str = "y",
+    min_points: int | None = None,
+    maxfev: int = 20000,
+) -> FitResult:
+    """Bounded nonlinear least squares ``y ~ model(x, *p)`` with uncertainties.
+
+    Parameters
+    ----------
+    model : callable ``model(x, *params)`` (vectorised over x).
+    x, y : data; x may be (n,) or (k, n) (passed through to ``model``).
+    p0, names : initial guess and parameter names.
+    bounds : (lower, upper) sequences as for ``curve_fit``; default unbounded.
+    sigma : optional 1-sigma uncertainties of y (absolute).
+    frames : optional per-point frame labels; the bootstrap resamples whole
+        frames with replacement (so correlated points within a frame stay
+        together). Without labels single points are resampled.
+    n_boot : number of bootstrap resamples (0: no bootstrap).
+    level : confidence level of the intervals.
+    min_points : minimum number of points (default: number of parameters + 1).
+
+    Standard errors are ``sqrt(diag(cov))`` with the covariance scaled by the
+    residual variance (``absolute_sigma=False``) unless ``sigma`` is given.
+    """
+    x = check_finite(x_name, x)
+    y = check_finite(y_name, y)
+    n = y.shape[-1] if y.ndim else 1
+    if y.ndim != 1:
+        raise ValueError(f"{y_name} must be 1-D, got shape {y.shape}")
+    if x.shape[-1] != n:
+        raise ValueError(f"{x_name} and {y_name} must have the same length, "
+                         f"got {x.shape[-1]} and {n}")
+    k = len(p0)
+    check_min_points(y_name, n, min_points if min_points is not None else k + 1)
+    if sigma is not None:
+        sigma = check_positive("sigma", np.broadcast_to(np.asarray(sigma, float), y.shape).copy())
+    if bounds is None:
+        bounds = (-np.inf, np.inf)
+    p0 = np.asarray(p0, dtype=float)
+    lo = np.broadcast_to(np.asarray(bounds[0], float), (k,))
+    hi = np.broadcast_to(np.asarray(bounds[1], float), (k,))
+    # keep the start strictly inside finite bounds (curve_fit requires it)
+    eps_lo = 1e-9 * (1 + np.abs(np.where(np.isfinite(lo), lo, 0.0)))
+    eps_hi = 1e-9 * (1 + np.abs(np.where(np.isfinite(hi), hi, 0.0)))
+    p0 = np.clip(p0, lo + eps_lo, hi - eps_hi)
+
+    def _fit(xx, yy, ss, start):
+        popt, pcov = optimize.curve_fit(model, xx, yy, p0=start, sigma=ss,
+                                        absolute_sigma=ss is not None,
+                                        bounds=(lo, hi), maxfev=maxfev)
+        return popt, pcov
+
+    try:
+        popt, pcov = _fit(x, y, sigma, p0)
+    except (RuntimeError, optimize.OptimizeWarning) as exc:  # pragma: no cover
+        raise RuntimeError(f"fit did not converge: {exc}") from exc
+    yhat = model(x, *popt)
+    resid = y - yhat
+    dof = max(n - k, 1)
+    if sigma is None:
+        chi2 = float(np.sum(resid ** 2)) / dof
+    else:
+        chi2 = float(np.sum((resid / sigma) ** 2)) / dof
+    pcov = np.atleast_2d(pcov)
+    stderr = np.sqrt(np.clip(np.diag(pcov), 0, np.inf))
+    tq = stats.t.ppf(0.5 + level / 2, dof)
+    ci_t = np.column_stack([popt - tq * stderr, popt + tq * stderr])
+
+    ci_boot = None
+    samples = None
+    if n_boot and n_boot > 0:
+        rng = np.random.default_rng(rng)
+        if frames is None:
+            labels = np.arange(n)
+        else:
+            labels = np.asarray(frames)
+            if labels.shape != (n,):
+                raise ValueError(f"frames must have one label per point ({n}), "
+                                 f"got shape {labels.shape}")
+        uniq = np.unique(labels)
+        members = [np.flatnonzero(labels == u) for u in uniq]
+        draws = []
+        for _ in range(int(n_boot)):
+            pick = rng.integers(0, len(uniq), len(uniq))
+            idx = np.concatenate([members[i] for i in pick])
+            if len(np.unique(x[..., idx])) < k:
+                continue
+            try:
+                pb, _ = _fit(x[..., idx], y[idx], None if sigma is None else sigma[idx], popt)
+            except (RuntimeError, ValueError):
+                continue
+            draws.append(pb)
+        if len(draws) >= 10:
+            samples = np.asarray(draws)
+            a = (1 - level) / 2
+            ci_boot = np.column_stack([np.quantile(samples, a, axis=0),
+                                       np.quantile(samples, 1 - a, axis=0)])
+    return FitResult(
+        names=tuple(names), values=np.asarray(popt, float), covariance=pcov,
+        stderr_values=stderr, ci_t_values=ci_t, ci_boot_values=ci_boot,
+        r2=_r2(y, yhat), rmse=float(np.sqrt(np.mean(resid ** 2))),
+        chi2_reduced=chi2, n_points=n, dof=dof, level=level,
+        n_boot=0 if samples is None else len(samples), boot_samples=samples,
+    )
+
+
+class _FitBase:
+    """freud-like base: configure at construction, ``compute`` returns self."""
+
+    _result: FitResult | None = None
+
+    def _require(self) -> FitResult:
+        if self._result is None:
+            raise RuntimeError(f"{type(self).__name__}: call compute(...) first")
+        return self._result
+
+    @property
+    def result(self) -> FitResult:
+        return self._require()
+
+    @property
+    def params(self) -> dict:
+        return self._require().params
+
+    @property
+    def stderr(self) -> dict:
+        return self._require().stderr
+
+    @property
+    def ci(self) -> dict:
+        return self._require().ci
+
+    @property
+    def r2(self) -> float:
+        return self._require().r2
