@@ -31,7 +31,36 @@ def cmd_run(a):
     except cfgmod.ConfigError as e:
         return _err(str(e))
     out = a.out or os.path.join("runs", os.path.splitext(os.path.basename(a.config))[0])
+    problem = check_output_dir(out)
+    if problem:
+        return _err(problem)
     return run_config(a.config, out, threads=a.threads, resume=a.resume, overrides=a.set)
+
+
+MIN_FREE_BYTES = 200 * 2**20
+
+
+def check_output_dir(out, min_free=MIN_FREE_BYTES):
+    """A message if `out` cannot take a run (not creatable, not writable, disk full), else None."""
+    import shutil
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as e:
+        return "cannot create the output folder %s: %s" % (out, e.strerror or e)
+    if not os.path.isdir(out):
+        return "output path %s exists and is not a folder" % out
+    probe = os.path.join(out, ".screenflow-write-test")
+    try:
+        with open(probe, "w") as fh:
+            fh.write("x")
+        os.remove(probe)
+    except OSError as e:
+        return "the output folder %s is not writable: %s" % (out, e.strerror or e)
+    free = shutil.disk_usage(out).free
+    if free < min_free:
+        return "only %.0f MB free in %s; a run needs at least %.0f MB" % (
+            free / 2**20, out, min_free / 2**20)
+    return None
 
 
 def cmd_validate(a):

@@ -24,6 +24,7 @@ def clean_env(threads=1, extra=None):
     for k in KEEP_VARS:
         if k in os.environ:
             env[k] = os.environ[k]
+    env.setdefault("HOME", __import__("tempfile").gettempdir())  # yade.config needs $HOME
     env["PYTHONPATH"] = PROJECT_ROOT
     env["PYTHONNOUSERSITE"] = "1"
     env["PYTHONUNBUFFERED"] = "1"

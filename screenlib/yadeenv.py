@@ -39,6 +39,8 @@ def import_yade(threads=1):
     if "yade" in sys.modules:
         return sys.modules["yade"]
     os.environ["OMP_NUM_THREADS"] = str(int(threads))
+    # yade.config reads $HOME (KeyError without it, e.g. under `env -i`)
+    os.environ.setdefault("HOME", __import__("tempfile").gettempdir())
     d = find_yade_module_dir()
     if d not in sys.path:
         sys.path.insert(0, d)
