@@ -1,0 +1,570 @@
+"""Coarse-grained continuum fields of one frame (thesis sec. 3.2.1 eq. 3.1-3.10; Weinhart et al.
+2012; partial fields of each constituent after Tunuguntla et al. 2016).
+
+Conventions
+-----------
+* Stress is **compression-positive**:  sigma = sum_i m_i v'_i v'_i psi_i
+  - sum_(halves) F (x) b  L(segment), where each particle carries its half of a contact: the force
+  F on it and the branch b from its centre to the contact point, and L is the kernel's line
+  integral along that half (Weinhart et al. 2012 eq. 26 with the sign flipped; Tunuguntla et al.
+  2016 eq. 12 for the split).  Under gravity sigma_zz > 0; tau = |sigma_xz|.
+* Contacts with the screen / walls (id2 = -1) contribute their particle's half to the stress and
+  enter the momentum balance as the boundary force density t = sum_w F_w psi(r - c_w)
+  (Weinhart et al. 2012 eq. 30), so that for a static packing  div sigma = rho g + t.
+* Velocity is momentum / density (eq. 3.10): NaN where no particle's kernel reaches.
+* Fluctuations v' are taken about the CG velocity at each particle's own position (the full 3D
+  kernel), of the mixture for the mixture's kinetic stress, of the constituent for its partial one.
+* "Views" keep some coordinates and average the others over a window [lo, hi]: averaging a field
+  over a window is done exactly by replacing the kernel factor of that coordinate with the
+  fraction of the 1D kernel inside the window divided by the window's length.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .engine import CellList, default_workers, kernel_sum
+from .kernel import GaussianKernel
+
+_SYM = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+# Gauss-Legendre nodes on [0, 1] for segments that straddle an averaging window's edge
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+_GL_X, _GL_W = 0.5 * (_GL_X + 1), 0.5 * _GL_W
+
+
+def _sym_to_full(a):
+    """(..., 6) symmetric components -> (..., 3, 3)."""
+    out = np.empty(a.shape[:-1] + (3, 3))
+    for c, (i, j) in enumerate(_SYM):
+        out[..., i, j] = a[..., c]
+        out[..., j, i] = a[..., c]
+    return out
+
+
+def _as(name, a, shape, dtype=float):
+    try:
+        a = np.asarray(a, dtype)
+    except (TypeError, ValueError):
+        raise ValueError("%s: cannot be read as an array of numbers" % name) from None
+    if a.ndim != len(shape) or any(s is not None and a.shape[k] != s for k, s in enumerate(shape)):
+        raise ValueError("%s: shape %s, expected %s" % (name, a.shape, tuple("n" if s is None else s for s in shape)))
+    if a.dtype.kind == "f" and a.size and not np.all(np.isfinite(a)):
+        raise ValueError("%s: contains non-finite values" % name)
+    return a
+
+
+@dataclass
+class CGFields:
+    """Fields at M evaluation points.  Shapes: scalars (M,), vectors (M, 3), tensors (M, 3, 3);
+    gradients are with respect to the kept coordinates `axes` (last axis of length D)."""
+    axes: tuple
+    density: np.ndarray
+    volume_fraction: np.ndarray
+    momentum: np.ndarray
+    kinetic_stress: np.ndarray
+    contact_stress: np.ndarray
+    boundary_force: np.ndarray
+    density_gradient: np.ndarray = None
+    momentum_gradient: np.ndarray = None
+    stress_divergence: np.ndarray = None
+
+    @property
+    def velocity(self):
+        """u = momentum / density (eq. 3.10); NaN where density is 0."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self.density[:, None] > 0, self.momentum / self.density[:, None], np.nan)
+
+    @property
+    def stress(self):
+        """Total (kinetic + contact) stress, compression-positive [Pa]."""
+        return self.kinetic_stress + self.contact_stress
+
+    @property
+    def temperature(self):
+        """Granular temperature T = tr(kinetic stress) / (3 rho) [m^2/s^2]; NaN where empty."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self.density > 0, np.trace(self.kinetic_stress, axis1=1, axis2=2)
+                            / (3 * self.density), np.nan)
+
+    @property
+    def velocity_gradient(self):
+        """du_a/dx_k (M, 3, D) = (d p_a/dx_k - u_a d rho/dx_k) / rho, from the kernel's analytic
+        derivative; [:, 0, axes.index(2)] is the shear rate du_x/dz."""
+        if self.momentum_gradient is None:
+            return None
+        u = self.velocity
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (self.momentum_gradient - u[:, :, None] * self.density_gradient[:, None, :]) \
+                / self.density[:, None, None]
+
+    @property
+    def shear_rate(self):
+        """du_x/dz (M,) if z is a kept coordinate, else None."""
+        if self.momentum_gradient is None or 2 not in self.axes:
+            return None
+        return self.velocity_gradient[:, 0, self.axes.index(2)]
+
+    def as_dict(self):
+        """name -> array, every field, derived ones included (for output)."""
+        d = {"density": self.density, "volume_fraction": self.volume_fraction,
+             "momentum": self.momentum, "velocity": self.velocity,
+             "kinetic_stress": self.kinetic_stress, "contact_stress": self.contact_stress,
+             "stress": self.stress, "temperature": self.temperature,
+             "boundary_force": self.boundary_force}
+        if self.momentum_gradient is not None:
+            d["density_gradient"] = self.density_gradient
+            d["velocity_gradient"] = self.velocity_gradient
+            if self.shear_rate is not None:
+                d["shear_rate"] = self.shear_rate
+        if self.stress_divergence is not None:
+            d["stress_divergence"] = self.stress_divergence
+        return d
+
+    @staticmethod
+    def additive():
+        return ("density", "volume_fraction", "momentum", "kinetic_stress", "contact_stress",
+                "boundary_force", "density_gradient", "momentum_gradient", "stress_divergence")
+
+    def combine(self, others, weights):
+        """Weighted sum of the additive fields of several CGFields (time averages)."""
+        kw = {"axes": self.axes}
+        for name in self.additive():
+            vals = [getattr(o, name) for o in others]
+            kw[name] = None if vals[0] is None else sum(w * v for w, v in zip(weights, vals))
+        return CGFields(**kw)
+
+
+# -- inputs ------------------------------------------------------------------------------
+def _particles(particles):
+    if not isinstance(particles, dict):
+        raise ValueError("particles: expected a dict of arrays (pos, vel, mass, radius, species)")
+    for k in ("pos", "mass", "radius"):
+        if k not in particles:
+            raise ValueError("particles: missing %r" % k)
+    pos = _as("particles['pos']", particles["pos"], (None, 3))
+    N = pos.shape[0]
+    vel = _as("particles['vel']", particles.get("vel", np.zeros((N, 3))), (N, 3))
+    mass = _as("particles['mass']", particles["mass"], (N,))
+    radius = _as("particles['radius']", particles["radius"], (N,))
+    if np.any(mass < 0) or np.any(radius < 0):
+        raise ValueError("particles: mass and radius must be non-negative")
+    species = _as("particles['species']", particles.get("species", np.zeros(N, np.int64)), (N,), np.int64)
+    if N and species.min() < 0:
+        raise ValueError("particles['species']: negative species index")
+    ids = _as("particles['id']", particles.get("id", np.arange(N)), (N,), np.int64)
+    return pos, vel, mass, radius, species, ids
+
+
+def _contacts(contacts, ids, N):
+    if contacts is None:
+        contacts = {}
+    if not isinstance(contacts, dict):
+        raise ValueError("contacts: expected a dict of arrays (id1, id2, force, branch1, branch2)")
+    if len(contacts) == 0 or np.size(contacts.get("id1", [])) == 0:
+        z = np.zeros((0, 3))
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), z, z, z
+    for k in ("id1", "id2", "force", "branch1", "branch2"):
+        if k not in contacts:
+            raise ValueError("contacts: missing %r" % k)
+    id1 = _as("contacts['id1']", contacts["id1"], (None,), np.int64)
+    C = id1.size
+    id2 = _as("contacts['id2']", contacts["id2"], (C,), np.int64)
+    f = _as("contacts['force']", contacts["force"], (C, 3))
+    b1 = _as("contacts['branch1']", contacts["branch1"], (C, 3))
+    b2 = _as("contacts['branch2']", contacts["branch2"], (C, 3))
+    order = np.argsort(ids, kind="stable")
+    sid = ids[order]
+
+    def index(name, q):
+        k = np.searchsorted(sid, q)
+        k = np.minimum(k, max(N - 1, 0))
+        if N == 0 or np.any(sid[k] != q):
+            bad = q[(N == 0) | (sid[k] != q)][0]
+            raise ValueError("contacts['%s']: particle id %d is not among the particles" % (name, bad))
+        return order[k]
+
+    i1 = index("id1", id1)
+    wall = id2 < 0
+    i2 = np.full(C, -1, np.int64)
+    if np.any(~wall):
+        i2[~wall] = index("id2", id2[~wall])
+    return i1, i2, f, b1, b2
+
+
+def _wrap(pos, cell, origin):
+    pos = pos.copy()
+    for k in range(3):
+        if cell[k] > 0:
+            pos[:, k] = origin[k] + np.mod(pos[:, k] - origin[k], cell[k])
+    return pos
+
+
+def _images(starts, ends, cell, reach, origin=np.zeros(3)):
+    """Indices and shifts of periodic images of sources spanning [starts, ends] (K, 3):
+    returns (index (K',), shift (K', 3)) including the originals."""
+    idx = np.arange(starts.shape[0])
+    shift = np.zeros((starts.shape[0], 3))
+    for k in range(3):
+        L = cell[k]
+        if L <= 0:
+            continue
+        if reach >= L:
+            raise ValueError("cell: periodic length %g along axis %d is not longer than the kernel "
+                             "reach %g; use a smaller width or cutoff" % (L, k, reach))
+        lo = np.minimum(starts[idx, k], ends[idx, k]) + shift[:, k] - origin[k]
+        hi = np.maximum(starts[idx, k], ends[idx, k]) + shift[:, k] - origin[k]
+        up = lo < reach
+        dn = hi > L - reach
+        s_up = shift[up].copy(); s_up[:, k] += L
+        s_dn = shift[dn].copy(); s_dn[:, k] -= L
+        idx = np.concatenate([idx, idx[up], idx[dn]])
+        shift = np.concatenate([shift, s_up, s_dn])
+    return idx, shift
+
+
+# -- the core -----------------------------------------------------------------------------
+class CoarseGrainer:
+    """Gaussian coarse-graining of one frame at arbitrary points (freud style: configure, then
+    compute(...) returns self; results as properties).
+
+    width: kernel standard deviation w [m] (default 5 mm, the large diameter, as the thesis);
+    cutoff: cut-off in units of w; axes: the coordinates kept at the points (default all three);
+    windows: {axis: (lo, hi)} for every coordinate not kept, averaged over exactly;
+    gradients: compute density / momentum gradients (-> velocity gradient, shear rate);
+    stress_divergence: also div sigma (3D only), the extra cost of the contact-stress gradient;
+    workers: threads (default: 2 or the number of cores); chunk_pairs: memory bound per chunk.
+    """
+
+    def __init__(self, width=5e-3, cutoff=3.0, axes=(0, 1, 2), windows=None, gradients=True,
+                 stress_divergence=False, workers=None, chunk_pairs=262_144, progress=False):
+        self.kernel = GaussianKernel(float(width), float(cutoff))
+        axes = tuple(int(a) for a in axes)
+        if not axes or len(set(axes)) != len(axes) or any(a not in (0, 1, 2) for a in axes):
+            raise ValueError("axes: a non-empty subset of (0, 1, 2), got %r" % (axes,))
+        self.axes = tuple(sorted(axes))
+        windows = dict(windows or {})
+        self.avg = tuple(a for a in (0, 1, 2) if a not in self.axes)
+        for a in self.avg:
+            if a not in windows:
+                raise ValueError("windows: coordinate %d is averaged out and needs a window (lo, hi)" % a)
+            lo, hi = (float(v) for v in windows[a])
+            if not hi > lo:
+                raise ValueError("windows[%d]: need lo < hi, got (%g, %g)" % (a, lo, hi))
+            windows[a] = (lo, hi)
+        self.windows = {a: windows[a] for a in self.avg}
+        if stress_divergence and len(self.axes) != 3:
+            raise ValueError("stress_divergence: only for 3D points (axes=(0, 1, 2))")
+        self.gradients = bool(gradients)
+        self.want_div = bool(stress_divergence)
+        self.workers = workers or default_workers()
+        if self.workers < 1:
+            raise ValueError("workers must be >= 1")
+        self.chunk_pairs = int(chunk_pairs)
+        self.progress = progress
+        self._total = None
+        self._partial = None
+
+    # ---------------------------------------------------------------------------------
+    def _avg_factor(self, x):
+        """Per-source factor prod_avg window fraction / window length (x: (K, 3))."""
+        f = np.ones(x.shape[0])
+        for a in self.avg:
+            lo, hi = self.windows[a]
+            f *= self.kernel.window(lo, hi, x[:, a]) / (hi - lo)
+        return f
+
+    def _sum(self, cells, blo, bhi, terms, nout, group, G, label):
+        bar = None
+        if self.progress and blo.shape[0] > 0:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=blo.shape[0], desc=label, leave=False)
+        try:
+            return kernel_sum(cells, blo, bhi, terms, nout, group=group, ngroups=G,
+                              chunk_pairs=self.chunk_pairs, workers=self.workers, progress=bar)
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def _point_sources(self, cells, x, W, group, G, grad_cols=None, label="particles"):
+        """sum_s W_s psi(p - x_s) (+ gradient terms); x (K, 3) full coordinates."""
+        k = self.kernel
+        ax = list(self.axes)
+        D = len(ax)
+        A = self._avg_factor(x)
+        keep = A > 0
+        x, W, group, A = x[keep], W[keep] * A[keep, None], group[keep], A[keep]
+        F = W.shape[1]
+        nout = F + (D * len(grad_cols) if grad_cols is not None else 0)
+        xk = np.ascontiguousarray(x[:, ax])
+        c = k.reach
+        w2 = k.width ** 2
+        N = k.norm1d ** D
+
+        def terms(idx, s, p):
+            d = p - xk[idx][s]
+            psi = N * np.exp(-0.5 * np.einsum("ij,ij->i", d, d) / w2)
+            Wi = W[idx]
+            out = [(psi, Wi, slice(0, F))]
+            if grad_cols is not None:
+                g = len(grad_cols)
+                Wg = Wi[:, grad_cols]
+                for j in range(D):
+                    out.append((-d[:, j] / w2 * psi, Wg,
+                                slice(F + j * g, F + (j + 1) * g)))
+            return out
+
+        return self._sum(cells, xk - c, xk + c, terms, nout, group, G, label)
+
+    def _segments(self, cells, start, B, W, group, G, div=False):
+        """sum_s W_s L_s(p) over segments start + [0,1] B, W (K, F); with div (3D): also
+        div = sum_s T_s . grad L_s, with T = W[:, :9] reshaped (3, 3), appended as 3 columns."""
+        k = self.kernel
+        ax = list(self.axes)
+        D = len(ax)
+        c = k.reach
+        end = start + B
+        # exact in the averaged coordinates when the whole support lies inside the window
+        inside = np.ones(start.shape[0], bool)
+        reach_ok = np.ones(start.shape[0], bool)
+        for a in self.avg:
+            lo, hi = self.windows[a]
+            smin = np.minimum(start[:, a], end[:, a])
+            smax = np.maximum(start[:, a], end[:, a])
+            inside &= (smin - c >= lo) & (smax + c <= hi)
+            reach_ok &= (smax + c > lo) & (smin - c < hi)
+        sel = reach_ok
+        start, B, W, group, inside = start[sel], B[sel], W[sel], group[sel], inside[sel]
+        F = W.shape[1]
+        nout = F + (3 if div else 0)
+        sk = np.ascontiguousarray(start[:, ax])
+        Bk = np.ascontiguousarray(B[:, ax])
+        blo = np.minimum(sk, sk + Bk) - c
+        bhi = np.maximum(sk, sk + Bk) + c
+        cst = np.ones(start.shape[0])
+        for a in self.avg:
+            cst /= (self.windows[a][1] - self.windows[a][0])
+        Wc = W * cst[:, None]
+
+        def terms(idx, s, p):
+            d = p - sk[idx][s]
+            Bs = Bk[idx][s]
+            if div:
+                L, gL = k.line(d, Bs, grad=True)
+                Wi = W[idx]
+                out = [(L, Wi, slice(0, F))]
+                # d sigma_ij / d x_j = sum_j T_ij dL/dx_j  -> columns F + i
+                for j in range(3):
+                    out.append((gL[:, j], Wi[:, [0 * 3 + j, 1 * 3 + j, 2 * 3 + j]],
+                                slice(F, F + 3)))
+                return out
+            ins = inside[idx][s]
+            if np.all(ins):
+                return [(k.line(d, Bs), Wc[idx], slice(0, F))]
+            L = np.zeros(s.size)
+            L[ins] = k.line(d[ins], Bs[ins])
+            o = ~ins
+            if np.any(o):
+                so = idx[s[o]]
+                L[o] = self._line_windowed(d[o], Bs[o], start[so], B[so])
+            return [(L, Wc[idx], slice(0, F))]
+
+        return self._sum(cells, blo, bhi, terms, nout, group, G, "contacts")
+
+    def _line_windowed(self, d, Bk, start, B):
+        """Line integral of (kept kernel) x (window fraction of averaged coordinates), by
+        8-point Gauss-Legendre on the part of the segment inside the kept cut-off (the
+        integrand is smooth there; exact to ~1e-9 for segments shorter than w)."""
+        k = self.kernel
+        D = d.shape[1]
+        s0, s1 = k.clip(d, Bk)
+        ln = np.maximum(s1 - s0, 0.0)
+        acc = np.zeros(d.shape[0])
+        N = k.norm1d ** D
+        for xq, wq in zip(_GL_X, _GL_W):
+            s = s0 + ln * xq
+            e = d - s[:, None] * Bk
+            val = N * np.exp(-0.5 * np.einsum("ij,ij->i", e, e) / k.width ** 2)
+            for a in self.avg:
+                lo, hi = self.windows[a]
+                val = val * k.window(lo, hi, start[:, a] + s * B[:, a])
+            acc += wq * ln * val
+        return acc
+
+    # ---------------------------------------------------------------------------------
+    def compute(self, particles, contacts, points, cell=None, cell_origin=None):
+        """Coarse-grain one frame at points (M, len(axes)) [m].  particles: dict with pos, vel,
+        mass, radius, species (and id if contacts refer to ids); contacts: dict with id1, id2,
+        force, branch1, branch2 (schema layout) or None; cell: periodic lengths (3,) along the
+        coordinate axes of the arrays (0 = not periodic): periodic images within the kernel's
+        reach are added (the periodic box starts at cell_origin, default 0).  Returns self."""
+        k = self.kernel
+        pos, vel, mass, radius, species, ids = _particles(particles)
+        N = pos.shape[0]
+        i1, i2, force, b1, b2 = _contacts(contacts, ids, N)
+        D = len(self.axes)
+        pts = _as("points", points, (None, D))
+        self.points = pts
+        cell = np.zeros(3) if cell is None else _as("cell", cell, (3,))
+        if np.any(cell < 0):
+            raise ValueError("cell: periodic lengths must be >= 0")
+        G = int(species.max()) + 1 if N else 1
+        self.n_species = G
+        corg = np.zeros(3) if cell_origin is None else _as("cell_origin", cell_origin, (3,))
+        pos = _wrap(pos, cell, corg)
+        reach = k.reach * 1.000001
+        vol = 4.0 / 3.0 * math.pi * radius ** 3
+
+        # (1) CG velocity at every particle's own position (3D kernel), mixture and constituent
+        pidx, pshift = _images(pos, pos, cell, reach, corg)
+        xp = pos[pidx] + pshift
+        gp = species[pidx]
+        if N:
+            self_cells = CellList(pos, k.reach / 2)
+            full = CoarseGrainer(k.width, k.cutoff, gradients=False, workers=self.workers,
+                                 chunk_pairs=self.chunk_pairs)
+            mv = np.column_stack([mass, mass[:, None] * vel])[pidx]
+            at = full._point_sources(self_cells, xp, mv, gp, G, label="velocity at particles")
+            with np.errstate(invalid="ignore", divide="ignore"):
+                u_part = at[:, :, 1:] / at[:, :, :1]            # (N, G, 3) constituent
+                mix = at.sum(1)
+                u_mix = mix[:, 1:] / mix[:, :1]
+            u_own = u_part[np.arange(N), species]
+            vm = vel - np.nan_to_num(u_mix)
+            vp = vel - np.nan_to_num(u_own)
+        else:
+            vm = vp = np.zeros((0, 3))
+        kin_m = np.column_stack([mass * vm[:, i] * vm[:, j] for i, j in _SYM]) if N else np.zeros((0, 6))
+        kin_p = np.column_stack([mass * vp[:, i] * vp[:, j] for i, j in _SYM]) if N else np.zeros((0, 6))
+        # (2) particle fields: m, V, m v, kinetic (mixture fluctuation), kinetic (partial)
+        W = np.column_stack([mass, vol, mass[:, None] * vel, kin_m, kin_p])[pidx] if N \
+            else np.zeros((0, 17))
+        grad_cols = [0, 2, 3, 4] if self.gradients else None
+        if self.want_div:
+            # div of kinetic stress: d/dx_j of m v'_i v'_j: columns appended per (i, j)
+            full_m = np.column_stack([mass * vm[:, i] * vm[:, j] for i in range(3) for j in range(3)])
+            full_p = np.column_stack([mass * vp[:, i] * vp[:, j] for i in range(3) for j in range(3)])
+            W = np.column_stack([W, full_m[pidx], full_p[pidx]]) if N else np.zeros((0, 35))
+        cells = CellList(pts, self._cell_size(pts))
+        if self.want_div:
+            grad_cols = (grad_cols or []) + list(range(17, 35))
+        res = self._point_sources(cells, xp, W, gp, G, grad_cols=grad_cols)
+        nW = W.shape[1]
+        M = pts.shape[0]
+        self._raw = {}
+        rho, phi, mom = res[:, :, 0], res[:, :, 1], res[:, :, 2:5]
+        kin_mix = _sym_to_full(res[:, :, 5:11])
+        kin_par = _sym_to_full(res[:, :, 11:17])
+        if grad_cols is not None:
+            g = res[:, :, nW:].reshape(M, G, D, len(grad_cols))
+            if self.gradients:
+                drho = g[:, :, :, 0]
+                dmom = np.transpose(g[:, :, :, 1:4], (0, 1, 3, 2))
+            if self.want_div:
+                dk = g[:, :, :, -18:]
+                # sum_j d/dx_j (m v'_i v'_j)
+                dkm = dk[..., :9].reshape(M, G, 3, 3, 3)        # (M,G,deriv j, i, jj)
+                dkp = dk[..., 9:].reshape(M, G, 3, 3, 3)
+                div_kin_m = np.einsum("mgjij->mgi", dkm)
+                div_kin_p = np.einsum("mgjij->mgi", dkp)
+        # (3) contacts: segments with their tensors -F (x) B (compression-positive)
+        C = i1.size
+        cont = i2 >= 0
+        sp1 = species[i1] if C else np.zeros(0, np.int64)
+        sp2 = np.where(cont, species[np.maximum(i2, 0)], -1) if C else np.zeros(0, np.int64)
+        cp = pos[i1] + b1 if C else np.zeros((0, 3))
+        cross = np.linalg.norm(np.cross(b1, b2), axis=1) if C else np.zeros(0)
+        collinear = cross <= 1e-9 * np.linalg.norm(b1, axis=1) * np.linalg.norm(b2, axis=1) + 1e-300
+        merge = cont & (sp1 == sp2) & collinear
+        half2 = cont & ~merge
+        seg_start = np.concatenate([pos[i1][merge], pos[i1][~merge], (cp - b2)[half2]])
+        seg_B = np.concatenate([(b1 - b2)[merge], b1[~merge], b2[half2]])
+        seg_F = np.concatenate([force[merge], force[~merge], -force[half2]])
+        seg_g = np.concatenate([sp1[merge], sp1[~merge], sp2[half2]]).astype(np.int64)
+        T = -(seg_F[:, :, None] * seg_B[:, None, :]).reshape(-1, 9)
+        sidx, sshift = _images(seg_start, seg_start + seg_B, cell, reach, corg)
+        cs = self._segments(cells, seg_start[sidx] + sshift, seg_B[sidx], T[sidx], seg_g[sidx], G,
+                            div=self.want_div)
+        csig = cs[:, :, :9].reshape(M, G, 3, 3)
+        # (4) boundary force density of the screen / walls at their contact points
+        wall = ~cont
+        widx, wshift = _images(cp[wall], cp[wall], cell, reach, corg)
+        bf = self._point_sources(cells, cp[wall][widx] + wshift, force[wall][widx],
+                                 sp1[wall][widx], G, label="walls")
+        # assemble: partial fields per constituent g, mixture = sum (kinetic about the mixture)
+        zeros = lambda *s: np.zeros((M,) + s)
+        self._partial = []
+        for gi in range(G):
+            self._partial.append(CGFields(
+                self.axes, rho[:, gi], phi[:, gi], mom[:, gi], kin_par[:, gi], csig[:, gi], bf[:, gi],
+                drho[:, gi] if self.gradients else None, dmom[:, gi] if self.gradients else None,
+                (div_kin_p[:, gi] + cs[:, gi, 9:12]) if self.want_div else None))
+        self._total = CGFields(
+            self.axes, rho.sum(1), phi.sum(1), mom.sum(1), kin_mix.sum(1), csig.sum(1), bf.sum(1),
+            drho.sum(1) if self.gradients else None, dmom.sum(1) if self.gradients else None,
+            (div_kin_m.sum(1) + cs[:, :, 9:12].sum(1)) if self.want_div else None)
+        return self
+
+    def _cell_size(self, pts):
+        """Cells of about a quarter of the reach; on a lattice axis, a whole number of spacings
+        (so that box queries select grid points without waste)."""
+        c = self.kernel.reach
+        size = np.full(pts.shape[1], c / 4)
+        for j in range(pts.shape[1]):
+            u = np.unique(pts[:, j])
+            if 1 < u.size <= 100_000:
+                h = np.diff(u)
+                if np.ptp(h) <= 1e-6 * h.mean():
+                    size[j] = max(1, round(c / 4 / h.mean())) * h.mean() * (1 - 1e-9)
+        return size
+
+    # -- results ----------------------------------------------------------------------
+    @property
+    def fields(self) -> CGFields:
+        """Fields of the whole mixture."""
+        if self._total is None:
+            raise RuntimeError("call compute(...) first")
+        return self._total
+
+    @property
+    def partial(self) -> list:
+        """Partial fields of each constituent (species index -> CGFields); they sum to the
+        mixture's except the kinetic stress (fluctuations about each constituent's velocity)."""
+        if self._partial is None:
+            raise RuntimeError("call compute(...) first")
+        return self._partial
+
+    def select(self, species=None) -> CGFields:
+        if species is None:
+            return self.fields
+        species = int(species)
+        if not 0 <= species < len(self.partial):
+            # a constituent absent from the frame: empty fields
+            if species < 0:
+                raise ValueError("species: must be a non-negative index, got %d" % species)
+            f = self.fields
+            return CGFields(f.axes, *(np.zeros_like(getattr(f, n)) if getattr(f, n) is not None else None
+                                      for n in CGFields.additive()))
+        return self.partial[species]
+
+    density = property(lambda self: self.fields.density)
+    volume_fraction = property(lambda self: self.fields.volume_fraction)
+    momentum = property(lambda self: self.fields.momentum)
+    velocity = property(lambda self: self.fields.velocity)
+    kinetic_stress = property(lambda self: self.fields.kinetic_stress)
+    contact_stress = property(lambda self: self.fields.contact_stress)
+    stress = property(lambda self: self.fields.stress)
+    temperature = property(lambda self: self.fields.temperature)
+    velocity_gradient = property(lambda self: self.fields.velocity_gradient)
+    shear_rate = property(lambda self: self.fields.shear_rate)
+    boundary_force = property(lambda self: self.fields.boundary_force)
+    stress_divergence = property(lambda self: self.fields.stress_divergence)
+
+
+def coarse_grain(particles, contacts, points, width=5e-3, cutoff=3.0, species=None, cell=None,
+                 cell_origin=None, **options) -> CGFields:
+    """Fields of one frame at points (M, 3): all particles (species=None) or one constituent's
+    partial fields (species=index).  See CoarseGrainer for options and conventions."""
+    cg = CoarseGrainer(width, cutoff, **options).compute(particles, contacts, points, cell=cell, cell_origin=cell_origin)
+    return cg.select(species)

@@ -1,0 +1,208 @@
+"""Views on the coarse-graining: a depth profile, an x-z plane, a 3D grid; one frame, a uniform
+time average over frames, or a time-resolved series.
+
+Coordinates are the screen's (x down-slope, y across, z normal = depth above the screen's mean
+surface; see postproc.io.Frame.to_screen).  Coordinates a view does not keep are averaged over a
+window *exactly* (MercuryDPM's idea of CG "coordinates"): a particle's kernel factor along an
+averaged coordinate is replaced by the fraction of its 1D kernel inside the window divided by the
+window's length, so a depth profile is the exact x-y average of the 3D field over the window.
+Default windows: the periodic cell if the coordinate is periodic, else the particles' extent
+(centre +- radius) in the frame.
+
+Time averages are uniform over the frames: the additive fields (density, momentum, stresses,
+gradients) are averaged and the derived ones recomputed, so the averaged velocity is the
+mass-weighted <momentum> / <density>.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .fields import CGFields, CoarseGrainer
+
+
+@dataclass(frozen=True)
+class CGConfig:
+    """Kernel and execution settings shared by the views.  width: kernel standard deviation w
+    [m] (default 5 mm = the large diameter, as the thesis); cutoff: in units of w."""
+    width: float = 5e-3
+    cutoff: float = 3.0
+    gradients: bool = True
+    stress_divergence: bool = False
+    workers: int | None = None
+    chunk_pairs: int = 262_144
+    progress: bool = False
+
+
+def time_average(fields_list, weights=None) -> CGFields:
+    """Uniform (or weighted) time average of CGFields: additive fields averaged, derived fields
+    (velocity, temperature, ...) follow from them."""
+    fields_list = list(fields_list)
+    if not fields_list:
+        raise ValueError("fields_list: no frames to average")
+    n = len(fields_list)
+    w = np.full(n, 1.0 / n) if weights is None else np.asarray(weights, float) / np.sum(weights)
+    return fields_list[0].combine(fields_list, w)
+
+
+def _frame_parts(frame):
+    """(particles, contacts, cell, cell_origin, time) from a Frame (converted to screen
+    coordinates) or a (particles, contacts) tuple."""
+    if hasattr(frame, "to_screen"):
+        fr = frame.to_screen()
+        return fr.particles, fr.contacts, fr.cell, fr.cell_origin, fr.time
+    if isinstance(frame, tuple) and len(frame) in (2, 3):
+        parts, cont = frame[0], frame[1]
+        cell = frame[2] if len(frame) == 3 else None
+        return parts, cont, cell, None, np.nan
+    raise ValueError("frame: expected a postproc.io.Frame or a (particles, contacts[, cell]) tuple")
+
+
+class _View:
+    axes = (0, 1, 2)
+
+    def __init__(self, config: CGConfig | None = None, windows=None, **overrides):
+        cfg = config or CGConfig()
+        if overrides:
+            bad = [k for k in overrides if k not in CGConfig.__dataclass_fields__]
+            if bad:
+                raise ValueError("%s: not a CGConfig setting (%s)" % (bad[0], ", ".join(CGConfig.__dataclass_fields__)))
+            cfg = CGConfig(**{**cfg.__dict__, **overrides})
+        self.config = cfg
+        self._windows = dict(windows or {})
+        self._fields = None
+        self._partial = None
+        self.series = []            # [(time, CGFields, [partial CGFields])] from compute_series
+        self.times = np.zeros(0)
+
+    def _windows_for(self, parts, cell, corg):
+        win = {}
+        pos = np.asarray(parts["pos"], float)
+        rad = np.asarray(parts["radius"], float)
+        for a in (0, 1, 2):
+            if a in self.axes:
+                continue
+            if self._windows.get(a) is not None:
+                win[a] = tuple(self._windows[a])
+            elif cell is not None and np.asarray(cell)[a] > 0:
+                o = 0.0 if corg is None else float(np.asarray(corg)[a])
+                win[a] = (o, o + float(np.asarray(cell)[a]))
+            elif pos.shape[0]:
+                win[a] = (float(np.min(pos[:, a] - rad)), float(np.max(pos[:, a] + rad)))
+            else:
+                raise ValueError("windows: coordinate %d has no window and the frame is empty" % a)
+        return win
+
+    def _one(self, frame):
+        parts, cont, cell, corg, t = _frame_parts(frame)
+        c = self.config
+        cg = CoarseGrainer(c.width, c.cutoff, axes=self.axes, windows=self._windows_for(parts, cell, corg),
+                           gradients=c.gradients, stress_divergence=c.stress_divergence,
+                           workers=c.workers, chunk_pairs=c.chunk_pairs, progress=c.progress)
+        cg.compute(parts, cont, self.points, cell=cell, cell_origin=corg)
+        return t, cg.fields, cg.partial
+
+    def compute(self, frame):
+        """Fields of one frame (a postproc.io.Frame, or (particles, contacts[, cell]) in
+        screen coordinates).  Returns self."""
+        t, f, p = self._one(frame)
+        self._fields, self._partial = f, p
+        self.times = np.array([t])
+        self.series = [(t, f, p)]
+        return self
+
+    def compute_series(self, frames, keep_series=True):
+        """Every frame of an iterable (e.g. run.frames(t0, t1)): the time-resolved series
+        (self.series, self.times) and its uniform time average (self.fields).  Returns self."""
+        from tqdm.auto import tqdm
+        series = []
+        for fr in tqdm(frames, desc=type(self).__name__, leave=False, disable=not self.config.progress):
+            series.append(self._one(fr))
+        if not series:
+            raise ValueError("frames: the time window holds no frame")
+        self.times = np.array([s[0] for s in series])
+        self._fields = time_average([s[1] for s in series])
+        G = max(len(s[2]) for s in series)
+        self._partial = []
+        for g in range(G):
+            have = [s[2][g] for s in series if len(s[2]) > g]
+            # a constituent absent in some frames contributes zeros there
+            zero = None
+            if len(have) < len(series):
+                f0 = series[0][1]
+                zero = CGFields(f0.axes, *(None if getattr(f0, n) is None else np.zeros_like(getattr(f0, n))
+                                           for n in CGFields.additive()))
+            lst = [s[2][g] if len(s[2]) > g else zero for s in series]
+            self._partial.append(time_average(lst))
+        self.series = series if keep_series else []
+        return self
+
+    @property
+    def fields(self) -> CGFields:
+        if self._fields is None:
+            raise RuntimeError("call compute(...) or compute_series(...) first")
+        return self._fields
+
+    @property
+    def partial(self):
+        if self._partial is None:
+            raise RuntimeError("call compute(...) or compute_series(...) first")
+        return self._partial
+
+    def __getattr__(self, name):
+        # density, volume_fraction, velocity, stress, shear_rate, ... of the mixture
+        if name.startswith("_") or name in ("config", "series", "times", "points"):
+            raise AttributeError(name)
+        f = self.__dict__.get("_fields")
+        if f is not None and (hasattr(type(f), name) or name in f.__dict__):
+            return getattr(f, name)
+        raise AttributeError(name)
+
+
+class DepthProfile(_View):
+    """Fields against depth z (the thesis's probe), averaged over x in x_window and over the
+    width (y_window; default the full width).  z: (M,) depths [m]."""
+    axes = (2,)
+
+    def __init__(self, z, x_window=None, y_window=None, config=None, **overrides):
+        super().__init__(config, {0: x_window, 1: y_window}, **overrides)
+        self.z = np.asarray(z, float).ravel()
+        if self.z.size == 0:
+            raise ValueError("z: no depths given")
+        self.points = self.z[:, None]
+
+
+class PlaneXZ(_View):
+    """Fields on the x-z plane (x (nx,), z (nz,)), averaged over the width (y_window).
+    Field arrays are flat (nx*nz, ...) in 'ij' order; grid(name) reshapes to (nx, nz, ...)."""
+    axes = (0, 2)
+
+    def __init__(self, x, z, y_window=None, config=None, **overrides):
+        super().__init__(config, {1: y_window}, **overrides)
+        self.x = np.asarray(x, float).ravel()
+        self.z = np.asarray(z, float).ravel()
+        X, Z = np.meshgrid(self.x, self.z, indexing="ij")
+        self.points = np.column_stack([X.ravel(), Z.ravel()])
+        self.shape = (self.x.size, self.z.size)
+
+    def grid(self, name, fields=None):
+        a = np.asarray((fields or self.fields).as_dict()[name])
+        return a.reshape(self.shape + a.shape[1:])
+
+
+class Grid3D(_View):
+    """Fields on the rectilinear grid x (nx,) by y (ny,) by z (nz,); grid(name) reshapes a field
+    to (nx, ny, nz, ...)."""
+    axes = (0, 1, 2)
+
+    def __init__(self, x, y, z, config=None, **overrides):
+        super().__init__(config, {}, **overrides)
+        self.x, self.y, self.z = (np.asarray(v, float).ravel() for v in (x, y, z))
+        X, Y, Z = np.meshgrid(self.x, self.y, self.z, indexing="ij")
+        self.points = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+        self.shape = (self.x.size, self.y.size, self.z.size)
+
+    def grid(self, name, fields=None):
+        a = np.asarray((fields or self.fields).as_dict()[name])
+        return a.reshape(self.shape + a.shape[1:])

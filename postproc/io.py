@@ -1,0 +1,180 @@
+"""Reading run files (HDF5 contract of screenlib/schema.py) lazily, frame by frame.
+
+    run = open_run("run.h5")                   # validated; refuses a broken file, naming the problem
+    run.config, run.species, run.gravity, run.screen_origin, run.screen_axes, run.cell
+    for fr in run.frames(t0=1.0, t1=2.0):      # lazy: one frame in memory at a time
+        s = fr.to_screen()                     # x down-slope, y across, z normal (depth)
+
+Files are opened with HDF5 locking off so that a run being written can be read.  A run killed
+mid-write (last frame without complete=1) is opened up to its last complete frame with a warning.
+"""
+from __future__ import annotations
+
+import json
+import os
+import warnings
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from screenlib import schema
+
+_VECTORS_P = ("pos", "vel", "angvel")
+_VECTORS_C = ("force", "branch1", "branch2")
+
+
+@dataclass
+class Frame:
+    """One frame: time [s], iteration, particles / contacts / screen (dicts of arrays, schema
+    names).  `coords` is "global" as stored or "screen" after to_screen(); `cell` (3,) are the
+    periodic lengths along the frame's axes and `cell_origin` where the periodic box starts."""
+    time: float
+    iteration: int
+    particles: dict
+    contacts: dict
+    screen: dict
+    index: int = -1
+    coords: str = "global"
+    screen_origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    screen_axes: np.ndarray = field(default_factory=lambda: np.eye(3))
+    cell: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    cell_origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
+
+    @property
+    def n_particles(self):
+        return int(np.shape(self.particles["pos"])[0])
+
+    def to_screen(self) -> "Frame":
+        """The frame in screen-aligned coordinates: x down-slope, y across, z normal to the
+        screen into the bed, origin on the screen's mean surface (so z is the depth above the
+        mean surface; the vibration's displacement is not subtracted).  Positions are
+        translated and rotated, vectors (velocities, forces, branches, gravity) rotated.
+        Periodicity along a global axis carries over if that axis is parallel to a screen axis."""
+        if self.coords == "screen":
+            return self
+        R = np.asarray(self.screen_axes, float)       # rows: screen axes in global coordinates
+        o = np.asarray(self.screen_origin, float)
+        p = dict(self.particles)
+        p["pos"] = (np.asarray(p["pos"], float) - o) @ R.T
+        for k in ("vel", "angvel"):
+            p[k] = np.asarray(p[k], float) @ R.T
+        c = dict(self.contacts)
+        if "point" in c:
+            c["point"] = (np.asarray(c["point"], float) - o) @ R.T
+        for k in _VECTORS_C:
+            if k in c:
+                c[k] = np.asarray(c[k], float) @ R.T
+        s = {k: np.asarray(v, float) @ R.T for k, v in self.screen.items()}
+        cell = np.zeros(3)
+        corg = np.zeros(3)
+        gcell = np.asarray(self.cell, float)
+        for g in np.nonzero(gcell > 0)[0]:
+            a = np.nonzero(np.abs(np.abs(R[:, g]) - 1) < 1e-9)[0]
+            if a.size != 1:
+                raise ValueError("cell: periodic along global axis %d, which is not parallel to a "
+                                 "screen axis; coarse-grain in global coordinates instead" % g)
+            a = a[0]
+            cell[a] = gcell[g]
+            lo = (np.asarray(self.cell_origin, float)[g] - o[g]) * R[a, g]
+            corg[a] = lo if R[a, g] > 0 else lo - gcell[g]
+        return replace(self, particles=p, contacts=c, screen=s, coords="screen", cell=cell,
+                       cell_origin=corg, gravity=R @ np.asarray(self.gravity, float),
+                       screen_origin=np.zeros(3), screen_axes=np.eye(3))
+
+
+def _text(v):
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
+class Run:
+    """An open run file.  Use open_run(path)."""
+
+    def __init__(self, path):
+        import h5py
+        self.path = os.fspath(path)
+        try:
+            info = schema.validate(self.path, allow_incomplete_last=True)
+        except schema.SchemaError as e:
+            raise schema.SchemaError("%s: %s" % (self.path, e)) from None
+        self._f = h5py.File(self.path, "r", locking=False)
+        a = self._f.attrs
+        self.config = json.loads(a["config"])
+        self.status = _text(a["status"])
+        self.dt = float(a["dt"])
+        self.gravity = np.asarray(a["gravity"], float)
+        self.screen_origin = np.asarray(a["screen_origin"], float)
+        self.screen_axes = np.asarray(a["screen_axes"], float)
+        self.cell = np.asarray(a["cell"], float)
+        sp = self._f["species"]
+        self.species = {"name": [_text(n) for n in sp["name"][...]],
+                        "radius": sp["radius"][...].astype(float),
+                        "density": sp["density"][...].astype(float)}
+        names = sorted(self._f["frames"].keys())
+        self.incomplete_frame = None
+        if info["incomplete"]:
+            self.incomplete_frame = names[-1]
+            names = names[:-1]
+            warnings.warn("%s: frame %s is incomplete (the run was killed while writing it); "
+                          "reading up to frame %s" % (self.path, self.incomplete_frame,
+                                                      names[-1] if names else "(none)"),
+                          RuntimeWarning, stacklevel=3)
+        self._names = names
+        self.times = np.array([self._f["frames"][n].attrs["time"] for n in names], float)
+
+    @property
+    def n_frames(self):
+        return len(self._names)
+
+    def frame(self, i) -> Frame:
+        """Frame number i (0-based among the complete frames; negative counts from the end)."""
+        n = self.n_frames
+        if not -n <= i < n:
+            raise IndexError("frame index %d out of range (%d complete frames)" % (i, n))
+        i = i % n
+        g = self._f["frames"][self._names[i]]
+        part = {k: g["particles"][k][...] for k in schema.PARTICLE_FIELDS}
+        cont = {k: g["contacts"][k][...] for k in schema.CONTACT_FIELDS}
+        scr = {k: g["screen"][k][...] for k in schema.SCREEN_FIELDS}
+        return Frame(float(g.attrs["time"]), int(g.attrs["iteration"]), part, cont, scr, index=i,
+                     screen_origin=self.screen_origin, screen_axes=self.screen_axes,
+                     cell=self.cell, gravity=self.gravity)
+
+    def indices(self, t0=None, t1=None, stride=1):
+        """Indices of the frames with t0 <= time <= t1, every stride-th."""
+        if stride < 1:
+            raise ValueError("stride must be >= 1, got %r" % (stride,))
+        lo = -np.inf if t0 is None else float(t0)
+        hi = np.inf if t1 is None else float(t1)
+        if hi < lo:
+            raise ValueError("time window: t1 (%g) is before t0 (%g)" % (hi, lo))
+        return np.nonzero((self.times >= lo) & (self.times <= hi))[0][::stride]
+
+    def frames(self, t0=None, t1=None, stride=1, screen=False):
+        """Lazy iteration over the frames in the time window [t0, t1] (each read when reached);
+        screen=True yields them in screen coordinates."""
+        for i in self.indices(t0, t1, stride):
+            fr = self.frame(int(i))
+            yield fr.to_screen() if screen else fr
+
+    def __len__(self):
+        return self.n_frames
+
+    def close(self):
+        if self._f.id.valid:
+            self._f.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __repr__(self):
+        return "Run(%r, %d frames, status=%r)" % (self.path, self.n_frames, self.status)
+
+
+def open_run(path) -> Run:
+    """Open a run file after checking it against the schema (schema.SchemaError, a ValueError,
+    names the problem).  An incomplete last frame is skipped with a RuntimeWarning."""
+    return Run(path)
