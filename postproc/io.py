@@ -140,6 +140,17 @@ class Run:
                      screen_origin=self.screen_origin, screen_axes=self.screen_axes,
                      cell=self.cell, gravity=self.gravity)
 
+    @property
+    def passage(self):
+        """The passage log: dict of arrays (time, id, species, radius, pos, kind)."""
+        g = self._f["passage"]
+        return {k: g[k][...] for k in schema.PASSAGE_FIELDS}
+
+    def fed(self, i=-1):
+        """Particles fed per species up to frame i (None if the writer did not record it)."""
+        g = self._f["frames"][self._names[i]]
+        return None if "fed" not in g.attrs else np.asarray(g.attrs["fed"], np.int64)
+
     def indices(self, t0=None, t1=None, stride=1):
         """Indices of the frames with t0 <= time <= t1, every stride-th."""
         if stride < 1:

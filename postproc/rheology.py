@@ -308,7 +308,7 @@ def rheology_from_profile(profile, diameter=None, particle_density=None, pressur
     check_positive("particle_density", particle_density)
     gd = np.abs(shear_rate(z, u))
     P, tau = pressure_and_shear_stress(stress, pressure)
-    Pm = np.where(P > min_pressure, P, np.nan)
+    Pm = np.where(P > min_pressure, P, 0.0)   # P <= min_pressure -> I = mu = NaN below
     I = inertial_number(gd, d, Pm, particle_density, invalid="nan")
     mu = effective_friction(tau, Pm, invalid="nan")
     return RheologyProfile(z=z, volume_fraction=phi, shear_rate=gd, pressure=P,

@@ -1,0 +1,159 @@
+"""`screenflow post ...`: post-processing from the shell (runs in the venv).
+
+    screenflow post profile RUN.h5 --out DIR   time-averaged CG depth profile (.vtr + .csv)
+    screenflow post plane   RUN.h5 --out DIR   x-z plane averaged over the width, per frame (.pvd)
+    screenflow post grid    RUN.h5 --out DIR   3D grid, per frame (.pvd) or time-averaged
+    screenflow post study   RUN.h5 ... --out DIR   the study report (markdown + PNG)
+"""
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+
+
+def _err(msg):
+    print("screenflow: error: %s" % msg, file=sys.stderr)
+    return 2
+
+
+def _common(p):
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--t0", type=float, default=None, help="start of the time window [s] (default: second half)")
+    p.add_argument("--t1", type=float, default=None, help="end of the time window [s]")
+    p.add_argument("--stride", type=int, default=1, help="every n-th frame")
+    p.add_argument("--width", type=float, default=5e-3, help="CG kernel width w [m] (default 5 mm)")
+    p.add_argument("--cutoff", type=float, default=3.0, help="kernel cut-off in units of w")
+    p.add_argument("--spacing", type=float, default=1e-3, help="grid spacing [m]")
+
+
+def _window(run, a):
+    t = run.times
+    if len(t) == 0:
+        raise ValueError("%s has no complete frame" % run.path)
+    t0 = a.t0 if a.t0 is not None else 0.5 * (t[0] + t[-1])
+    t1 = a.t1 if a.t1 is not None else t[-1]
+    idx = run.indices(t0, t1, a.stride)
+    if len(idx) == 0:
+        raise ValueError("no frame in %g..%g s (frames span %g..%g s)" % (t0, t1, t[0], t[-1]))
+    return idx
+
+
+def _extent(run, idx, a):
+    """Screen-coordinate bounds of the particles over the window's first and last frames."""
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for i in (idx[0], idx[-1]):
+        fr = run.frame(int(i)).to_screen()
+        p = np.asarray(fr.particles["pos"])
+        if p.size:
+            lo, hi = np.minimum(lo, p.min(0)), np.maximum(hi, p.max(0))
+    if not np.all(np.isfinite(lo)):
+        raise ValueError("no particles in the time window")
+    lo[2] = 0.0
+    for k in range(3):
+        if run.cell[k] > 0:
+            lo[k], hi[k] = 0.0, run.cell[k]
+    return lo, hi
+
+
+def cmd_profile(a):
+    from .cg import CGConfig, DepthProfile
+    from .io import open_run
+    from .vtkio import write_view
+    with open_run(a.run) as run:
+        idx = _window(run, a)
+        lo, hi = _extent(run, idx, a)
+        z = np.arange(0.0, hi[2] + 2 * a.width, a.spacing)
+        view = DepthProfile(z, config=CGConfig(width=a.width, cutoff=a.cutoff, progress=True))
+        view.compute_series((run.frame(int(i)) for i in idx), keep_series=False)
+    os.makedirs(a.out, exist_ok=True)
+    paths = write_view(os.path.join(a.out, "profile.vtr"), view)
+    print("profile over %d frames (t = %.3g..%.3g s): %s" % (len(view.times), view.times[0], view.times[-1],
+                                                             ", ".join(paths)))
+    return 0
+
+
+def cmd_fields(a, kind):
+    from .cg import CGConfig, Grid3D, PlaneXZ
+    from .io import open_run
+    from .vtkio import view_fields, write_grid, write_pvd
+    os.makedirs(a.out, exist_ok=True)
+    with open_run(a.run) as run:
+        idx = _window(run, a)
+        lo, hi = _extent(run, idx, a)
+        ax = [np.arange(lo[k], hi[k] + 0.5 * a.spacing, a.spacing) for k in range(3)]
+        ax[2] = np.arange(0.0, hi[2] + 2 * a.width, a.spacing)
+        cfg = CGConfig(width=a.width, cutoff=a.cutoff)
+        view = PlaneXZ(ax[0], ax[2], config=cfg) if kind == "plane" else Grid3D(ax[0], ax[1], ax[2], config=cfg)
+        entries = []
+        from tqdm.auto import tqdm
+        for i in tqdm(idx, desc=kind):
+            fr = run.frame(int(i))
+            view.compute(fr)
+            data = view_fields(view)
+            name = "%s_%06d.vtr" % (kind, int(i))
+            if kind == "plane":
+                data = {k: np.asarray(v).reshape((ax[0].size, 1, ax[2].size) + np.shape(v)[1:]) for k, v in data.items()}
+                p = write_grid(os.path.join(a.out, name), ax[0], [0.0], ax[2], data)
+            else:
+                p = write_grid(os.path.join(a.out, name), ax[0], ax[1], ax[2], data)
+            entries.append((fr.time, os.path.basename(p)))
+    pvd = os.path.join(a.out, "%s.pvd" % kind)
+    write_pvd(pvd, entries)
+    print("%d frames -> %s (open it in ParaView)" % (len(entries), pvd))
+    return 0
+
+
+def cmd_study(a):
+    from .study import ProbeConfig, Study
+    xw = tuple(a.x_window) if a.x_window else None
+    probe = ProbeConfig(t_start_s=-1.0 if a.t0 is None else a.t0, t_end_s=-1.0 if a.t1 is None else a.t1,
+                        stride=a.stride, x_window_m=xw, width_m=a.width, cutoff=a.cutoff)
+    st = Study(probe).compute(a.runs)
+    path = st.write_report(a.out)
+    for p, why in st.failed:
+        print("skipped %s: %s" % (p, why), file=sys.stderr)
+    print("report: %s (%d runs, %d failed)" % (path, len(st.runs), len(st.failed)))
+    return 0 if not st.failed else 1
+
+
+def add_parser(sub):
+    post = sub.add_parser("post", help="post-process run files (coarse-graining, VTK, study)")
+    ps = post.add_subparsers(dest="post_cmd", required=True)
+    p = ps.add_parser("profile", help="time-averaged CG depth profile -> VTK + CSV")
+    p.add_argument("run")
+    _common(p)
+    p.set_defaults(func=lambda a: _guard(cmd_profile, a))
+    for kind in ("plane", "grid"):
+        q = ps.add_parser(kind, help="CG fields on an x-z plane / 3D grid per frame -> .pvd series")
+        q.add_argument("run")
+        _common(q)
+        q.set_defaults(func=lambda a, k=kind: _guard(lambda b: cmd_fields(b, k), a))
+    s = ps.add_parser("study", help="post-process a sweep into one report")
+    s.add_argument("runs", nargs="+")
+    s.add_argument("--out", required=True)
+    s.add_argument("--t0", type=float, default=None)
+    s.add_argument("--t1", type=float, default=None)
+    s.add_argument("--stride", type=int, default=1)
+    s.add_argument("--width", type=float, default=5e-3)
+    s.add_argument("--cutoff", type=float, default=4.0)
+    s.add_argument("--x-window", type=float, nargs=2, default=None, metavar=("X0", "X1"),
+                   help="probe window along the flow [m] (default: the whole strip)")
+    s.set_defaults(func=lambda a: _guard(cmd_study, a))
+
+
+def _guard(fn, a):
+    """User errors (bad file, empty window, bad numbers) -> one line, exit 2."""
+    from screenlib.schema import SchemaError
+    for k in ("width", "spacing", "cutoff"):
+        v = getattr(a, k, None)
+        if v is not None and not (np.isfinite(v) and v > 0):
+            return _err("--%s must be a positive number, got %r" % (k, v))
+    for p in ([a.run] if hasattr(a, "run") else a.runs):
+        if not os.path.exists(p):
+            return _err("%s does not exist" % p)
+    try:
+        return fn(a)
+    except (SchemaError, ValueError, OSError) as e:
+        return _err(str(e))

@@ -1,0 +1,384 @@
+"""The study: from run files to the thesis's tables and figures.
+
+`RunAnalysis(ProbeConfig(...)).compute(path)` post-processes one run: a time-averaged CG depth
+profile at the probe (the thesis's "red line", Fig. 3.5: a window along the flow, averaged over
+the width), the rheology along it (I, mu, phi), the stress partition of chapter 4 with k_t fitted,
+the scaling point (h, <V>, Q*) and the screening summary from the passage log.
+
+`Study(ProbeConfig(...)).compute(paths)` does that for every run of a sweep, fits across runs
+(phi(I) eq. 4.10, mu(I) Jop et al. 2006, <V>/sqrt(gd) = a (h/d)^n, the shear-rate constant) and
+writes one markdown report with PNG figures: the analogues of Tables 5.1/5.2 (transition I
+against f and a), phi and velocity profiles, the scaling fits, the regime map and the screening
+efficiency per case.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from . import figures, partition, rheology, scaling, screening
+from .io import open_run
+
+G = 9.81
+
+
+@dataclass
+class ProbeConfig:
+    """Where and how a run is probed.  Times in s, lengths in m (screen coordinates)."""
+    t_start_s: float = -1.0          # < 0: the second half of the run (steady state)
+    t_end_s: float = -1.0            # < 0: the last frame
+    stride: int = 1                  # every n-th frame of the window
+    x_window_m: tuple | None = None  # probe window along the flow; None: the whole strip
+    dz_m: float = 0.5e-3             # profile spacing
+    z_max_m: float = 0.0             # 0: up to the highest particle + one large diameter
+    width_m: float = 5e-3            # CG kernel width (thesis: the large diameter)
+    cutoff: float = 4.0              # in units of width (4: 0.2 % shear-rate bias, see cg docs)
+    min_phi: float = 0.05            # rheology only where the bed is (phi above this)
+    bed_method: str = "threshold"    # bed depth definition (postproc.scaling.bed_depth)
+    fit_partition: bool = True       # fit k_t of the chapter-4 model to tau(z)
+
+
+def _cfg_get(cfg, *path, default=None):
+    c = cfg
+    for p in path:
+        if not isinstance(c, dict) or p not in c:
+            return default
+        c = c[p]
+    return c
+
+
+class RunAnalysis:
+    """One run at its probe (freud style: configure, compute(path), read properties)."""
+
+    def __init__(self, probe: ProbeConfig | None = None):
+        self.probe = probe or ProbeConfig()
+
+    def compute(self, path, progress=False):
+        from .cg import CGConfig, DepthProfile
+        pr = self.probe
+        with open_run(path) as run:
+            if run.n_frames == 0:
+                raise ValueError("%s: the run has no complete frame" % path)
+            times = np.asarray(run.times)
+            t1 = times[-1] if pr.t_end_s < 0 else pr.t_end_s
+            t0 = 0.5 * (times[0] + times[-1]) if pr.t_start_s < 0 else pr.t_start_s
+            idx = [i for i in run.indices(t0, t1, pr.stride)]
+            if not idx:
+                raise ValueError("%s: no frame between t = %g and %g s (frames span %g..%g s)" % (
+                    path, t0, t1, times[0], times[-1]))
+            cfg = run.config
+            species = run.species
+            zmax = pr.z_max_m
+            if zmax <= 0:
+                last = run.frame(idx[-1]).to_screen()
+                pz = np.asarray(last.particles["pos"])[:, 2]
+                zmax = (float(np.max(pz)) if pz.size else 0.0) + 2 * float(np.max(species["radius"]))
+            z = np.arange(0.0, max(zmax, 4 * pr.dz_m), pr.dz_m)
+            view = DepthProfile(z, x_window=pr.x_window_m, config=CGConfig(
+                width=pr.width_m, cutoff=pr.cutoff, progress=progress))
+            view.compute_series((run.frame(i) for i in idx), keep_series=False)
+            self.times = view.times
+            passage = run.passage
+            fed = self._fed(run, idx[-1])
+            self.screen_length = float(_cfg_get(cfg, "screen", "length_m", default=0.45))
+            self.screen_origin = np.asarray(run.screen_origin)
+            self.screen_axes = np.asarray(run.screen_axes)
+        f = view.fields
+        rad = np.asarray(species["radius"], float)
+        phis = np.column_stack([p.volume_fraction for p in view.partial]) if view.partial else f.volume_fraction[:, None]
+        d_local = rheology.volume_weighted_mean_diameter(np.clip(phis, 1e-12, None), 2 * rad[:phis.shape[1]])
+        self.profile = {
+            "z": z, "phi": f.volume_fraction, "phi_species": phis, "rho": f.density,
+            "u": np.nan_to_num(f.velocity), "stress": f.stress, "shear_rate": f.shear_rate,
+            "temperature": f.temperature, "d": d_local,
+        }
+        vib_f = float(_cfg_get(cfg, "vibration", "frequency_hz", default=np.nan))
+        vib_a = float(_cfg_get(cfg, "vibration", "amplitude_m", default=np.nan))
+        d_mean = float(np.nanmean(d_local[f.volume_fraction > pr.min_phi])) if np.any(
+            f.volume_fraction > pr.min_phi) else float(2 * rad.mean())
+        rho_p = float(np.median(np.asarray(species["density"], float)))
+        self.meta = {
+            "path": os.fspath(path), "name": _cfg_get(cfg, "name", default=os.path.basename(os.fspath(path))),
+            "frequency_hz": vib_f, "amplitude_m": vib_a,
+            "Gamma": float(scaling.vibration_intensity(vib_a, vib_f)) if np.isfinite(vib_f * vib_a) else np.nan,
+            "direction": _cfg_get(cfg, "vibration", "direction", default="?"),
+            "scene": _cfg_get(cfg, "scene", "kind", default="?"),
+            "t_window_s": (float(self.times[0]), float(self.times[-1])), "n_frames": int(len(self.times)),
+            "d_mean_m": d_mean, "particle_density": rho_p,
+        }
+        bed = f.volume_fraction > pr.min_phi
+        self.rheology = rheology.rheology_from_profile(
+            {k: (v[bed] if np.ndim(v) and len(v) == len(z) else v) for k, v in self.profile.items()},
+            diameter=d_local[bed], particle_density=rho_p) if bed.sum() >= 3 else None
+        self.scaling = scaling.scaling_from_profile(
+            {"z": z, "phi": f.volume_fraction, "u": self.profile["u"]}, d_mean,
+            method=pr.bed_method) if bed.sum() >= 3 else None
+        self.partition = None
+        self.partition_fit = None
+        r = self.rheology
+        if r is not None and pr.fit_partition:
+            ok = r.valid & (r.volume_fraction < partition.DEFAULTS.phi_c) & (r.shear_rate > 0)
+            if ok.sum() >= 4:
+                h = self.scaling.h if self.scaling is not None else None
+                try:
+                    fit = partition.PartitionFit(free=("k_t",), params=partition.DEFAULTS.with_(
+                        d=d_mean, rho_p=rho_p)).compute(
+                        r.z[ok], r.shear_stress[ok], r.pressure[ok], r.shear_rate[ok],
+                        r.volume_fraction[ok], d=r.diameter[ok], h=h)
+                    self.partition_fit = fit
+                    self.partition = fit.partition
+                except (ValueError, RuntimeError):
+                    self.partition_fit = None
+        self.screening = None
+        self.passage = passage
+        self.fed = fed
+        if passage is not None and fed is not None and len(fed) >= 2 and min(fed[:2]) > 0:
+            self.screening = screening.screening_summary(passage, fed)
+        return self
+
+    @staticmethod
+    def _fed(run, i):
+        fed = run.fed(int(i))
+        return None if fed is None else np.asarray(fed, float)
+
+    def summary(self):
+        """One row of numbers (dict) for the report tables."""
+        m = dict(self.meta)
+        s, r = self.scaling, self.rheology
+        if s is not None:
+            m.update(h_m=s.h, h_over_d=s.h_over_d, mean_velocity_m_s=s.mean_velocity,
+                     scaled_velocity=s.scaled_velocity, q_star=s.q_star_printed)
+        if r is not None and np.any(r.valid):
+            v = r.valid
+            m.update(I_median=float(np.median(r.inertial_number[v])), mu_median=float(np.median(r.effective_friction[v])),
+                     phi_max_measured=float(np.max(r.volume_fraction)),
+                     shear_rate_median=float(np.median(r.shear_rate[v])))
+        if self.partition_fit is not None:
+            m["k_t"] = float(self.partition_fit.params["k_t"])
+            m["k_t_stderr"] = float(self.partition_fit.stderr["k_t"])
+        if self.screening is not None:
+            m.update(asdict(self.screening))
+        return m
+
+
+def _atomic_write(path, text):
+    tmp = path + ".tmp%d" % os.getpid()
+    with open(tmp, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def _fmt(v, spec=".3g"):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    if isinstance(v, (int, np.integer)):
+        return str(v)
+    if isinstance(v, (float, np.floating)):
+        return format(float(v), spec)
+    return str(v)
+
+
+@dataclass
+class Study:
+    """A sweep of runs -> fits across runs and one report (markdown + PNG)."""
+    probe: ProbeConfig = field(default_factory=ProbeConfig)
+
+    def compute(self, paths, progress=True):
+        from tqdm.auto import tqdm
+        self.runs, self.failed = [], []
+        for p in tqdm(list(paths), desc="runs", disable=not progress):
+            try:
+                self.runs.append(RunAnalysis(self.probe).compute(p))
+            except Exception as e:  # one broken run must not stop the study
+                self.failed.append((os.fspath(p), "%s: %s" % (type(e).__name__, e)))
+        seen = {}
+        for ra in self.runs:  # figure and table names must be unique
+            n = str(ra.meta["name"])
+            seen[n] = seen.get(n, 0) + 1
+            if seen[n] > 1:
+                ra.meta["name"] = "%s_%d" % (n, seen[n])
+        if not self.runs:
+            raise ValueError("no run could be analysed: " + "; ".join("%s (%s)" % f for f in self.failed))
+        self._fit_across()
+        return self
+
+    def _fit_across(self):
+        I_all, mu_all, phi_all, lab = [], [], [], []
+        for k, ra in enumerate(self.runs):
+            r = ra.rheology
+            if r is None:
+                continue
+            v = r.valid & (r.volume_fraction > 0)
+            I_all.append(r.inertial_number[v]); mu_all.append(r.effective_friction[v])
+            phi_all.append(r.volume_fraction[v]); lab.append(np.full(v.sum(), k))
+        self.fits = {}
+        if I_all:
+            I, mu, phi, frames = map(np.concatenate, (I_all, mu_all, phi_all, lab))
+            self.rheology_points = (I, mu, phi)
+            for name, mk in (("phi_exponential", lambda: rheology.PhiIFit(law="exponential").compute(I, phi)),
+                             ("mu_jop", lambda: rheology.MuIFit(law="jop").compute(I, mu))):
+                try:
+                    self.fits[name] = mk()
+                except (ValueError, RuntimeError) as e:
+                    self.fits[name] = e
+        pts = [ra.scaling for ra in self.runs if ra.scaling is not None and ra.scaling.h > 0
+               and ra.scaling.mean_velocity > 0]
+        if len(pts) >= 3:
+            x = np.array([p.h_over_d for p in pts])
+            for name, y in (("velocity", np.array([p.scaled_velocity for p in pts])),
+                            ("flow_rate", np.sqrt(np.array([p.q_star_printed for p in pts])))):
+                try:
+                    self.fits["scaling_" + name] = scaling.PowerLawFit().compute(x, y)
+                except (ValueError, RuntimeError) as e:
+                    self.fits["scaling_" + name] = e
+        gd, dd = [], []
+        for ra in self.runs:
+            r = ra.rheology
+            if r is not None and np.any(r.valid):
+                gd.append(r.shear_rate[r.valid]); dd.append(r.diameter[r.valid])
+        if gd:
+            try:
+                self.fits["shear_rate_scale"] = scaling.ShearRateScale().compute(np.concatenate(gd), np.concatenate(dd))
+            except (ValueError, RuntimeError, TypeError) as e:
+                self.fits["shear_rate_scale"] = e
+        # transitions (Tables 5.1/5.2 analogues): the chapter-4 model with each run's fitted k_t
+        self.transitions = {}
+        for ra in self.runs:
+            if ra.partition_fit is None:
+                continue
+            prm = ra.partition_fit.fitted_parameters
+            self.transitions[ra.meta["name"]] = {
+                v: partition.model_transitions(prm, variant=v) for v in ("printed", "consistent")}
+
+    # ------------------------------------------------------------------ report
+    def write_report(self, out):
+        os.makedirs(out, exist_ok=True)
+        L = ["# Study report", "", "Generated by `screenflow post study` (postproc.study). Probe: %s." % (
+            ", ".join("%s = %s" % kv for kv in asdict(self.probe).items())), ""]
+        if self.failed:
+            L += ["**Runs that could not be analysed:**", ""] + ["- `%s`: %s" % f for f in self.failed] + [""]
+        L += ["## Runs", "", "| run | f [Hz] | a [mm] | Gamma | frames | t window [s] | h/d | <V> [m/s] | "
+              "<V>/sqrt(gd) | median I | median mu | k_t | undersize recovery | Newton eff. |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for ra in self.runs:
+            s = ra.summary()
+            L.append("| %s | %s | %s | %s | %d | %s-%s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+                s["name"], _fmt(s["frequency_hz"]), _fmt(s["amplitude_m"] * 1e3), _fmt(s["Gamma"]),
+                s["n_frames"], _fmt(s["t_window_s"][0]), _fmt(s["t_window_s"][1]), _fmt(s.get("h_over_d")),
+                _fmt(s.get("mean_velocity_m_s")), _fmt(s.get("scaled_velocity")), _fmt(s.get("I_median")),
+                _fmt(s.get("mu_median")), _fmt(s.get("k_t")), _fmt(s.get("undersize_recovery")),
+                _fmt(s.get("newton_efficiency"))))
+        L += ["", "## Transition inertial numbers (Tables 5.1 / 5.2 analogues)", "",
+              "From the chapter-4 model mu(I) (eq. 4.31, Table 4.1 constants, k_t fitted per run to the "
+              "measured tau(z)). Thesis base case: 0.018 (quasi-static -> dense) and 0.49 (dense -> "
+              "inertial). The consistent variant (p_c = tau_c/3) has no maximum with these constants.", "",
+              "| run | f [Hz] | a [mm] | QS->dense (printed) | dense->inertial (printed) | QS->dense (consistent) | dense->inertial (consistent) |",
+              "|---|---|---|---|---|---|---|"]
+        for ra in self.runs:
+            tr = self.transitions.get(ra.meta["name"])
+            if tr is None:
+                continue
+            L.append("| %s | %s | %s | %s | %s | %s | %s |" % (
+                ra.meta["name"], _fmt(ra.meta["frequency_hz"]), _fmt(ra.meta["amplitude_m"] * 1e3),
+                _fmt(tr["printed"].quasi_static_to_dense), _fmt(tr["printed"].dense_to_inertial),
+                _fmt(tr["consistent"].quasi_static_to_dense), _fmt(tr["consistent"].dense_to_inertial)))
+        L += ["", "## Fits across runs", "", "| fit | parameters (+- standard error) | R^2 | thesis |", "|---|---|---|---|"]
+        thesis = {"phi_exponential": "phi_max = 0.58, b = 1.84, c = 0.60", "mu_jop": "mu_s = 0.382, mu_2 = 0.644, I0 = 0.279",
+                  "scaling_velocity": "n = 0.40 +- 0.03", "scaling_flow_rate": "n = 0.239 +- 0.03",
+                  "shear_rate_scale": "k ~ 1.7"}
+        for name, fit in self.fits.items():
+            if isinstance(fit, Exception):
+                L.append("| %s | not fitted: %s | - | %s |" % (name, fit, thesis.get(name, "")))
+                continue
+            ps = ", ".join("%s = %s +- %s" % (k, _fmt(v), _fmt(fit.stderr.get(k))) for k, v in fit.params.items())
+            L.append("| %s | %s | %s | %s |" % (name, ps, _fmt(fit.r2), thesis.get(name, "")))
+        L += ["", "## Figures", ""]
+        figs = self._figures(out)
+        for title, fn in figs:
+            L += ["### " + title, "", "![%s](%s)" % (title, os.path.basename(fn)), ""]
+        path = os.path.join(out, "report.md")
+        _atomic_write(path, "\n".join(L) + "\n")
+        rows = [dict((k, (v if not isinstance(v, tuple) else list(v))) for k, v in ra.summary().items()) for ra in self.runs]
+        _atomic_write(os.path.join(out, "summary.json"), json.dumps(rows, indent=1, default=float))
+        return path
+
+    def _figures(self, out):
+        figs = []
+        for ra in self.runs:
+            name = str(ra.meta["name"])
+            p = ra.profile
+            d = ra.meta["d_mean_m"]
+            try:
+                fn = os.path.join(out, "phi_%s.png" % name)
+                figures.volume_fraction_profile_figure(p["z"], p["phi"], d, phi_species=p["phi_species"], path=fn)
+                figs.append(("phi against depth, %s" % name, fn))
+                fn = os.path.join(out, "velocity_%s.png" % name)
+                figures.velocity_profile_figure(p["z"], p["u"][:, 0], d, path=fn)
+                figs.append(("down-slope velocity against depth, %s" % name, fn))
+                if ra.partition is not None:
+                    fn = os.path.join(out, "stress_%s.png" % name)
+                    figures.stress_components_figure(ra.partition, d=d, path=fn)
+                    figs.append(("stress components against depth, %s" % name, fn))
+            except (ValueError, RuntimeError) as e:
+                figs.append(("figure for %s failed: %s" % (name, e), ""))
+        if hasattr(self, "rheology_points"):
+            I, mu, phi = self.rheology_points
+            try:
+                fn = os.path.join(out, "mu_of_I.png")
+                fits = {"Jop et al. 2006 fit": self.fits["mu_jop"]} if not isinstance(self.fits.get("mu_jop"), Exception) else {}
+                II = np.geomspace(1e-4, 3, 400)
+                curves = {"eq. 4.31 printed (Table 4.1)": (II, partition.effective_friction_model(II, variant="printed"))}
+                figures.mu_of_I_figure({"DEM (all runs)": (I, mu)}, fits=fits, model_curves=curves, path=fn)
+                figs.append(("mu(I)", fn))
+                fn = os.path.join(out, "phi_of_I.png")
+                fits = {"eq. 4.10 fit": self.fits["phi_exponential"]} if not isinstance(self.fits.get("phi_exponential"), Exception) else {}
+                figures.phi_of_I_figure(I, phi, fits=fits, path=fn)
+                figs.append(("phi(I)", fn))
+            except (ValueError, RuntimeError) as e:
+                figs.append(("rheology figures failed: %s" % e, ""))
+        pts = [(ra.meta, ra.scaling) for ra in self.runs if ra.scaling is not None]
+        if len(pts) >= 2:
+            try:
+                x = np.array([s.h_over_d for _, s in pts])
+                fn = os.path.join(out, "scaling_velocity.png")
+                fit = self.fits.get("scaling_velocity")
+                figures.scaling_figure(x, np.array([s.scaled_velocity for _, s in pts]),
+                                       fit=None if isinstance(fit, Exception) else fit, kind="velocity", path=fn)
+                figs.append(("<V>/sqrt(gd) against h/d", fn))
+            except (ValueError, RuntimeError, TypeError) as e:
+                figs.append(("scaling figure failed: %s" % e, ""))
+            figs.append(self._regime_map(out))
+        return [f for f in figs if f[1]]
+
+    def _regime_map(self, out):
+        """Regime map: each run's profile points in (Gamma, I), coloured by the phi regime."""
+        import matplotlib
+        matplotlib.use("Agg")
+        from matplotlib.figure import Figure
+        fig = Figure(figsize=(5, 3.6))
+        ax = fig.add_subplot(111)
+        cols = {0: "C0", 1: "C1", 2: "C3"}
+        names = {0: "quasi-static", 1: "dense", 2: "inertial"}
+        seen = set()
+        for ra in self.runs:
+            r = ra.rheology
+            if r is None or not np.any(r.valid):
+                continue
+            reg = partition.regime_by_volume_fraction(r.volume_fraction[r.valid])
+            for k in (0, 1, 2):
+                sel = np.asarray(reg) == k
+                if sel.any():
+                    ax.semilogy(np.full(sel.sum(), ra.meta["Gamma"]), r.inertial_number[r.valid][sel], "o",
+                                color=cols[k], ms=3, label=None if k in seen else names[k])
+                    seen.add(k)
+        ax.set_xlabel(r"vibration intensity $\Gamma = a\omega^2/g$")
+        ax.set_ylabel("inertial number I")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fn = os.path.join(out, "regime_map.png")
+        figures.save_figure(fig, fn)
+        return ("regime map (phi regimes against Gamma and I)", fn)
