@@ -71,7 +71,7 @@ def main():
         lines.append("| %.1f | %.1f | %s | %d | %.1f |" % (
             r["e"], r["factor"], ("blown at t = %.4f s" % r["t_blow"]) if r.get("t_blow") else
             ("failed" if r["blown"] else "stable"), r["steps"], r["wall_s"]))
-    lines += ["", "The default (`time.dt_safety = 0.7` x PWave) sits below the limit of the most "
+    lines += ["", "The default (`time.dt_safety = 0.5` x PWave; 0.7 would still be stable but biases the measured sphere-sphere restitution to 0.090 for a target of 0.1, 0.5 gives 0.0935) sits below the limit of the most "
               "dissipative pair (e = 0.1) with margin; the common rule of 20-40 % of the Rayleigh "
               "time (1.1-2.2x PWave) is unsafe at e = 0.1.", "", "![stability map](stability_map.png)", ""]
     with open(os.path.join(ROOT, "docs", "stability.md.tmp"), "w") as fh:
@@ -84,7 +84,7 @@ def main():
     for r in results:
         ax.plot(r["e"], r["factor"], "x" if r["blown"] else "o", color="C3" if r["blown"] else "C0", ms=6)
     ax.plot(es, [limit[e][0] for e in es], "-", color="C0", label="largest stable")
-    ax.axhline(0.7, ls="--", color="k", lw=0.8, label="default 0.7x")
+    ax.axhline(0.5, ls="--", color="k", lw=0.8, label="default 0.5x")
     ax.set_xlabel("restitution e")
     ax.set_ylabel("dt / PWaveTimeStep")
     ax.set_title("o stable, x blown up")

@@ -91,7 +91,7 @@ class TimeConfig:
     """Time step: a fraction of YADE's P-wave estimate (stable with e = 0.1 up to ~1.2x)."""
     duration_s: float = 3.0
     dt_s: float = 0.0                       # 0: dt_safety * PWaveTimeStep
-    dt_safety: float = 0.7
+    dt_safety: float = 0.5                  # 0.7 biases e_pp to 0.090 (target 0.1); see docs/stability.md
     force_dt: bool = False                  # accept a dt above the stability limit
     threads: int = 1
 

@@ -1,0 +1,120 @@
+"""DEM rate of the strip scene: particle-steps per second for a few sizes, with and without the
+export hook at its default cadence, on 1 and 2 threads.  Writes docs/dem-performance.md.
+
+    /usr/bin/python3 benchmarks/dem_rate.py [--quick] [--out docs/dem-performance.md]
+
+(run with PYTHONPATH=<project>; it starts one clean child process per thread count, because
+OpenMP's thread count is fixed when YADE is imported.)"""
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SIZES = [  # (strip length [m], initial particles)
+    (0.09, 300), (0.18, 800), (0.45, 2000)]
+
+
+def child(threads, sizes, settle_s, steps):
+    sys.path.insert(0, ROOT)
+    from screenlib import config as C
+    from screenlib import scene
+    from screenlib.yadeenv import import_yade
+    yade = import_yade(threads=threads)
+    O = yade.wrapper.Omega()
+    rows = []
+    for length, n in sizes:
+        cfg = C.from_flat({"kind": "strip", "strip_length_m": length, "initial_particles": n,
+                           "rate_per_s": 0.0, "duration_s": 10.0, "dt_safety": 0.5, "threads": threads,
+                           "progress_every_s": 1e9})
+        tmp = tempfile.mkdtemp(prefix="sf_bench_")
+        sess = scene.build(cfg, os.path.join(tmp, "b.h5"), yade, quiet=True)
+        exp = [e for e in O.engines if getattr(e, "label", "") == "sf_export"][0]
+        sess.export()
+        O.run(int(settle_s / O.dt), True)             # let the bed fall onto the plate
+        res = {"threads": threads, "length_m": length}
+        for hook in (False, True, False):
+            exp.dead = not hook
+            nb = sess.mass_balance()["present"]
+            h0, f0 = sess.hook_time, sess.state.frames
+            t0 = time.perf_counter()
+            O.run(steps, True)
+            wall = time.perf_counter() - t0
+            key = "with" if hook else "without"
+            res["particles"] = nb
+            if key in res.get("_seen", ()):
+                res["rate_" + key] = 0.5 * (res["rate_" + key] + nb * steps / wall)
+            else:
+                res["rate_" + key] = nb * steps / wall
+            res.setdefault("_seen", []).append(key)
+            if hook:
+                res["frames"] = sess.state.frames - f0
+                res["hook_s_per_frame"] = (sess.hook_time - h0) / max(1, res["frames"])
+                res["hook_fraction"] = (sess.hook_time - h0) / wall
+        res["contacts"] = O.interactions.countReal()
+        res["steps_per_frame"] = cfg.export.every_s / O.dt
+        sess.writer.close()
+        rows.append(res)
+    print("RESULT " + json.dumps(rows), flush=True)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="two small sizes, fewer steps")
+    ap.add_argument("--out", default=os.path.join(ROOT, "docs", "dem-performance.md"))
+    ap.add_argument("--child", type=int, default=0)
+    ap.add_argument("--sizes", default="")
+    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--settle", type=float, default=0.12)
+    a = ap.parse_args()
+    if a.child:
+        return child(a.child, json.loads(a.sizes), a.settle, a.steps)
+    sizes = SIZES[:2] if a.quick else SIZES
+    steps = 3000 if a.quick else a.steps
+    rows = []
+    for th in (1, 2):
+        env = {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", "/tmp"), "PYTHONPATH": ROOT,
+               "OMP_NUM_THREADS": str(th), "PYTHONNOUSERSITE": "1"}
+        p = subprocess.run(["/usr/bin/python3", "-s", os.path.abspath(__file__), "--child", str(th),
+                            "--sizes", json.dumps(sizes), "--steps", str(steps), "--settle", str(a.settle)],
+                           env=env, capture_output=True, text=True, timeout=3600)
+        if p.returncode != 0:
+            sys.stderr.write(p.stderr[-4000:])
+            return 1
+        rows += json.loads([ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")][-1][7:])
+    lines = [
+        "## DEM rate (strip scene)", "",
+        "Written by `benchmarks/dem_rate.py` on %s (%s, %d CPUs), %s." % (
+            platform.node() or "this machine", platform.processor() or platform.machine(),
+            os.cpu_count() or 0, time.strftime("%Y-%m-%d")),
+        "Strip 22.5 mm wide (periodic across), settled initial bed, no feed, vibration 4 Hz / 1 mm, "
+        "dt = 0.5 x PWave, %d steps measured per case.  The export hook (particles + contacts with "
+        "branch vectors, one HDF5 frame) runs at its default cadence (every 0.01 s of simulated "
+        "time, i.e. every ~%d steps); its share is hook time per frame / (that + the steps between two "
+        "frames), from the measured times.  The 'with hook' column is the rate "
+        "over the same number of steps with the hook at that cadence; the difference between the "
+        "two rate columns is mostly noise on a shared machine." % (
+            steps, round(0.01 / (0.5 * 1.004e-5))), "",
+        "| threads | strip length [m] | particles | contacts | particle-steps/s without hook | "
+        "with hook | hook per frame [ms] | hook share of wall time |",
+        "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        step_s = r["particles"] / r["rate_without"]
+        share = r["hook_s_per_frame"] / (r["hook_s_per_frame"] + r["steps_per_frame"] * step_s)
+        lines.append("| %d | %.2f | %d | %d | %.3g | %.3g | %.1f | %.2f %% |" % (
+            r["threads"], r["length_m"], r["particles"], r["contacts"], r["rate_without"],
+            r["rate_with"], 1e3 * r["hook_s_per_frame"], 100 * share))
+    lines += ["", "Goal: the hook costs at most 5 % of the wall time at its default cadence.", ""]
+    os.makedirs(os.path.dirname(a.out), exist_ok=True)
+    with open(a.out, "w") as fh:
+        fh.write("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,762 @@
+"""The YADE scene of a vibrating perforated facet screen, built from a RunConfig.
+
+Frame (global = plate frame): the plate lies flat in the xy plane at z = oz, x runs down the
+slope from the feed end (x = ox) to the discharge end (x = ox + L), y across the width, and
+gravity is tilted by the inclination instead (tight bounding boxes, axis-aligned periodic
+cell).  The file's `screen_axes` are therefore the identity and `gravity` the tilted vector.
+
+Scene kinds:
+* full: the whole screen (default 450 x 308 mm), side walls, back wall, open discharge end.
+* strip: periodic across the width (a few large diameters); optionally periodic along the
+  flow too (scene.periodic_flow), then the particles that pass are re-fed at the top.
+
+Engines: collider (masks: facets 6, spheres 3, avoidSelfInteractionMask 4; explicit
+verletDist), Hertz-Mindlin with per-pair MatchMakers for restitution and friction, the screen
+motion (HarmonicMotionEngine on the facets, or a static screen with g(t) in the plate frame),
+NewtonIntegrator, and two PyRunners: `tick` (feed, removal + passage log, run guard, progress)
+every guard.check_every_steps, and `export` (one frame through schema.RunWriter).
+
+YADE is imported inside functions only: this module imports in the venv too.  All run state
+lives in one JSON-serialisable RunState; PyRunner commands resolve the hooks through the
+module attribute HOOKS (`import screenlib.scene as _s; _s.HOOKS.tick()`), so they keep
+working after O.load() once a Session is re-attached.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+import traceback
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import geometry as geo
+from . import schema
+from . import timestep as ts
+
+HOOKS = None           # the active Session (PyRunner commands call through it)
+SMALL, LARGE = 0, 1
+FACET_MASK, SPHERE_MASK, AVOID_SELF_MASK = 6, 3, 4
+TICK_CMD = "import screenlib.scene as _s; _s.HOOKS.tick()"
+EXPORT_CMD = "import screenlib.scene as _s; _s.HOOKS.export()"
+GRAVITY_CMD = "import screenlib.scene as _s; _s.HOOKS.gravity()"
+
+
+class GuardStop(RuntimeError):
+    """The run guard stopped the run (message names dt and the time)."""
+
+
+# ---------------------------------------------------------------- layout (pure)
+@dataclass
+class Layout:
+    """Where everything is, in the global (= plate) frame.  Pure numbers, no YADE."""
+    kind: str
+    plate_length: float
+    plate_width: float
+    ox: float
+    oz: float
+    periodic_x: bool
+    periodic_y: bool
+    cell: tuple            # YADE cell size (0, 0, 0) = not periodic
+    cell_physical: tuple   # periodic lengths written to the file (0 = not periodic)
+    feed_lo: tuple
+    feed_hi: tuple
+    bed_lo: tuple
+    bed_hi: tuple
+    below_depth: float     # removal depth below the plate
+    discharge_x: float     # removal beyond this x (global); inf if periodic along x
+    top_limit: float       # guard: a particle this high above the plate is impossible
+    back_x: float          # guard: a particle behind this x passed through the back wall
+    rate: float            # feed rate for this scene [1/s]
+    back_wall: bool
+    side_walls: bool
+
+
+def layout(cfg) -> Layout:
+    s, fd, sc = cfg.screen, cfg.feed, cfg.scene
+    a, b = s.aperture_m, s.bar_m
+    dl = fd.d_large_m
+    box_h = max(2.0 * dl, 0.01)
+    if sc.kind == "full":
+        L, W = s.length_m, s.width_m
+        ox, oz, px, py = 0.0, 0.0, False, False
+        cell = (0.0, 0.0, 0.0)
+        rate = fd.rate_per_s
+        back, sides = s.back_wall, s.side_walls
+    else:
+        W = geo.periodic_extent(sc.strip_width_m, a, b)
+        L = sc.strip_length_m if sc.strip_length_m > 0 else s.length_m
+        px, py = bool(sc.periodic_flow), True
+        if px:
+            L = geo.periodic_extent(L, a, b)
+        rate = fd.rate_per_s * W / s.width_m
+        back, sides = (s.back_wall and not px), False
+        ox = 0.0 if px else 4.0 * dl
+        oz = 0.03
+        top = max(s.wall_height_m, fd.feed_height_m + box_h) + 0.03
+        lx = L if px else ox + L + 8.0 * dl
+        cell = (lx, W, oz + top)
+    below = 2.0 * dl
+    feed_lo = (ox, 0.0, oz + fd.feed_height_m)
+    feed_hi = (ox + min(fd.feed_zone_length_m, L), W, oz + fd.feed_height_m + box_h)
+    # initial bed: a loose cloud over the plate, ~25 % solid, at least 3 large diameters high
+    vs, vl = (4 / 3) * math.pi * (fd.d_small_m / 2) ** 3, (4 / 3) * math.pi * (dl / 2) ** 3
+    pn = geo.number_fraction_small(fd.small_volume_fraction, fd.d_small_m / 2, dl / 2)
+    vol = fd.initial_particles * (pn * vs + (1 - pn) * vl)
+    h = max(3 * dl, vol / (0.25 * L * W))
+    bed_lo = (ox, 0.0, oz + 0.5 * fd.d_small_m)
+    bed_hi = (ox + L, W, oz + 0.5 * fd.d_small_m + h)
+    if sc.kind != "full":
+        need = bed_hi[2] - oz + 0.02
+        if px:   # periodic flow: the re-feed box rides on the bed; room for twice its height
+            n = fd.initial_particles + (fd.rate_per_s * W / s.width_m * fd.feed_until_s
+                                        if fd.feed_until_s > 0 else 0.0)
+            h_bed = n * (pn * vs + (1 - pn) * vl) / (0.55 * L * W)
+            need = max(need, 2 * h_bed + fd.feed_height_m + box_h + 0.03)
+        if need > cell[2] - oz:
+            cell = (cell[0], cell[1], oz + need)
+    top_limit = (cell[2] - oz - 0.005) if sc.kind != "full" else max(0.2, 2 * (bed_hi[2] - oz))
+    return Layout(kind=sc.kind, plate_length=L, plate_width=W, ox=ox, oz=oz, periodic_x=px,
+                  periodic_y=py, cell=cell,
+                  cell_physical=(L if px else 0.0, W if py else 0.0, 0.0),
+                  feed_lo=feed_lo, feed_hi=feed_hi, bed_lo=bed_lo, bed_hi=bed_hi,
+                  below_depth=below,
+                  discharge_x=math.inf if px else ox + L + 3.0 * dl,
+                  top_limit=top_limit, back_x=(ox - dl) if back else -math.inf,
+                  rate=rate, back_wall=back, side_walls=sides)
+
+
+def screen_triangles(cfg, lay: Layout):
+    """All facets of the screen (plate + walls) as triangles (n, 3, 3) in the global frame,
+    and the number of plate triangles (they come first)."""
+    s = cfg.screen
+    plate = geo.perforated_plate(lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m,
+                                 lay.periodic_x, lay.periodic_y)
+    parts = [plate]
+    piece = 0.01 if lay.kind == "full" else min(0.01, 0.3 * lay.plate_width)
+    if lay.side_walls:
+        parts.append(geo.side_walls(lay.plate_length, lay.plate_width, s.wall_height_m, piece))
+    if lay.back_wall:
+        parts.append(geo.back_wall(lay.plate_width, s.wall_height_m, piece))
+    tris = np.concatenate(parts) + np.array([lay.ox, 0.0, lay.oz])
+    return tris, len(plate)
+
+
+def species_table(cfg):
+    fd, m = cfg.feed, cfg.material
+    return [{"name": "small", "radius": fd.d_small_m / 2, "density": m.particle_density_kg_m3},
+            {"name": "large", "radius": fd.d_large_m / 2, "density": m.particle_density_kg_m3}]
+
+
+# ---------------------------------------------------------------- run state (JSON)
+@dataclass
+class RunState:
+    """Everything a resumed run needs besides YADE's own saved scene."""
+    fed: list = field(default_factory=lambda: [0, 0])
+    passed: list = field(default_factory=lambda: [0, 0])
+    discharged: list = field(default_factory=lambda: [0, 0])
+    fed_volume: list = field(default_factory=lambda: [0.0, 0.0])
+    feed_acc: float = 0.0
+    feed_t_last: float = 0.0
+    refeed: list = field(default_factory=lambda: [0, 0])     # periodic flow: queued re-feeds
+    placement_failures: int = 0
+    rng_state: dict = field(default_factory=dict)
+    frames: int = 0
+    last_frame_time: float = -1.0
+    screen_ref_id: int = 0
+    screen_ref_pos0: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    guard_message: str = ""
+
+    def to_json(self):
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text):
+        return cls(**json.loads(text))
+
+
+# ---------------------------------------------------------------- the session
+class Session:
+    """Holds config, layout, state, writer and the hook functions of one run."""
+
+    def __init__(self, cfg, out_path, yade, dt, est, writer=None, quiet=False):
+        self.cfg, self.out_path, self.yade, self.dt, self.est = cfg, out_path, yade, dt, est
+        self.lay = layout(cfg)
+        self.state = RunState()
+        self.rng = np.random.default_rng(cfg.feed.seed)
+        self.writer = writer
+        self.quiet = quiet
+        self.species = species_table(cfg)
+        self.r_split = 0.5 * (self.species[0]["radius"] + self.species[1]["radius"])
+        self.passage_buf = []
+        self.error = None
+        self.t_wall0 = time.time()
+        self.iter0 = 0
+        self.last_progress = time.time()
+        self.hook_time = 0.0             # wall time spent in export()
+        self.tick_time = 0.0
+        g0 = geo.gravity_vector(cfg.screen.inclination_deg)
+        self.g0 = g0
+        v = cfg.vibration
+        self.vib_dir = geo.vibration_direction(v.direction, cfg.screen.inclination_deg, v.throw_angle_deg)
+        self.omega = 2 * math.pi * v.frequency_hz
+        self.v0 = cfg.feed.feed_velocity_m_s * g0 / np.linalg.norm(g0)
+
+    # ---- helpers
+    def log(self, msg):
+        if not self.quiet:
+            print(msg, flush=True)
+
+    @property
+    def O(self):
+        return self.yade.wrapper.Omega()
+
+    def screen_motion(self):
+        """(displacement, velocity) of the rigid screen now."""
+        O = self.O
+        v = self.cfg.vibration
+        if v.method == "frame":
+            return geo.screen_motion(O.time, v.amplitude_m, v.frequency_hz, self.vib_dir)
+        b = O.bodies[self.state.screen_ref_id]
+        p, vel = b.state.pos, b.state.vel
+        d = np.array([p[0], p[1], p[2]]) - np.array(self.state.screen_ref_pos0)
+        return d, np.array([vel[0], vel[1], vel[2]])
+
+    def _spheres(self, full=False):
+        """Gather the spheres' data into numpy arrays (one Python loop over O.bodies)."""
+        O = self.O
+        Sphere = self.yade.wrapper.Sphere
+        rows = []
+        ap = rows.append
+        if full:
+            for b in O.bodies:
+                sh = b.shape
+                if sh.__class__ is not Sphere:
+                    continue
+                st = b.state
+                p, v, w = st.pos, st.vel, st.angVel
+                ap((b.id, sh.radius, st.mass, p[0], p[1], p[2], v[0], v[1], v[2], w[0], w[1], w[2]))
+            a = np.array(rows, float).reshape(-1, 12)
+        else:
+            for b in O.bodies:
+                sh = b.shape
+                if sh.__class__ is not Sphere:
+                    continue
+                st = b.state
+                p, v = st.pos, st.vel
+                ap((b.id, sh.radius, p[0], p[1], p[2], v[0], v[1], v[2]))
+            a = np.array(rows, float).reshape(-1, 8)
+        return a
+
+    def _wrap(self, pos):
+        """Positions wrapped into the cell along the physically periodic axes; returns the shift."""
+        shift = np.zeros_like(pos)
+        for k, per in enumerate(self.lay.cell_physical):
+            if per > 0:
+                shift[:, k] = -np.floor(pos[:, k] / per) * per
+        return shift
+
+    # ---- hooks (called from PyRunners; exceptions are kept and stop the run)
+    def _guarded(self, fn):
+        try:
+            fn()
+        except GuardStop as e:
+            O = self.O
+            self.state.guard_message = "run guard: %s at t = %.6g s (iteration %d) with dt = %.4g s" % (
+                e, O.time, O.iter, self.dt)
+            O.stopAtIter = O.iter + 1
+        except Exception:          # noqa: BLE001 - re-raised by run()
+            self.error = traceback.format_exc()
+            self.O.stopAtIter = self.O.iter + 1
+
+    def tick(self):
+        t0 = time.perf_counter()
+        self._guarded(self._tick)
+        self.tick_time += time.perf_counter() - t0
+
+    def export(self):
+        t0 = time.perf_counter()
+        self._guarded(self._export)
+        self.hook_time += time.perf_counter() - t0
+
+    def gravity(self):
+        O = self.O
+        v = self.cfg.vibration
+        g = self.g0 + v.amplitude_m * self.omega ** 2 * math.sin(self.omega * O.time) * self.vib_dir
+        self.newton.gravity = (float(g[0]), float(g[1]), float(g[2]))
+
+    # ---- tick: removal, guard, feed, progress
+    def _tick(self):
+        O = self.O
+        lay, cfg, st = self.lay, self.cfg, self.state
+        a = self._spheres()
+        ids, rad, pos, vel = a[:, 0].astype(np.int64), a[:, 1], a[:, 2:5], a[:, 5:8]
+        if len(ids):
+            self._guard(ids, rad, pos, vel)
+            if st.guard_message:
+                return
+            zr = pos[:, 2] - lay.oz
+            below = zr < -lay.below_depth
+            beyond = pos[:, 0] > lay.discharge_x
+            gone = below | beyond
+            if gone.any():
+                xr = pos[:, 0] - lay.ox
+                if lay.periodic_x:
+                    xr = np.mod(xr, lay.plate_length)
+                inside = (xr >= 0) & (xr <= lay.plate_length)
+                if not lay.periodic_y:
+                    inside &= (pos[:, 1] >= 0) & (pos[:, 1] <= lay.plate_width)
+                through = below & inside & ~beyond
+                idx = np.flatnonzero(gone)
+                disp = self.screen_motion()[0] if cfg.vibration.method == "frame" else np.zeros(3)
+                p = pos[idx] + disp
+                p += self._wrap(p)
+                sp = (rad[idx] > self.r_split).astype(np.int64)
+                kind = np.where(through[idx], schema.PASSAGE_THROUGH, schema.PASSAGE_DISCHARGE)
+                for k, i in enumerate(idx):
+                    O.bodies.erase(int(ids[i]))
+                    if kind[k] == schema.PASSAGE_THROUGH:
+                        st.passed[sp[k]] += 1
+                        if lay.periodic_x:
+                            st.refeed[sp[k]] += 1
+                    else:
+                        st.discharged[sp[k]] += 1
+                self.passage_buf.append({"time": np.full(len(idx), O.time), "id": ids[idx],
+                                         "species": sp, "radius": rad[idx], "pos": p, "kind": kind})
+                keep = ~gone
+                rad, pos = rad[keep], pos[keep]
+        self._feed(rad, pos)
+        now = time.time()
+        if now - self.last_progress >= cfg.export.progress_every_s:
+            self.last_progress = now
+            self.log(self.progress_line())
+
+    def progress_line(self):
+        O = self.O
+        st = self.state
+        el = max(time.time() - self.t_wall0, 1e-9)
+        n = sum(st.fed) - sum(st.passed) - sum(st.discharged)
+        return ("t = %.4f / %.4g s  particles %d  fed %d  passed %d (small %d, large %d)  "
+                "discharged %d  %.0f steps/s  frames %d" % (
+                    O.time, self.cfg.time.duration_s, n, sum(st.fed), sum(st.passed), st.passed[0],
+                    st.passed[1], sum(st.discharged), (O.iter - self.iter0) / el, st.frames))
+
+    def _guard(self, ids, rad, pos, vel):
+        g, st, lay = self.cfg.guard, self.state, self.lay
+        O = self.O
+        speed = np.sqrt(np.sum(vel * vel, axis=1))
+        vmax = float(np.max(speed))
+        w = rad ** 3
+        ek = float(0.5 * np.sum(w * speed ** 2) / np.sum(w))
+        zr = pos[:, 2] - lay.oz
+        why = None
+        if not (np.all(np.isfinite(pos)) and np.isfinite(vmax)):
+            why = "a particle position or velocity is not finite"
+        elif not vmax <= g.max_speed_m_s:
+            why = "particle speed %.3g m/s exceeds guard.max_speed_m_s = %g" % (vmax, g.max_speed_m_s)
+        elif not ek <= g.max_kinetic_energy_per_mass_j_kg:
+            why = "kinetic energy per mass %.3g J/kg exceeds guard.max_kinetic_energy_per_mass_j_kg = %g" % (
+                ek, g.max_kinetic_energy_per_mass_j_kg)
+        elif np.any(zr > lay.top_limit):
+            k = int(np.argmax(zr))
+            why = "particle %d is %.3g m above the plate (impossible: limit %.3g m)" % (ids[k], zr[k], lay.top_limit)
+        elif np.any(pos[:, 0] < lay.back_x):
+            k = int(np.argmin(pos[:, 0]))
+            why = "particle %d passed through the back wall (x = %.4g m)" % (ids[k], pos[k, 0])
+        if why:
+            st.guard_message = ("run guard: %s at t = %.6g s (iteration %d) with dt = %.4g s "
+                                "(%.2f x the P-wave step): the integration is unstable; "
+                                "reduce time.dt_s or time.dt_safety" % (
+                                    why, O.time, O.iter, self.dt, self.dt / self.est["pwave_dt"]))
+            O.stopAtIter = O.iter + 1
+
+    def _feed(self, rad, pos):
+        """Insert the particles due since the last call (rate, plus queued re-feeds)."""
+        O, cfg, st, lay = self.O, self.cfg, self.state, self.lay
+        fd = cfg.feed
+        t = O.time
+        if fd.feed_until_s < 0 or t <= fd.feed_until_s:
+            st.feed_acc += lay.rate * max(0.0, t - st.feed_t_last)
+        st.feed_t_last = t
+        n_rate = int(st.feed_acc)
+        if n_rate == 0 and not any(st.refeed):
+            return
+        want = []
+        vols = list(st.fed_volume)
+        for _ in range(n_rate):
+            s = geo.next_species(vols, fd.small_volume_fraction)
+            vols[s] += self.species[s]["radius"] ** 3
+            want.append(s)
+        want += [SMALL] * st.refeed[SMALL] + [LARGE] * st.refeed[LARGE]
+        lo, hi = np.array(lay.feed_lo), np.array(lay.feed_hi)
+        if lay.periodic_x and len(pos):
+            top = float(np.percentile(pos[:, 2] + rad, 90))
+            shift = max(0.0, top + fd.d_large_m - lo[2])
+            lo[2] += shift
+            hi[2] += shift
+            if hi[2] > lay.oz + lay.top_limit - 0.01:
+                raise GuardStop("the bed is too thick for the periodic cell")
+        # others: spheres that may overlap the feed box
+        near = (pos[:, 2] + rad > lo[2] - fd.d_large_m) & (pos[:, 0] - rad < hi[0] + fd.d_large_m) \
+            if len(pos) else np.zeros(0, bool)
+        if lay.periodic_x:
+            near = pos[:, 2] + rad > lo[2] - fd.d_large_m if len(pos) else near
+        radii = np.array([self.species[s]["radius"] for s in want])
+        period = (lay.plate_length if lay.periodic_x else 0.0, lay.plate_width if lay.periodic_y else 0.0, 0.0)
+        self.rng.bit_generator.state = st.rng_state or self.rng.bit_generator.state
+        new_pos, ok = geo.place_spheres(self.rng, radii, lo, hi, pos[near] if len(pos) else None,
+                                        rad[near] if len(pos) else None, period=period)
+        st.rng_state = self.rng.bit_generator.state
+        ids = self._add_spheres([want[k] for k in np.flatnonzero(ok)], new_pos, self.v0)
+        # bookkeeping: rate particles first, then re-feeds; unplaced ones stay due
+        n_ok_rate = int(np.sum(ok[:n_rate]))
+        st.feed_acc -= n_ok_rate
+        st.placement_failures += int(len(ok) - ok.sum())
+        for s in (SMALL, LARGE):
+            placed_refeed = int(np.sum(ok[n_rate:] & (np.array(want[n_rate:], int) == s))) if len(want) > n_rate else 0
+            st.refeed[s] -= placed_refeed
+        return ids
+
+    def _add_spheres(self, species, positions, v0):
+        O = self.O
+        utils = self.yade.utils
+        bodies = []
+        for s, p in zip(species, positions):
+            r = self.species[s]["radius"]
+            b = utils.sphere(tuple(float(c) for c in p), r, material=self.mat_p, mask=SPHERE_MASK)
+            b.state.vel = tuple(map(float, v0))
+            bodies.append(b)
+            self.state.fed[s] += 1
+            self.state.fed_volume[s] += r ** 3
+        return O.bodies.append(bodies) if bodies else []
+
+    # ---- export
+    def _flush_passage(self):
+        if not self.passage_buf:
+            return
+        rows = {k: np.concatenate([r[k] for r in self.passage_buf]) for k in schema.PASSAGE_FIELDS}
+        self.writer.append_passage(rows)
+        self.passage_buf = []
+
+    def frame_arrays(self):
+        """(particles, contacts, screen) of the current state, as the contract's dicts."""
+        O = self.O
+        cfg = self.cfg
+        a = self._spheres(full=True)
+        n = len(a)
+        disp, svel = self.screen_motion()
+        lab = cfg.vibration.method == "frame"
+        pos = a[:, 3:6] + (disp if lab else 0.0)
+        vel = a[:, 6:9] + (svel if lab else 0.0)
+        shift = self._wrap(pos)
+        pos = pos + shift
+        ids = a[:, 0].astype(np.int64)
+        particles = {"id": ids, "species": (a[:, 1] > self.r_split).astype(np.int64), "radius": a[:, 1],
+                     "mass": a[:, 2], "pos": pos, "vel": vel, "angvel": a[:, 9:12]}
+        contacts = schema.empty_contacts(0)
+        if cfg.export.contacts and n:
+            contacts = self._contacts(ids, a[:, 3:6], shift, disp if lab else np.zeros(3))
+        return particles, contacts, {"displacement": disp, "velocity": svel}
+
+    def _contacts(self, ids, raw_pos, shift, disp):
+        O = self.O
+        h = O.cell.hSize if O.periodic else None
+        H = np.array([[h[i, j] for j in range(3)] for i in range(3)]) if h is not None else np.zeros((3, 3))
+        rows = []
+        ap = rows.append
+        for i in O.interactions.all(True):
+            cp = i.geom.contactPoint
+            f = i.phys.normalForce + i.phys.shearForce
+            cd = i.cellDist
+            ap((i.id1, i.id2, cp[0], cp[1], cp[2], f[0], f[1], f[2], cd[0], cd[1], cd[2]))
+        c = np.array(rows, float).reshape(-1, 11)
+        c = c[np.any(c[:, 5:8] != 0, axis=1)]   # real interactions without overlap carry no force
+        m = len(c)
+        if m == 0:
+            return schema.empty_contacts(0)
+        i1, i2 = _lookup(ids, c[:, 0]), _lookup(ids, c[:, 1])
+        cp, fvec = c[:, 2:5], c[:, 5:8]
+        shift2 = c[:, 8:11] @ H.T                 # image of id2: pos2 + hSize * cellDist
+        wall = (i1 < 0) | (i2 < 0)                # a facet on one side (facets are id1 in YADE)
+        both = ~wall
+        out = schema.empty_contacts(m)
+        # sphere-sphere: force on id1 is -(Fn + Fs); the point lies at id1's (unwrapped) image
+        p1 = np.where(i1[:, None] >= 0, raw_pos[np.maximum(i1, 0)], 0.0)
+        p2 = np.where(i2[:, None] >= 0, raw_pos[np.maximum(i2, 0)], 0.0)
+        out["id1"] = np.where(both, c[:, 0], 0).astype(np.int64)
+        out["id2"] = np.where(both, c[:, 1], schema.WALL_ID).astype(np.int64)
+        out["force"] = np.where(both[:, None], -fvec, fvec)
+        b1 = cp - p1
+        b2 = cp - (p2 + shift2)
+        out["branch1"] = np.where(both[:, None], b1, 0.0)
+        out["branch2"] = np.where(both[:, None], b2, 0.0)
+        s1 = shift[np.maximum(i1, 0)]
+        out["point"] = np.where(both[:, None], cp + s1 + disp, 0.0)
+        # facet-sphere: the particle is id2 in YADE; report it as id1, force on it = +(Fn + Fs)
+        fw = wall & (i2 >= 0)
+        out["id1"][fw] = c[fw, 1].astype(np.int64)
+        out["branch1"][fw] = b2[fw]
+        out["point"][fw] = (cp - shift2)[fw] + shift[i2[fw]] + disp
+        fw1 = wall & (i1 >= 0) & (i2 < 0)        # (never in YADE's ordering; kept for safety)
+        out["id1"][fw1] = c[fw1, 0].astype(np.int64)
+        out["force"][fw1] = -fvec[fw1]
+        out["branch1"][fw1] = b1[fw1]
+        out["point"][fw1] = cp[fw1] + shift[i1[fw1]] + disp
+        return out
+
+    def _export(self, final=False):
+        O = self.O
+        st = self.state
+        if O.time <= st.last_frame_time + 0.5 * self.dt and st.frames > 0:
+            return
+        particles, contacts, screen = self.frame_arrays()
+        if not (np.all(np.isfinite(particles["pos"])) and np.all(np.isfinite(particles["vel"]))
+                and np.all(np.isfinite(contacts["force"]))):
+            if not final:
+                raise GuardStop("non-finite particle state at t = %g s" % O.time)
+            return
+        self._flush_passage()
+        self.writer.write_frame(O.time, O.iter, particles, contacts, screen=screen, fed=st.fed)
+        st.frames += 1
+        st.last_frame_time = O.time
+        k = self.cfg.export.checkpoint_every_frames
+        if k > 0 and st.frames % k == 0 and not final and O.iter > 0:
+            self.checkpoint()
+
+    # ---- checkpoints (resume)
+    def checkpoint_paths(self):
+        import os
+        stem = os.path.splitext(self.out_path)[0]
+        return stem + ".ckpt.json", stem + ".ckpt.%d.yade.gz"
+
+    def checkpoint(self):
+        """O.save the scene (new name each time) and then atomically point the JSON at it; the
+        JSON holds the RunState.  The previous scene file is removed afterwards."""
+        import os
+        O = self.O
+        jpath, ypat = self.checkpoint_paths()
+        ypath = ypat % O.iter
+        tmp = ypath + ".tmp.yade.gz"
+        O.save(tmp)
+        os.replace(tmp, ypath)
+        old = None
+        if os.path.exists(jpath):
+            try:
+                with open(jpath) as fh:
+                    old = json.load(fh).get("scene")
+            except (OSError, ValueError):
+                old = None
+        with open(jpath + ".tmp", "w") as fh:
+            json.dump({"scene": os.path.basename(ypath), "time": O.time, "iteration": O.iter,
+                       "state": json.loads(self.state.to_json()), "config": json.loads(self.cfg.to_json())}, fh)
+        os.replace(jpath + ".tmp", jpath)
+        if old and old != os.path.basename(ypath):
+            try:
+                os.remove(os.path.join(os.path.dirname(jpath), old))
+            except OSError:
+                pass
+
+    # ---- run
+    def run(self, duration=None):
+        """Run until time.duration_s (or `duration`); returns 0, or raises GuardStop / re-raises
+        a hook's exception as RuntimeError with its traceback text."""
+        O = self.O
+        T = self.cfg.time.duration_s if duration is None else duration
+        self.t_wall0 = time.time()
+        self.iter0 = O.iter
+        self.last_progress = time.time()
+        nsteps = int(math.ceil((T - O.time) / self.dt - 1e-9))
+        if O.iter == 0 and self.state.frames == 0:
+            self.export()                    # the initial state (t = 0)
+        if nsteps > 0 and not self.error:
+            O.run(nsteps, True)
+        self._flush_passage()
+        if self.error:
+            raise RuntimeError("error in a YADE hook:\n" + self.error)
+        if self.state.guard_message:
+            # no frame of the blown-up state: the frames written before it are kept as they are
+            self._flush_passage()
+            raise GuardStop(self.state.guard_message)
+        self._export(final=True)
+        self.log(self.progress_line())
+        return 0
+
+    def mass_balance(self):
+        st = self.state
+        present = sum(1 for b in self.O.bodies if b.shape.__class__ is self.yade.wrapper.Sphere)
+        return {"fed": list(st.fed), "passed": list(st.passed), "discharged": list(st.discharged),
+                "present": present,
+                "ok": sum(st.fed) == present + sum(st.passed) + sum(st.discharged)}
+
+
+def _lookup(ids, keys):
+    """Row index of each key in the sorted-or-not id array, -1 where absent (facets)."""
+    order = np.argsort(ids, kind="stable")
+    sid = ids[order]
+    k = keys.astype(np.int64)
+    j = np.searchsorted(sid, k)
+    j = np.minimum(j, len(sid) - 1)
+    found = sid[j] == k
+    return np.where(found, order[j], -1)
+
+
+# ---------------------------------------------------------------- building
+def materials(cfg, yade):
+    """Particle and screen FrictMat ids, and the Ip2 with per-pair MatchMakers."""
+    W = yade.wrapper
+    m = cfg.material
+    O = W.Omega()
+    mp = O.materials.append(W.FrictMat(
+        young=ts.young(m.particle_shear_modulus_pa, m.particle_poisson), poisson=m.particle_poisson,
+        density=m.particle_density_kg_m3, frictionAngle=math.atan(m.friction_pp), label="particle"))
+    ms = O.materials.append(W.FrictMat(
+        young=ts.young(m.screen_shear_modulus_pa, m.screen_poisson), poisson=m.screen_poisson,
+        density=m.screen_density_kg_m3, frictionAngle=math.atan(m.friction_ps), label="screen"))
+    # every material pair that can touch must be listed (a missing pair aborts YADE, exit 134)
+    en = W.MatchMaker(matches=((mp, mp, m.restitution_pp), (mp, ms, m.restitution_ps),
+                               (ms, ms, m.restitution_ps)))
+    fa = W.MatchMaker(matches=((mp, mp, math.atan(m.friction_pp)), (mp, ms, math.atan(m.friction_ps)),
+                               (ms, ms, math.atan(m.friction_ps))))
+    ip2 = W.Ip2_FrictMat_FrictMat_MindlinPhys(en=en, es=en, frictAngle=fa, eta=m.rolling_friction,
+                                              krot=m.rolling_stiffness, label="ip2")
+    return mp, ms, ip2
+
+
+def contact_engines(cfg, yade, ip2, verlet):
+    W = yade.wrapper
+    collider = W.InsertionSortCollider([W.Bo1_Sphere_Aabb(), W.Bo1_Facet_Aabb()], verletDist=verlet,
+                                       label="collider")
+    collider.avoidSelfInteractionMask = AVOID_SELF_MASK
+    loop = W.InteractionLoop([W.Ig2_Sphere_Sphere_ScGeom(), W.Ig2_Facet_Sphere_ScGeom()], [ip2],
+                             [W.Law2_ScGeom_MindlinPhys_Mindlin(includeMoment=True, label="law")],
+                             label="iloop")
+    return collider, loop
+
+
+def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
+    """Build the scene of `cfg` in YADE's Omega, open the run file, return the Session.
+
+    Raises ConfigError (before touching YADE) for an unstable dt without force_dt."""
+    global HOOKS
+    dt, est = ts.choose_dt(cfg)
+    W = yade.wrapper
+    utils = yade.utils
+    O = W.Omega()
+    O.reset()
+    sess = Session(cfg, out_path, yade, dt, est, quiet=quiet)
+    lay = sess.lay
+    if lay.kind != "full":
+        O.periodic = True
+        O.cell.setBox(*lay.cell)
+        O.bodies.enableRedirection = False      # erase() in a periodic cell hangs the collider otherwise
+    mp, ms, ip2 = materials(cfg, yade)
+    sess.mat_p, sess.mat_s = mp, ms
+    tris, n_plate = screen_triangles(cfg, lay)
+    facets = [utils.facet([tuple(map(float, v)) for v in t], fixed=True, material=ms, mask=FACET_MASK,
+                          color=(0.6, 0.6, 0.6)) for t in tris]
+    fids = list(O.bodies.append(facets))
+    sess.facet_ids = fids
+    sess.n_plate = n_plate
+    ref = O.bodies[fids[0]].state.pos
+    sess.state.screen_ref_id = fids[0]
+    sess.state.screen_ref_pos0 = [ref[0], ref[1], ref[2]]
+    collider, loop = contact_engines(cfg, yade, ip2, verlet=0.25 * cfg.feed.d_small_m)
+    v = cfg.vibration
+    engines = [W.ForceResetter(), collider, loop]
+    if v.method == "moving" and v.amplitude_m > 0:
+        A = v.amplitude_m * sess.vib_dir
+        f = v.frequency_hz
+        engines.append(W.HarmonicMotionEngine(ids=fids, A=tuple(map(float, A)), f=(f, f, f),
+                                              fi=(-math.pi / 2,) * 3, label="vib"))   # +a sin(wt)
+        v0 = tuple(map(float, geo.screen_motion(0.0, v.amplitude_m, f, sess.vib_dir)[1]))
+        for i in fids:                      # the engine sets it from the first step on
+            O.bodies[i].state.vel = v0
+    newton = W.NewtonIntegrator(damping=0.0, gravity=tuple(map(float, sess.g0)), label="newton")
+    if v.method == "frame":
+        newton.mask = SPHERE_MASK & 1          # static facets are skipped
+    sess.newton = newton
+    engines.append(newton)
+    if v.method == "frame" and v.amplitude_m > 0:
+        engines.append(W.PyRunner(iterPeriod=1, command=GRAVITY_CMD, label="sf_gravity"))
+    engines.append(W.PyRunner(iterPeriod=cfg.guard.check_every_steps, command=TICK_CMD, label="sf_tick"))
+    e = cfg.export
+    if e.every_steps > 0:
+        engines.append(W.PyRunner(iterPeriod=e.every_steps, command=EXPORT_CMD, label="sf_export"))
+    else:
+        engines.append(W.PyRunner(virtPeriod=e.every_s, command=EXPORT_CMD, label="sf_export"))
+    O.engines = engines
+    O.dt = dt
+    HOOKS = sess
+    # the initial bed
+    if cfg.feed.initial_particles > 0:
+        vols = [0.0, 0.0]
+        want = []
+        for _ in range(cfg.feed.initial_particles):
+            s = geo.next_species(vols, cfg.feed.small_volume_fraction)
+            vols[s] += sess.species[s]["radius"] ** 3
+            want.append(s)
+        radii = np.array([sess.species[s]["radius"] for s in want])
+        period = (lay.cell_physical[0], lay.cell_physical[1], 0.0)
+        pos, ok = geo.place_spheres(sess.rng, radii, lay.bed_lo, lay.bed_hi, period=period)
+        sess._add_spheres([want[k] for k in np.flatnonzero(ok)], pos, (0.0, 0.0, 0.0))
+        sess.state.placement_failures += int(len(ok) - ok.sum())
+    sess.state.rng_state = sess.rng.bit_generator.state
+    yade_pw = utils.PWaveTimeStep() if cfg.feed.initial_particles > 0 else est["pwave_dt"]
+    est["yade_pwave_dt"] = yade_pw
+    if writer is None:
+        writer = schema.RunWriter(
+            out_path, config=cfg.to_json(), yade_version=getattr(yade.config, "version", ""), dt=dt,
+            gravity=sess.g0, screen_origin=(lay.ox, 0.0, lay.oz), screen_axes=np.eye(3),
+            species=sess.species, cell=lay.cell_physical, mode=mode)
+    sess.writer = writer
+    sess.log("scene %s: plate %.4g x %.4g m, %d facets (%d plate), feed %.0f /s, dt = %.4g s "
+             "(%.2f x PWave %.4g s; limit %.2f x for e = %g)%s, vibration %s f = %g Hz a = %g m (%s)" % (
+                 lay.kind, lay.plate_length, lay.plate_width, len(fids), n_plate, lay.rate, dt,
+                 dt / est["pwave_dt"], est["pwave_dt"], est["limit_factor"], est["restitution_min"],
+                 " FORCED above the limit" if est.get("forced") else "", v.direction, v.frequency_hz,
+                 v.amplitude_m, v.method))
+    return sess
+
+
+def resume(cfg, out_path, yade, quiet=False):
+    """Continue the run in out_path from its last checkpoint: O.load the scene, restore the
+    RunState, reopen the file (mode 'a') and drop the frames and passage rows written after
+    the checkpoint.  Returns the Session (then call .run()).  Raises ConfigError when there is
+    no checkpoint or the configuration differs from the run's (other than duration/threads)."""
+    global HOOKS
+    import os
+    from .config import ConfigError
+    dt, est = ts.choose_dt(cfg)
+    sess = Session(cfg, out_path, yade, dt, est, quiet=quiet)
+    jpath, _ = sess.checkpoint_paths()
+    if not os.path.exists(jpath):
+        raise ConfigError("--resume: no checkpoint %s (export.checkpoint_every_frames = %d); "
+                          "the run cannot be continued" % (jpath, cfg.export.checkpoint_every_frames))
+    with open(jpath) as fh:
+        ck = json.load(fh)
+    old, new = dict(ck["config"]), json.loads(cfg.to_json())
+    for d in (old, new):
+        d["time"] = {k: v for k, v in d["time"].items() if k not in ("duration_s", "threads")}
+    if old != new:
+        diff = sorted("%s.%s" % (sec, k) for sec in new if isinstance(new[sec], dict)
+                      for k in new[sec] if old.get(sec, {}).get(k) != new[sec][k])
+        raise ConfigError("--resume: the configuration differs from the run's in %s; only "
+                          "time.duration_s and time.threads may change" % (", ".join(diff) or "name"))
+    O = yade.wrapper.Omega()
+    O.load(os.path.join(os.path.dirname(jpath), ck["scene"]))
+    if O.periodic:
+        O.bodies.enableRedirection = False
+    sess.state = RunState(**ck["state"])
+    sess.rng.bit_generator.state = sess.state.rng_state
+    sess.mat_p = [i for i, m in enumerate(O.materials) if m.label == "particle"][0]
+    sess.newton = [e for e in O.engines if getattr(e, "label", "") == "newton"][0]
+    w = schema.RunWriter(out_path, mode="a")
+    w.truncate_frames(ck["time"])
+    w.truncate_passage(ck["time"])
+    sess.writer = w
+    sess.state.frames = w.next_index
+    HOOKS = sess
+    sess.log("resumed %s at t = %.6g s (iteration %d) from %s" % (out_path, O.time, O.iter, ck["scene"]))
+    return sess

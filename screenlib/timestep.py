@@ -1,0 +1,106 @@
+"""Time step: estimates, the measured stability limit, the default, and the refusal message.
+
+Pure Python (no YADE).  Definitions:
+
+* P-wave time step (YADE's ``utils.PWaveTimeStep``): min over spheres of r / sqrt(E / rho),
+  E = 2 G (1 + nu).  3 mm beads of Table 3.1: 1.004e-5 s.
+* Rayleigh time (EDEM's critical step): pi r sqrt(rho / G) / (0.1631 nu + 0.8766);
+  3 mm beads: 5.49e-5 s, so PWave = 0.183 Rayleigh.
+
+Measured with YADE 2023.02a on this scene (a bed of 3/5 mm beads on the facet screen,
+Hertz-Mindlin with restitution damping): with e = 0.1 the bed is stable up to 1.2 x PWave,
+blows up after ~1800 steps at 1.4 x and within 50-70 steps at >= 1.6 x; with e = 0.9 even
+4 x PWave is stable.  The viscous damping of low restitution is what shrinks the limit: for
+an explicit integrator with damping ratio z the limit scales as sqrt(1 + z^2) - z.  The limit
+used here is that scaling calibrated on the measured 1.2 x at e = 0.1 (conservative at high e:
+2.0 x at e = 0.9 where 4 x was measured stable).  The common "20-40 % of the Rayleigh time"
+rule (1.1-2.2 x PWave) is therefore unsafe for e = 0.1.
+"""
+from __future__ import annotations
+
+import math
+
+from .config import ConfigError
+
+MEASURED = {  # restitution -> (largest stable factor, smallest unstable factor) of PWave
+    0.1: (1.2, 1.4),
+    0.9: (4.0, None),
+}
+_CAL_E, _CAL_FACTOR = 0.1, 1.2
+
+
+def young(shear_modulus, poisson):
+    return 2.0 * shear_modulus * (1.0 + poisson)
+
+
+def pwave_dt(radius, shear_modulus, poisson, density):
+    """YADE's P-wave estimate for one sphere: r / sqrt(E / rho)."""
+    return radius / math.sqrt(young(shear_modulus, poisson) / density)
+
+
+def rayleigh_dt(radius, shear_modulus, poisson, density):
+    """Rayleigh time: pi r sqrt(rho / G) / (0.1631 nu + 0.8766)."""
+    return math.pi * radius * math.sqrt(density / shear_modulus) / (0.1631 * poisson + 0.8766)
+
+
+def damping_ratio(restitution):
+    """Damping ratio z of the restitution-based viscous damping: -ln e / sqrt(ln^2 e + pi^2)."""
+    if not 0 < restitution <= 1:
+        raise ValueError("restitution must be in (0, 1], got %r" % (restitution,))
+    le = math.log(restitution)
+    return -le / math.sqrt(le * le + math.pi ** 2)
+
+
+def _scale(restitution):
+    z = damping_ratio(restitution)
+    return math.sqrt(1.0 + z * z) - z
+
+
+def stability_factor(restitution):
+    """Largest safe dt / PWave for the smallest restitution in the scene (see module doc)."""
+    return _CAL_FACTOR * _scale(restitution) / _scale(_CAL_E)
+
+
+def scene_estimates(cfg):
+    """PWave, Rayleigh, the limit and the default dt (s) for a RunConfig, as a dict."""
+    m, fd = cfg.material, cfg.feed
+    r = fd.d_small_m / 2.0
+    pw = pwave_dt(r, m.particle_shear_modulus_pa, m.particle_poisson, m.particle_density_kg_m3)
+    ry = rayleigh_dt(r, m.particle_shear_modulus_pa, m.particle_poisson, m.particle_density_kg_m3)
+    e_min = min(m.restitution_pp, m.restitution_ps)
+    fac = stability_factor(e_min)
+    return {"pwave_dt": pw, "rayleigh_dt": ry, "restitution_min": e_min,
+            "limit_factor": fac, "limit_dt": fac * pw, "default_dt": cfg.time.dt_safety * pw}
+
+
+def refusal_message(dt, est, key="time.dt_s"):
+    return ("%s = %.4g s is above the stability limit %.4g s (%.2f x the P-wave time step "
+            "%.4g s for restitution %g; allowed: 0 < dt <= %.4g s); use a smaller dt or set "
+            "time.force_dt = true to run anyway" % (
+                key, dt, est["limit_dt"], est["limit_factor"], est["pwave_dt"],
+                est["restitution_min"], est["limit_dt"]))
+
+
+def choose_dt(cfg):
+    """The time step for a run: time.dt_s if set (refused above the limit unless
+    time.force_dt), else time.dt_safety x PWave (refused likewise).  Returns (dt, estimates);
+    raises ConfigError with refusal_message otherwise."""
+    est = scene_estimates(cfg)
+    t = cfg.time
+    if t.dt_s > 0:
+        dt, key = t.dt_s, "time.dt_s"
+    else:
+        dt, key = est["default_dt"], "time.dt_safety"
+    if not (math.isfinite(dt) and dt > 0):
+        raise ConfigError("%s gives dt = %r: allowed a finite dt > 0" % (key, dt))
+    if dt > est["limit_dt"] * (1 + 1e-12) and not t.force_dt:
+        if key == "time.dt_safety":
+            raise ConfigError(
+                "time.dt_safety = %g gives dt = %.4g s, above the stability limit %.4g s "
+                "(allowed: dt_safety <= %.2f for restitution %g); lower it or set "
+                "time.force_dt = true" % (t.dt_safety, dt, est["limit_dt"], est["limit_factor"],
+                                          est["restitution_min"]))
+        raise ConfigError(refusal_message(dt, est, key))
+    est["dt"] = dt
+    est["forced"] = bool(dt > est["limit_dt"] * (1 + 1e-12))
+    return dt, est

@@ -1,0 +1,127 @@
+"""screenlib.geometry: pure numpy, exact plate area, no triangle over a hole, walls, helpers."""
+import math
+
+import numpy as np
+import pytest
+
+from screenlib import geometry as g
+
+
+def _point_in_triangles(tris, p):
+    """True if point p (x, y) is inside any triangle (z = 0)."""
+    a, b, c = tris[:, 0, :2], tris[:, 1, :2], tris[:, 2, :2]
+
+    def cross(u, v, w):
+        return (v[:, 0] - u[:, 0]) * (w[1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (w[0] - u[:, 0])
+    d1, d2, d3 = cross(a, b, p), cross(b, c, p), cross(c, a, p)
+    neg = (d1 < 0) | (d2 < 0) | (d3 < 0)
+    pos = (d1 > 0) | (d2 > 0) | (d3 > 0)
+    return bool(np.any(~(neg & pos)))
+
+
+@pytest.mark.parametrize("L,W,a,b,px,py", [
+    (0.450, 0.308, 3.5e-3, 1e-3, False, False),     # thesis screen
+    (0.100, 0.0225, 3.5e-3, 1e-3, False, True),     # strip, periodic across
+    (0.045, 0.0225, 3.5e-3, 1e-3, True, True),      # fully periodic strip
+    (0.0301, 0.0177, 2.0e-3, 0.7e-3, False, False),
+])
+def test_plate_area_exact(L, W, a, b, px, py):
+    tris = g.perforated_plate(L, W, a, b, px, py)
+    holes = g.hole_rectangles(L, W, a, b, px, py)
+    assert tris.shape[1:] == (3, 3)
+    assert np.all(tris[:, :, 2] == 0)
+    area = g.triangle_areas(tris).sum()
+    assert area == pytest.approx(L * W - len(holes) * a * a, rel=1e-12)
+    assert g.check_plate(tris, holes, L, W)
+    assert tris[:, :, 0].min() >= -1e-15 and tris[:, :, 0].max() <= L + 1e-12
+    assert tris[:, :, 1].min() >= -1e-15 and tris[:, :, 1].max() <= W + 1e-12
+
+
+def test_thesis_plate_counts():
+    holes = g.hole_rectangles(0.450, 0.308, 3.5e-3, 1e-3)
+    bx, hx = g.hole_layout(0.450, 3.5e-3, 1e-3)
+    by, hy = g.hole_layout(0.308, 3.5e-3, 1e-3)
+    assert (len(hx), len(hy)) == (99, 68)
+    assert len(holes) == 99 * 68
+    # holes are exactly aperture wide, internal bars exactly bar wide, edges at least one bar
+    assert np.allclose([h1 - h0 for h0, h1 in hx], 3.5e-3)
+    assert np.allclose([b1 - b0 for b0, b1 in bx[1:-1]], 1e-3)
+    assert bx[0][1] - bx[0][0] >= 1e-3 - 1e-15 and bx[-1][1] - bx[-1][0] >= 1e-3 - 1e-15
+    assert bx[0][1] - bx[0][0] == pytest.approx(bx[-1][1] - bx[-1][0])
+
+
+def test_no_triangle_covers_a_hole():
+    L, W, a, b = 0.03, 0.02, 3.5e-3, 1e-3
+    tris = g.perforated_plate(L, W, a, b)
+    rng = np.random.default_rng(0)
+    for h in g.hole_rectangles(L, W, a, b):
+        for p in rng.random((20, 2)):
+            q = (h[0] + (0.001 + 0.998 * p[0]) * (h[2] - h[0]), h[1] + (0.001 + 0.998 * p[1]) * (h[3] - h[1]))
+            assert not _point_in_triangles(tris, q)
+    # and every bar point is covered
+    bx, hx = g.hole_layout(L, a, b)
+    for x in (0.5 * (b0 + b1) for b0, b1 in bx):
+        assert _point_in_triangles(tris, (x, W / 2 + 1e-5))
+
+
+def test_periodic_tiles():
+    a, b = 3.5e-3, 1e-3
+    bars, holes = g.hole_layout(5 * (a + b), a, b, periodic=True)
+    assert len(holes) == 5 and bars[0] == (0.0, b)
+    with pytest.raises(ValueError):
+        g.hole_layout(0.0226, a, b, periodic=True)
+    assert g.periodic_extent(0.0226, a, b) == pytest.approx(5 * (a + b))
+
+
+def test_small_triangles():
+    tris = g.perforated_plate(0.45, 0.05, 3.5e-3, 1e-3)
+    ext = tris.max(axis=1) - tris.min(axis=1)
+    assert ext[:, :2].max() <= 2 * 4.5e-3
+
+
+def test_walls_split():
+    w = g.wall_rectangle((0, 0, 0), (0.1, 0, 0), (0, 0, 0.04), max_piece=0.01)
+    assert w.shape == (2 * 10 * 4, 3, 3)
+    assert g.triangle_areas(w).sum() == pytest.approx(0.1 * 0.04)
+    assert (w.max(axis=1) - w.min(axis=1)).max() <= 0.01 + 1e-12
+    s = g.side_walls(0.45, 0.3, 0.04, 0.02)
+    assert set(np.unique(s[:, :, 1])) == {0.0, 0.3}
+    bw = g.back_wall(0.0225, 0.04, 0.01)
+    assert np.all(bw[:, :, 0] == 0) and g.triangle_areas(bw).sum() == pytest.approx(0.0225 * 0.04)
+
+
+def test_gravity_and_directions():
+    gv = g.gravity_vector(25.0)
+    assert np.linalg.norm(gv) == pytest.approx(9.81)
+    assert gv[0] > 0 and gv[2] < 0
+    assert math.degrees(math.atan2(gv[0], -gv[2])) == pytest.approx(25.0)
+    up = g.vibration_direction("vertical", 25.0)
+    assert np.dot(up, gv) == pytest.approx(-9.81)
+    assert np.allclose(g.vibration_direction("normal", 25.0), (0, 0, 1))
+    assert np.allclose(g.vibration_direction("throw", 25.0, 115.0), up)
+    with pytest.raises(ValueError):
+        g.vibration_direction("sideways", 25.0)
+    d, v = g.screen_motion(1 / 16.0, 1e-3, 4.0, (0, 0, 1))    # quarter period: max
+    assert np.allclose(d, (0, 0, 1e-3)) and np.allclose(v, 0, atol=1e-15)
+
+
+def test_feed_split():
+    assert g.number_fraction_small(0.5, 1.5e-3, 2.5e-3) == pytest.approx(0.8224, abs=1e-4)
+    vol = [0.0, 0.0]
+    vs, vl = (1.5e-3) ** 3, (2.5e-3) ** 3
+    for _ in range(2000):
+        s = g.next_species(vol, 0.5)
+        vol[s] += vs if s == 0 else vl
+    assert vol[0] / sum(vol) == pytest.approx(0.5, abs=0.01)
+
+
+def test_place_spheres_no_overlap_periodic():
+    rng = np.random.default_rng(3)
+    r = np.where(rng.random(80) < 0.8, 1.5e-3, 2.5e-3)
+    period = (0, 0.0225, 0)
+    pos, ok = g.place_spheres(rng, r, (0, 0, 0), (0.03, 0.0225, 0.02), period=period)
+    rr = r[ok]
+    assert ok.sum() > 60
+    d = np.linalg.norm(g.min_image(pos[:, None] - pos[None], period), axis=2)
+    np.fill_diagonal(d, np.inf)
+    assert np.all(d >= (rr[:, None] + rr[None]) * (1 - 1e-9))

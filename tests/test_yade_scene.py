@@ -1,0 +1,226 @@
+"""The YADE scene, for real: YADE runs in /usr/bin/python3 subprocesses (clean environment,
+every one with a timeout); this side (the venv) reads their JSON output and the run files."""
+import json
+import math
+import os
+import subprocess
+
+import h5py
+import numpy as np
+import pytest
+
+from screenlib import schema
+from screenlib.launcher import SYSTEM_PYTHON, clean_env
+
+pytestmark = pytest.mark.yade
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RUN = os.path.join(ROOT, "yade_scripts", "run_screen.py")
+SMALL = os.path.join(ROOT, "examples", "small_strip.toml")
+
+
+def run_screen(config, out, *sets, timeout=120, extra=()):
+    args = [SYSTEM_PYTHON, "-s", RUN, str(config), "--out", str(out), "--quiet"]
+    for s in sets:
+        args += ["--set", s]
+    return subprocess.run(args + list(extra), env=clean_env(1), capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT)
+
+
+def driver(name, *args, timeout=120):
+    p = subprocess.run([SYSTEM_PYTHON, "-s", os.path.join(ROOT, "tests", "yade_drivers", name), *args],
+                       env=clean_env(1), capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    assert p.returncode == 0, p.stderr[-3000:]
+    line = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")][-1]
+    return json.loads(line[7:])
+
+
+def frames(path):
+    with h5py.File(path, "r") as f:
+        out = []
+        for name in sorted(f["frames"]):
+            g = f["frames"][name]
+            d = {"time": g.attrs["time"], "fed": g.attrs["fed"][...]}
+            for grp in ("particles", "contacts", "screen"):
+                d[grp] = {k: g[grp][k][...] for k in g[grp]}
+            out.append(d)
+        passage = {k: f["passage"][k][...] for k in f["passage"]}
+        attrs = dict(f.attrs)
+    return out, passage, attrs
+
+
+# ---------------------------------------------------------------- restitution
+@pytest.fixture(scope="module")
+def restitution():
+    return driver("restitution.py", "0.5")
+
+
+def test_restitution_sphere_on_bar(restitution):
+    assert restitution["wall_bar_contacts"] == 1
+    assert restitution["wall_bar"] == pytest.approx(0.2, rel=0.10)
+
+
+def test_restitution_head_on(restitution):
+    assert restitution["pp"] == pytest.approx(0.1, rel=0.10)
+
+
+def test_facet_edge_artefact_is_visible(restitution):
+    # an impact on the diagonal shared by two facets makes two contacts and less rebound
+    assert restitution["wall_diagonal_contacts"] == 2
+    assert restitution["wall_diagonal"] < 0.8 * restitution["wall_bar"]
+
+
+# ---------------------------------------------------------------- vibration
+def test_screen_displacement_is_a_sine(tmp_path):
+    cfg = tmp_path / "vib.toml"
+    f, a = 10.0, 2e-3
+    cfg.write_text('[scene]\nkind = "strip"\nstrip_length_m = 0.03\n'
+                   '[feed]\nrate_per_s = 0.0\ninitial_particles = 0\n'
+                   '[vibration]\nfrequency_hz = %r\namplitude_m = %r\ndirection = "vertical"\n'
+                   '[time]\nduration_s = 0.3\n[export]\nevery_s = 0.001\n' % (f, a))
+    p = run_screen(cfg, tmp_path / "out", timeout=120)
+    assert p.returncode == 0, p.stderr
+    fr, _, attrs = frames(tmp_path / "out" / "run.h5")
+    t = np.array([x["time"] for x in fr])
+    d = np.array([x["screen"]["displacement"] for x in fr])
+    v = np.array([x["screen"]["velocity"] for x in fr])
+    up = np.array([-math.sin(math.radians(25)), 0, math.cos(math.radians(25))])
+    s = d @ up
+    assert np.allclose(d - np.outer(s, up), 0, atol=1e-9)        # along the vertical only
+    # least squares s = A sin(wt) + B cos(wt) at the nominal f, then the period from zero crossings
+    w = 2 * math.pi * f
+    M = np.c_[np.sin(w * t), np.cos(w * t)]
+    (A, B), *_ = np.linalg.lstsq(M, s, rcond=None)
+    assert A == pytest.approx(a, rel=0.01)
+    assert abs(B) < 0.01 * a
+    assert np.max(np.abs(s - a * np.sin(w * t))) < 0.01 * a
+    up_cross = [t[i] - s[i] * (t[i + 1] - t[i]) / (s[i + 1] - s[i])
+                for i in range(len(s) - 1) if s[i] < 0 <= s[i + 1]]
+    period = np.mean(np.diff(up_cross))
+    assert period == pytest.approx(1 / f, rel=0.01)
+    assert np.max(np.abs(v @ up - a * w * np.cos(w * t))) < 0.02 * a * w
+
+
+# ---------------------------------------------------------------- a short strip run
+@pytest.fixture(scope="module")
+def strip_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("strip")
+    p = run_screen(SMALL, out, "duration_s=0.2", timeout=150)
+    return p, out / "small_strip.h5"
+
+
+def test_strip_runs_and_validates(strip_run):
+    p, path = strip_run
+    assert p.returncode == 0, p.stderr[-3000:]
+    summary = schema.validate(path)
+    assert summary["status"] == "finished" and summary["n_frames"] >= 10
+
+
+def test_strip_small_pass_large_never(strip_run):
+    p, path = strip_run
+    fr, passage, _ = frames(path)
+    through = passage["kind"] == schema.PASSAGE_THROUGH
+    assert np.sum(through & (passage["species"] == 0)) > 5
+    assert np.sum(through & (passage["species"] == 1)) == 0
+    assert np.all(passage["radius"][through] < 3.5e-3 / 2)
+
+
+def test_strip_mass_conservation_exact(strip_run):
+    p, path = strip_run
+    fr, passage, _ = frames(path)
+    for x in fr:
+        gone = passage["time"] <= x["time"]
+        for s in (0, 1):
+            present = int(np.sum(x["particles"]["species"] == s))
+            left = int(np.sum(gone & (passage["species"] == s)))
+            assert x["fed"][s] == present + left, (x["time"], s)
+    assert fr[-1]["fed"].sum() > fr[0]["fed"].sum()              # the feed ran
+
+
+def test_strip_frames_and_counts(strip_run):
+    p, path = strip_run
+    fr, passage, attrs = frames(path)
+    t = np.array([x["time"] for x in fr])
+    assert np.all(np.diff(t) > 0)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(0.2, abs=2 * attrs["dt"])
+    ids_seen = set()
+    for x in fr:
+        ids = x["particles"]["id"]
+        assert len(np.unique(ids)) == len(ids)
+        ids_seen |= set(ids.tolist())
+    assert len(np.unique(passage["id"])) == len(passage["id"])    # each particle leaves once
+    assert set(passage["id"].tolist()) <= ids_seen | set(passage["id"].tolist())
+    assert np.all(np.diff(passage["time"]) >= 0)
+    assert np.allclose(attrs["screen_axes"], np.eye(3))
+    assert attrs["gravity"][0] > 0 and attrs["cell"][1] == pytest.approx(0.0225)
+    # periodic images resolved: |branch| = radius for every contact, pos1 + branch1 = point
+    last = fr[-1]
+    P, C = last["particles"], last["contacts"]
+    assert len(C["id1"]) > 0
+    row = {k: j for j, k in enumerate(P["id"])}
+    i1 = np.array([row[k] for k in C["id1"]])
+    assert np.allclose(np.linalg.norm(C["branch1"], axis=1) / P["radius"][i1], 1, atol=0.01)
+    assert np.allclose(P["pos"][i1] + C["branch1"], C["point"], atol=1e-9)
+    pp = C["id2"] >= 0
+    i2 = np.array([row[k] for k in C["id2"][pp]])
+    assert np.allclose(np.linalg.norm(C["branch2"][pp], axis=1) / P["radius"][i2], 1, atol=0.01)
+    # force on id1 from id2 is repulsive along the normal
+    n = -C["branch1"] / np.linalg.norm(C["branch1"], axis=1)[:, None]
+    assert np.all(np.sum(C["force"] * n, axis=1) > 0)
+    assert np.all((P["pos"][:, 1] >= 0) & (P["pos"][:, 1] < attrs["cell"][1]))   # wrapped across
+
+
+# ---------------------------------------------------------------- time step and guard
+def test_unstable_dt_refused(tmp_path):
+    p = run_screen(SMALL, tmp_path, "dt_s=4e-5", timeout=60)
+    assert p.returncode == 2
+    assert "time.dt_s" in p.stderr and "stability limit" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "small_strip.h5").exists()
+
+
+def test_forced_unstable_run_stops_with_guard(tmp_path):
+    p = run_screen(SMALL, tmp_path, "dt_s=4e-5", "force_dt=true", "rate_per_s=0", timeout=90)
+    assert p.returncode == 3, p.stderr[-2000:]
+    assert "run guard" in p.stderr and "dt = 4e-05 s" in p.stderr and "t = " in p.stderr
+    assert "Traceback" not in p.stderr
+    s = schema.validate(tmp_path / "small_strip.h5")
+    assert s["status"].startswith("failed: run guard") and s["n_frames"] >= 1
+
+
+# ---------------------------------------------------------------- entry script behaviour
+def test_bad_config_exit_2(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[screen]\naperture_m = -1.0\n")
+    p = run_screen(bad, tmp_path / "o", timeout=60)
+    assert p.returncode == 2 and "screen.aperture_m" in p.stderr and "Traceback" not in p.stderr
+    p = run_screen(SMALL, tmp_path / "o", "frequency=3", timeout=60)
+    assert p.returncode == 2 and "frequency" in p.stderr
+
+
+def test_refuses_to_overwrite(tmp_path):
+    (tmp_path / "small_strip.h5").write_bytes(b"")
+    p = run_screen(SMALL, tmp_path, timeout=60)
+    assert p.returncode == 2 and "--resume" in p.stderr and "Traceback" not in p.stderr
+
+
+# ---------------------------------------------------------------- resume
+def test_resume_from_checkpoint(tmp_path):
+    p = run_screen(SMALL, tmp_path, "duration_s=0.1", "checkpoint_every_frames=2", timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert (tmp_path / "small_strip.ckpt.json").exists()
+    ck = json.loads((tmp_path / "small_strip.ckpt.json").read_text())
+    assert ck["time"] == pytest.approx(0.06, abs=1e-3)     # frames 0, .02 (2nd), .04, .06 (4th)
+    p = run_screen(SMALL, tmp_path, "duration_s=0.16", "checkpoint_every_frames=2", timeout=120,
+                   extra=["--resume"])
+    assert p.returncode == 0, p.stderr[-2000:]
+    s = schema.validate(tmp_path / "small_strip.h5")
+    assert s["status"] == "finished"
+    fr, passage, _ = frames(tmp_path / "small_strip.h5")
+    t = np.array([x["time"] for x in fr])
+    assert np.all(np.diff(t) > 0) and t[-1] == pytest.approx(0.16, abs=1e-4)
+    assert np.allclose(np.diff(t), 0.02, atol=1e-4)          # no frame lost or doubled
+    for x in fr:
+        gone = passage["time"] <= x["time"]
+        assert x["fed"].sum() == len(x["particles"]["id"]) + gone.sum()
+    # a changed configuration is refused
+    p = run_screen(SMALL, tmp_path, "duration_s=0.2", "frequency_hz=6", timeout=60, extra=["--resume"])
+    assert p.returncode == 2 and "frequency_hz" in p.stderr

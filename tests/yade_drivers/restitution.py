@@ -1,0 +1,89 @@
+"""Measured restitution with the project's materials and contact engines (real YADE).
+
+Usage: restitution.py [DT_SAFETY (default 0.5)] -> prints one JSON line:
+  {"wall_bar": e, "wall_diagonal": e, "wall_diagonal_contacts": n, "pp": e, "dt": ...}
+A 3 mm sphere hits the perforated plate at 1 m/s (no gravity) on a bar, away from the shared
+edges of the facets, and on the diagonal shared by two facets (the facet-edge artefact); two
+3 mm spheres collide head-on at 1 m/s relative speed."""
+import json
+import sys
+
+import numpy as np
+
+from screenlib import config as C
+from screenlib import geometry as geo
+from screenlib import scene
+from screenlib.yadeenv import import_yade
+
+yade = import_yade(threads=1)
+from yade import utils  # noqa: E402
+W = yade.wrapper
+O = W.Omega()
+cfg = C.from_flat({"dt_safety": float(sys.argv[1]) if len(sys.argv) > 1 else 0.5})
+R = cfg.feed.d_small_m / 2
+
+
+def setup():
+    O.reset()
+    mp, ms, ip2 = scene.materials(cfg, yade)
+    collider, loop = scene.contact_engines(cfg, yade, ip2, verlet=0.25 * cfg.feed.d_small_m)
+    O.engines = [W.ForceResetter(), collider, loop, W.NewtonIntegrator(damping=0.0, gravity=(0, 0, 0))]
+    return mp, ms
+
+
+def run_contact(get_vn, max_steps=200000):
+    """Step until a contact has started and ended; returns (vn_in, vn_out, max contacts)."""
+    vin = get_vn()
+    started, nmax = False, 0
+    for _ in range(max_steps):
+        O.run(1, True)
+        n = sum(1 for i in O.interactions.all(True) if i.phys.normalForce.norm() > 0)
+        nmax = max(nmax, n)
+        if n and not started:
+            started = True
+        elif started and n == 0:
+            break
+    return vin, get_vn(), nmax
+
+
+def wall(xy, v=1.0):
+    mp, ms = setup()
+    a, b = cfg.screen.aperture_m, cfg.screen.bar_m
+    L = 5 * (a + b) + b
+    tris = geo.perforated_plate(L, L, a, b)
+    O.bodies.append([utils.facet([tuple(map(float, p)) for p in t], fixed=True, material=ms,
+                                 mask=scene.FACET_MASK) for t in tris])
+    s = O.bodies.append(utils.sphere((xy[0], xy[1], R + 1e-5), R, material=mp, mask=scene.SPHERE_MASK))
+    O.bodies[s].state.vel = (0, 0, -v)
+    O.dt = cfg.time.dt_safety * utils.PWaveTimeStep()
+    vin, vout, nmax = run_contact(lambda: O.bodies[s].state.vel[2])
+    return abs(vout / vin), nmax
+
+
+def pp(v=1.0):
+    mp, ms = setup()
+    s1 = O.bodies.append(utils.sphere((0, 0, 0), R, material=mp, mask=scene.SPHERE_MASK))
+    s2 = O.bodies.append(utils.sphere((2 * R + 1e-5, 0, 0), R, material=mp, mask=scene.SPHERE_MASK))
+    O.bodies[s1].state.vel = (v / 2, 0, 0)
+    O.bodies[s2].state.vel = (-v / 2, 0, 0)
+    O.dt = cfg.time.dt_safety * utils.PWaveTimeStep()
+    vin, vout, nmax = run_contact(lambda: O.bodies[s2].state.vel[0] - O.bodies[s1].state.vel[0])
+    return abs(vout / vin)
+
+
+a, b = cfg.screen.aperture_m, cfg.screen.bar_m
+p = a + b
+bars, holes = geo.hole_layout(5 * p + b, a, b)
+x0, y0 = bars[2][0], bars[2][0]           # an interior pitch cell: its bottom bar [x0, x0+p] x [y0, y0+b]
+res = {"dt_safety": cfg.time.dt_safety}
+res["wall_bar"], res["wall_bar_contacts"] = wall((x0 + 3.6e-3, y0 + 0.3e-3))
+res["wall_diagonal"], res["wall_diagonal_contacts"] = wall((x0 + p / 2, y0 + b / 2))
+offs = {}
+for d in (0.1e-3, 0.2e-3, 0.3e-3, 0.4e-3):       # distance from the diagonal, perpendicular
+    n = np.array([-b, p]) / np.hypot(p, b)       # unit normal of the diagonal (towards +y)
+    xy = np.array([x0 + p / 2, y0 + b / 2]) - d * n
+    offs["%.1f" % (d * 1e3)] = wall(xy)[0]
+res["wall_offset_mm"] = offs
+res["pp"] = pp()
+print("RESULT " + json.dumps(res), flush=True)
+sys.exit(0)

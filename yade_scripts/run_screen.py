@@ -1,0 +1,125 @@
+"""Run one vibrating-screen simulation (YADE in module mode under /usr/bin/python3).
+
+    run_screen.py CONFIG.toml --out DIR [--threads N] [--set key=value ...] [--resume]
+
+Writes DIR/<export.file_name> (the screenflow/1 HDF5 contract).  Exit codes: 0 finished;
+2 bad configuration or input (one line, no traceback); 3 the run guard stopped the run (the
+frames written so far are kept); 1 any other error (traceback); 130 interrupted.
+"""
+import argparse
+import os
+import shutil
+import sys
+import time
+
+MIN_FREE_BYTES = 200 * 1024 * 1024
+
+
+def fail(msg, code=2):
+    print("run_screen: " + msg, file=sys.stderr, flush=True)
+    sys.exit(code)
+
+
+def parse(argv):
+    p = argparse.ArgumentParser(prog="run_screen.py", description=__doc__.splitlines()[0])
+    p.add_argument("config")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--threads", type=int, default=None, help="OpenMP threads (default time.threads)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a configuration value (leaf or dotted name)")
+    p.add_argument("--resume", action="store_true", help="continue an existing run file")
+    p.add_argument("--quiet", action="store_true")
+    return p.parse_args(argv)
+
+
+def check_out_dir(out):
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as e:
+        fail("cannot create the output folder %s: %s" % (out, e.strerror))
+    if not os.path.isdir(out):
+        fail("%s is not a folder" % out)
+    probe = os.path.join(out, ".screenflow_write_test_%d" % os.getpid())
+    try:
+        with open(probe, "w") as fh:
+            fh.write("x")
+        os.remove(probe)
+    except OSError as e:
+        fail("the output folder %s is not writable: %s" % (out, e.strerror))
+    free = shutil.disk_usage(out).free
+    if free < MIN_FREE_BYTES:
+        fail("only %.0f MB free in %s (need at least %.0f MB)" % (free / 2**20, out, MIN_FREE_BYTES / 2**20))
+
+
+def main(argv=None):
+    a = parse(sys.argv[1:] if argv is None else argv)
+    from screenlib import config as C
+    from screenlib import timestep as ts
+    overrides = {}
+    for item in a.set:
+        if "=" not in item:
+            fail("--set %r: expected KEY=VALUE" % item)
+        k, v = item.split("=", 1)
+        overrides[k.strip()] = v.strip()
+    if a.threads is not None:
+        overrides["time.threads"] = str(a.threads)
+    try:
+        cfg = C.load(a.config, overrides or None)
+        dt, est = ts.choose_dt(cfg)
+    except C.ConfigError as e:
+        fail(str(e))
+    check_out_dir(a.out)
+    path = os.path.join(a.out, cfg.export.file_name)
+    if os.path.exists(path) and not a.resume:
+        fail("%s already exists; refusing to overwrite it (use --resume to continue that run, "
+             "or remove the file / choose another --out)" % path)
+    if a.resume and not os.path.exists(path):
+        fail("--resume: %s does not exist" % path)
+
+    from screenlib.yadeenv import import_yade
+    yade = import_yade(threads=cfg.time.threads)
+    from screenlib import scene
+    t0 = time.time()
+    if a.resume:
+        try:
+            sess = scene.resume(cfg, path, yade, quiet=a.quiet)
+        except C.ConfigError as e:
+            fail(str(e))
+    else:
+        sess = scene.build(cfg, path, yade, quiet=a.quiet)
+    try:
+        try:
+            sess.run()
+        except KeyboardInterrupt:
+            sess.O.pause()
+            sess._flush_passage()
+            sess.writer.set_status("failed: interrupted at t = %.6g s" % sess.O.time)
+            print("run_screen: interrupted at t = %.6g s; frames so far are kept in %s" % (
+                sess.O.time, path), file=sys.stderr)
+            return 130
+        except scene.GuardStop as e:
+            sess.writer.set_status("failed: " + str(e))
+            print("run_screen: " + str(e), file=sys.stderr, flush=True)
+            print("run_screen: frames up to t = %.6g s are kept in %s" % (
+                sess.state.last_frame_time, path), file=sys.stderr, flush=True)
+            return 3
+        except BaseException as e:
+            sess.writer.set_status("failed: %s: %s" % (type(e).__name__, str(e).splitlines()[0] if str(e) else ""))
+            raise
+        mb = sess.mass_balance()
+        sess.writer.set_status("finished")
+        with open(os.path.join(a.out, os.path.splitext(cfg.export.file_name)[0] + ".state.json"), "w") as fh:
+            fh.write(sess.state.to_json())
+        print("done: %d frames, fed %s, passed %s, discharged %s, present %d, mass balance %s, "
+              "wall %.1f s, export hook %.1f%% and tick %.1f%% of the wall time -> %s" % (
+                  sess.state.frames, mb["fed"], mb["passed"], mb["discharged"], mb["present"],
+                  "ok" if mb["ok"] else "VIOLATED", time.time() - t0,
+                  100 * sess.hook_time / max(time.time() - t0, 1e-9),
+                  100 * sess.tick_time / max(time.time() - t0, 1e-9), path), flush=True)
+        return 0 if mb["ok"] else 1
+    finally:
+        sess.writer.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
