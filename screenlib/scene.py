@@ -101,11 +101,12 @@ def layout(cfg) -> Layout:
     below = 2.0 * dl
     feed_lo = (ox, 0.0, oz + fd.feed_height_m)
     feed_hi = (ox + min(fd.feed_zone_length_m, L), W, oz + fd.feed_height_m + box_h)
-    # initial bed: a loose cloud over the plate, ~25 % solid, at least 3 large diameters high
+    # initial bed: a loose cloud over the plate, ~15 % solid (denser clouds leave large spheres
+    # unplaced and bias the 50/50 split), at least 3 large diameters high
     vs, vl = (4 / 3) * math.pi * (fd.d_small_m / 2) ** 3, (4 / 3) * math.pi * (dl / 2) ** 3
     pn = geo.number_fraction_small(fd.small_volume_fraction, fd.d_small_m / 2, dl / 2)
     vol = fd.initial_particles * (pn * vs + (1 - pn) * vl)
-    h = max(3 * dl, vol / (0.25 * L * W))
+    h = max(3 * dl, vol / (0.15 * L * W))
     bed_lo = (ox, 0.0, oz + 0.5 * fd.d_small_m)
     bed_hi = (ox + L, W, oz + 0.5 * fd.d_small_m + h)
     if sc.kind != "full":
@@ -697,6 +698,7 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
             s = geo.next_species(vols, cfg.feed.small_volume_fraction)
             vols[s] += sess.species[s]["radius"] ** 3
             want.append(s)
+        want.sort(key=lambda s: -sess.species[s]["radius"])   # large first: random sequential
         radii = np.array([sess.species[s]["radius"] for s in want])
         period = (lay.cell_physical[0], lay.cell_physical[1], 0.0)
         pos, ok = geo.place_spheres(sess.rng, radii, lay.bed_lo, lay.bed_hi, period=period)
