@@ -96,10 +96,20 @@ def main():
 
     # depth profile, 100 points, averaged over the full box in x and y
     z = np.linspace(0, box[2], 100)
+    win = dict(x_window=(0, box[0]), y_window=(0, box[1]))
     t = time.perf_counter()
-    prof = DepthProfile(z, x_window=(0, box[0]), y_window=(0, box[1])).compute((P, C))
+    prof = DepthProfile(z, **win).compute((P, C))
     res["profile"] = time.perf_counter() - t
-    print("depth profile (100 points, all fields): %.2f s" % res["profile"])
+    t = time.perf_counter()
+    prof_ref = DepthProfile(z, engine="pairs", **win).compute((P, C))
+    res["profile_ref"] = time.perf_counter() - t
+    t = time.perf_counter()
+    prof_g4 = DepthProfile(z, line_rule="gauss4", **win).compute((P, C))
+    res["profile_g4"] = time.perf_counter() - t
+    res["profile_err"] = fields_err(prof.fields, prof_ref.fields)
+    res["profile_g4_err"] = rel(prof_g4.fields.contact_stress, prof_ref.fields.contact_stress)
+    print("depth profile (100 points, all fields): %.2f s (reference pair engine %.2f s, gauss4 %.2f s); "
+          "max rel. difference %s" % (res["profile"], res["profile_ref"], res["profile_g4"], res["profile_err"]))
 
     # 3D grid 50 x 25 x 40 (scaled with --quick)
     s = (n / 20000) ** (1 / 3)
@@ -112,9 +122,21 @@ def main():
     cg = CoarseGrainer(5e-3, 3.0).compute(P, C, pts)
     res["grid"] = time.perf_counter() - t
     t = time.perf_counter()
-    CoarseGrainer(5e-3, 3.0).compute(P, None, pts)
+    CoarseGrainer(5e-3, 3.0, workers=1).compute(P, C, pts)
+    res["grid_1w"] = time.perf_counter() - t
+    t = time.perf_counter()
+    cg4 = CoarseGrainer(5e-3, 3.0, line_rule="gauss4").compute(P, C, pts)
+    res["grid_g4"] = time.perf_counter() - t
+    t = time.perf_counter()
+    cgp = CoarseGrainer(5e-3, 3.0).compute(P, None, pts)
     res["grid_particles"] = time.perf_counter() - t
-    print("grid %dx%dx%d: %.1f s (particles only %.1f s)" % (nx, ny, nz, res["grid"], res["grid_particles"]))
+    t = time.perf_counter()
+    cgp_ref = CoarseGrainer(5e-3, 3.0, engine="pairs").compute(P, None, pts)
+    res["grid_particles_ref"] = time.perf_counter() - t
+    res["grid_particles_err"] = fields_err(cgp.fields, cgp_ref.fields)
+    print("grid %dx%dx%d: %.2f s (1 worker %.2f s, gauss4 %.2f s); particles only %.2f s (reference pair engine %.1f s, "
+          "max rel. difference %s)" % (nx, ny, nz, res["grid"], res["grid_1w"], res["grid_g4"], res["grid_particles"],
+                                       res["grid_particles_ref"], res["grid_particles_err"]))
     res["grid_shape"] = (nx, ny, nz)
 
     # direct all-pairs reference on a subset of grid points, scaled to the whole grid
@@ -124,12 +146,18 @@ def main():
     td = (time.perf_counter() - t) * len(pts) / len(sub)
     res["direct"] = td
     f = cg.fields
-    err = max(np.abs(f.density[sub] - rho_d).max() / rho_d.max(),
-              np.abs(f.momentum[sub] - mom_d).max() / np.abs(mom_d).max(),
-              np.abs(f.contact_stress[sub] - sig_d).max() / np.abs(sig_d).max())
-    res["direct_err"] = err
-    print("direct all-pairs (scaled from %d points): %.0f s -> speed-up %.1fx, max rel. difference %.1e"
-          % (len(sub), td, td / res["grid"], err))
+    res["direct_err_rho_mom"] = max(rel(f.density[sub], rho_d), rel(f.momentum[sub], mom_d))
+    res["direct_err_sig"] = rel(f.contact_stress[sub], sig_d)
+    res["direct_err_sig_g4"] = rel(cg4.fields.contact_stress[sub], sig_d)
+    t = time.perf_counter()
+    sig_x = CoarseGrainer(5e-3, 3.0, line_rule="exact", gradients=False).compute(P, C, pts[sub]).fields.contact_stress
+    res["exact_sub"] = time.perf_counter() - t
+    res["direct_err_sig_exact"] = rel(sig_x, sig_d)
+    res["direct_err"] = res["direct_err_rho_mom"]
+    print("direct all-pairs (scaled from %d points): %.0f s -> speed-up %.0fx; max rel. difference density/momentum %.1e, "
+          "contact stress %.1e (gauss2), %.1e (gauss4), %.1e (exact rule)"
+          % (len(sub), td, td / res["grid"], res["direct_err_rho_mom"], res["direct_err_sig"], res["direct_err_sig_g4"],
+             res["direct_err_sig_exact"]))
 
     # cut-off 2w..5w: error of the profile against 8w, and time
     cut_rows = []
@@ -184,6 +212,18 @@ def main():
     write_doc(res)
 
 
+def rel(a, b):
+    return float(np.abs(np.asarray(a) - np.asarray(b)).max() / max(np.abs(b).max(), 1e-300))
+
+
+def fields_err(a, b):
+    """Max relative difference (to each field's max) over the particle fields, and of the
+    contact stress separately: "particles e / contacts e"."""
+    names = ("density", "volume_fraction", "momentum", "kinetic_stress", "density_gradient", "momentum_gradient")
+    e = max(rel(getattr(a, n), getattr(b, n)) for n in names)
+    return "%.1e / %.1e" % (e, rel(a.contact_stress, b.contact_stress))
+
+
 def shear_bias(c):
     """Relative shear-rate error on a lattice in linear shear (w = spacing)."""
     a, gam = 2e-3, 10.0
@@ -234,14 +274,25 @@ def write_doc(res):
              "Generated by `benchmarks/cg_speed.py`%s on this machine (2 vCPUs, shared with other jobs while "
              "measured: timings are noisy, see the note below)." % (" --quick" if res["n"] != 20000 else ""), "",
              "Case: %d spheres (radii 0.86 / 1.43 mm, phi ~ 0.5), %d contacts, Gaussian w = 5 mm cut at 3w." % (res["n"], res["contacts"]), "",
-             "| task | ours [s] | MercuryCG anchor [s] | goal |", "|---|---|---|---|",
-             "| read the frame from HDF5 (floor) | %.2f | 0.2 (ASCII) | |" % res["read"],
-             "| 100-point depth profile, all fields | %.2f | 0.37 | |" % res["profile"],
-             "| %dx%dx%d grid, all fields | %.1f | 9.4 | <= 2 |" % (nx, ny, nz, res["grid"]),
-             "| same grid, particle fields only | %.1f | 1.6 | |" % res["grid_particles"],
-             "| direct all-pairs numpy, same grid (scaled) | %.0f | | |" % res["direct"], "",
-             "Neighbour search vs direct all-pairs: **%.1fx** faster, max relative difference %.1e (goal >= 20x, 1e-6)."
-             % (res["direct"] / res["grid"], res["direct_err"]), "",
+             "| task | ours [s] | MercuryCG anchor [s] | goal | max rel. difference vs reference (particle fields / contact stress) |",
+             "|---|---|---|---|---|",
+             "| read the frame from HDF5 (floor) | %.2f | 0.2 (ASCII) | | |" % res["read"],
+             "| 100-point depth profile, all fields (default: separable, line rule `split`) | %.2f | 0.37 | well under 0.5 | %s |"
+             % (res["profile"], res["profile_err"]),
+             "| same profile, line rule `gauss4` | %.2f | | | contact stress %.1e |" % (res["profile_g4"], res["profile_g4_err"]),
+             "| same profile, reference pair engine (`engine=\"pairs\"`, the code before) | %.2f | | | (reference) |" % res["profile_ref"],
+             "| %dx%dx%d grid, all fields (default: 2 workers, line rule `gauss2`) | %.2f | 9.4 | <= 2 | %.1e / %.1e (vs direct) |"
+             % (nx, ny, nz, res["grid"], res["direct_err_rho_mom"], res["direct_err_sig"]),
+             "| same grid, 1 worker | %.2f | | | |" % res["grid_1w"],
+             "| same grid, line rule `gauss4` | %.2f | | | contact stress %.1e (vs direct) |" % (res["grid_g4"], res["direct_err_sig_g4"]),
+             "| same grid, particle fields only | %.2f | 1.6 | | %s |" % (res["grid_particles"], res["grid_particles_err"].split(" / ")[0]),
+             "| same, reference pair engine | %.1f | | | (reference) |" % res["grid_particles_ref"],
+             "| direct all-pairs numpy, same grid (scaled) | %.0f | | | |" % res["direct"], "",
+             "Separable grid path vs direct all-pairs: **%.0fx** faster (all fields; particle fields only: %.0fx); max relative "
+             "difference %.1e for density and momentum, %.1e for the contact stress with the default `gauss2` nodes "
+             "(%.1e with `gauss4`, %.1e with the exact rule; goal >= 20x at 1e-6)."
+             % (res["direct"] / res["grid"], res["direct"] / res["grid_particles"], res["direct_err_rho_mom"],
+                res["direct_err_sig"], res["direct_err_sig_g4"], res["direct_err_sig_exact"]), "",
              "## Cut-off 2w..5w", "", "![cutoff](cg_cutoff.png)", "",
              "| cut-off | time/profile [s] | phi err (vs 8w) | sigma_zz err | shear-rate bias (lattice, w = spacing) |",
              "|---|---|---|---|---|"]
@@ -256,7 +307,11 @@ def write_doc(res):
               "![fast](cg_fast.png)", "", "| deposit spacing [mm] | time [s] | density err vs exact |", "|---|---|---|"]
     for h, dt, e in res["fast"]:
         lines.append("| %.1f | %.2f | %.1e |" % (h * 1e3, dt, e))
-    open(os.path.join(ROOT, "docs", "cg-performance.md"), "w").write("\n".join(lines) + "\n")
+    # the hand-written verdict below the tables is kept across runs
+    path = os.path.join(ROOT, "docs", "cg-performance.md")
+    old = open(path).read() if os.path.exists(path) else ""
+    verdict = old[old.index("## Verdict"):] if "## Verdict" in old else "## Verdict\n(write by hand after the run)\n"
+    open(path, "w").write("\n".join(lines) + "\n\n" + verdict)
 
 
 if __name__ == "__main__":

@@ -5,8 +5,10 @@
     for fr in run.frames(t0=1.0, t1=2.0):      # lazy: one frame in memory at a time
         s = fr.to_screen()                     # x down-slope, y across, z normal (depth)
 
-Files are opened with HDF5 locking off so that a run being written can be read.  A run killed
-mid-write (last frame without complete=1) is opened up to its last complete frame with a warning.
+Files are opened with HDF5 locking off so that a run being written can be read (frames appear
+as the writer flushes them, see docs/resilience.md).  A run killed mid-write (last frame without
+complete=1) or a file cut short is opened up to its last complete frame with a RuntimeWarning
+naming it.
 """
 from __future__ import annotations
 
@@ -91,13 +93,21 @@ class Run:
     """An open run file.  Use open_run(path)."""
 
     def __init__(self, path):
-        import h5py
         self.path = os.fspath(path)
         try:
-            info = schema.validate(self.path, allow_incomplete_last=True)
+            self._f, self.cut = schema.open_readonly(self.path)
         except schema.SchemaError as e:
             raise schema.SchemaError("%s: %s" % (self.path, e)) from None
-        self._f = h5py.File(self.path, "r", locking=False)
+        try:   # one handle for checking and reading: a file being written changes between opens
+            info = schema.validate_open(self._f, self.cut, allow_incomplete_last=True)
+            self._load(info)
+        except Exception as e:                 # noqa: BLE001
+            self._f.close()
+            if isinstance(e, schema.SchemaError):
+                raise schema.SchemaError("%s: %s" % (self.path, e)) from None
+            raise schema.SchemaError("%s: unreadable (%s: %s)" % (self.path, type(e).__name__, e)) from None
+
+    def _load(self, info):
         a = self._f.attrs
         self.config = json.loads(a["config"])
         self.status = _text(a["status"])
@@ -112,13 +122,28 @@ class Run:
                         "density": sp["density"][...].astype(float)}
         names = sorted(self._f["frames"].keys())
         self.incomplete_frame = None
-        if info["incomplete"]:
-            self.incomplete_frame = names[-1]
-            names = names[:-1]
-            warnings.warn("%s: frame %s is incomplete (the run was killed while writing it); "
-                          "reading up to frame %s" % (self.path, self.incomplete_frame,
-                                                      names[-1] if names else "(none)"),
-                          RuntimeWarning, stacklevel=3)
+        self.lost_frames = list(info["lost_frames"])
+        if self.cut is not None:
+            names = names[:info["n_frames"]]
+            self.incomplete_frame = self.lost_frames[0] if self.lost_frames else None
+            warnings.warn("%s: the file is cut short (%d of %d bytes)%s; reading its %d complete "
+                          "frames up to %s%s" % (
+                              self.path, self.cut[0], self.cut[1],
+                              ", frames %s lost" % ", ".join(self.lost_frames) if self.lost_frames else "",
+                              len(names), names[-1] if names else "(none)",
+                              " (t = %.6g s)" % info["last_time"] if names else ""),
+                          RuntimeWarning, stacklevel=4)
+        elif info["incomplete"]:
+            self.incomplete_frame = self.lost_frames[0]
+            names = names[:info["n_frames"]]
+            warnings.warn("%s: frame %s is incomplete (the run was killed while writing it%s); "
+                          "reading up to frame %s%s" % (
+                              self.path, self.incomplete_frame,
+                              "" if len(self.lost_frames) == 1 else
+                              "; %d frames lost" % len(self.lost_frames),
+                              names[-1] if names else "(none)",
+                              " (t = %.6g s)" % info["last_time"] if names else ""),
+                          RuntimeWarning, stacklevel=4)
         self._names = names
         self.times = np.array([self._f["frames"][n].attrs["time"] for n in names], float)
 
@@ -132,10 +157,14 @@ class Run:
         if not -n <= i < n:
             raise IndexError("frame index %d out of range (%d complete frames)" % (i, n))
         i = i % n
-        g = self._f["frames"][self._names[i]]
-        part = {k: g["particles"][k][...] for k in schema.PARTICLE_FIELDS}
-        cont = {k: g["contacts"][k][...] for k in schema.CONTACT_FIELDS}
-        scr = {k: g["screen"][k][...] for k in schema.SCREEN_FIELDS}
+        try:
+            g = self._f["frames"][self._names[i]]
+            part = {k: g["particles"][k][...] for k in schema.PARTICLE_FIELDS}
+            cont = {k: g["contacts"][k][...] for k in schema.CONTACT_FIELDS}
+            scr = {k: g["screen"][k][...] for k in schema.SCREEN_FIELDS}
+        except (OSError, KeyError, RuntimeError, ValueError) as e:   # damaged, or changed under us
+            raise schema.SchemaError("%s: frames/%s: unreadable (%s)" % (
+                self.path, self._names[i], e)) from None
         return Frame(float(g.attrs["time"]), int(g.attrs["iteration"]), part, cont, scr, index=i,
                      screen_origin=self.screen_origin, screen_axes=self.screen_axes,
                      cell=self.cell, gravity=self.gravity)

@@ -30,6 +30,8 @@ def cmd_run(a):
         cfgmod.load(a.config, overrides or None)
     except cfgmod.ConfigError as e:
         return _err(str(e))
+    except UnicodeDecodeError:
+        return _err("%s: not valid TOML: the file is not UTF-8 text" % a.config)
     out = a.out or os.path.join("runs", os.path.splitext(os.path.basename(a.config))[0])
     problem = check_output_dir(out)
     if problem:
@@ -37,18 +39,38 @@ def cmd_run(a):
     return run_config(a.config, out, threads=a.threads, resume=a.resume, overrides=a.set)
 
 
-MIN_FREE_BYTES = 200 * 2**20
+MIN_FREE_BYTES = 200 * 2**20   # default; the environment variable SCREENFLOW_MIN_FREE_MB overrides
 
 
-def check_output_dir(out, min_free=MIN_FREE_BYTES):
+def min_free_bytes():
+    """The free space a run needs at start-up: SCREENFLOW_MIN_FREE_MB [MB] or 200 MB.  Raises
+    ValueError (message names the variable) for a value that is not a number >= 0."""
+    v = os.environ.get("SCREENFLOW_MIN_FREE_MB", "")
+    if not v.strip():
+        return MIN_FREE_BYTES
+    try:
+        mb = float(v)
+    except ValueError:
+        mb = float("nan")
+    if not mb >= 0:
+        raise ValueError("SCREENFLOW_MIN_FREE_MB = %r must be a number of megabytes >= 0" % v)
+    return mb * 2**20
+
+
+def check_output_dir(out, min_free=None):
     """A message if `out` cannot take a run (not creatable, not writable, disk full), else None."""
     import shutil
+    if min_free is None:
+        try:
+            min_free = min_free_bytes()
+        except ValueError as e:
+            return str(e)
+    if os.path.exists(out) and not os.path.isdir(out):
+        return "output path %s exists and is not a folder" % out
     try:
         os.makedirs(out, exist_ok=True)
-    except OSError as e:
-        return "cannot create the output folder %s: %s" % (out, e.strerror or e)
-    if not os.path.isdir(out):
-        return "output path %s exists and is not a folder" % out
+    except (OSError, ValueError) as e:
+        return "cannot create the output folder %s: %s" % (out, getattr(e, "strerror", None) or e)
     probe = os.path.join(out, ".screenflow-write-test")
     try:
         with open(probe, "w") as fh:
@@ -58,8 +80,8 @@ def check_output_dir(out, min_free=MIN_FREE_BYTES):
         return "the output folder %s is not writable: %s" % (out, e.strerror or e)
     free = shutil.disk_usage(out).free
     if free < min_free:
-        return "only %.0f MB free in %s; a run needs at least %.0f MB" % (
-            free / 2**20, out, min_free / 2**20)
+        return ("only %.0f MB free in %s; a run needs at least %.0f MB (SCREENFLOW_MIN_FREE_MB)" % (
+            free / 2**20, out, min_free / 2**20))
     return None
 
 
@@ -68,10 +90,18 @@ def cmd_validate(a):
     code = 0
     for p in a.files:
         try:
-            s = validate(p, allow_incomplete_last=a.allow_incomplete)
+            s = validate(p, allow_incomplete_last=a.allow_incomplete, details=True)
+            notes = ""
+            if s["incomplete"]:
+                notes += ", frame%s %s incomplete or lost: readable up to frame %s" % (
+                    "s" if len(s["lost_frames"]) > 1 else "", ", ".join(s["lost_frames"]),
+                    s["last_complete"] or "(none)")
+                if s["last_complete"]:
+                    notes += " (t = %.6g s)" % s["last_time"]
+            if s["cut"]:
+                notes += ", file cut short (%d of %d bytes)" % tuple(s["cut"])
             print("%s: ok (%d frames, %d passage rows, status %s%s)" % (
-                p, s["n_frames"], s["n_passage"], s["status"],
-                ", last frame incomplete" if s["incomplete"] else ""))
+                p, s["n_frames"], s["n_passage"], s["status"], notes))
         except SchemaError as e:
             print("%s: INVALID: %s" % (p, e))
             code = 1
@@ -115,6 +145,10 @@ def main(argv=None):
         return a.func(a)
     except KeyboardInterrupt:
         return _err("interrupted", 130)
+    except OSError as e:      # a path the user gave that cannot be used: one line, exit 2
+        if e.filename is not None:
+            return _err("%s: %s" % (e.filename, e.strerror or e))
+        return _err(str(e))
 
 
 if __name__ == "__main__":

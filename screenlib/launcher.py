@@ -15,7 +15,7 @@ from .yadeenv import SYSTEM_PYTHON
 
 PROJECT_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN_SCRIPT = os.path.join(PROJECT_ROOT, "yade_scripts", "run_screen.py")
-KEEP_VARS = ("HOME", "LANG", "LC_ALL", "TMPDIR", "USER", "LOGNAME", "TERM")
+KEEP_VARS = ("HOME", "LANG", "LC_ALL", "TMPDIR", "USER", "LOGNAME", "TERM", "SCREENFLOW_MIN_FREE_MB")
 
 
 def clean_env(threads=1, extra=None):

@@ -42,6 +42,8 @@ FACET_MASK, SPHERE_MASK, AVOID_SELF_MASK = 6, 3, 4
 TICK_CMD = "import screenlib.scene as _s; _s.HOOKS.tick()"
 EXPORT_CMD = "import screenlib.scene as _s; _s.HOOKS.export()"
 GRAVITY_CMD = "import screenlib.scene as _s; _s.HOOKS.gravity()"
+SPEED_CMD = "import screenlib.scene as _s; _s.HOOKS.speed_check()"
+SPEED_CHECK_STEPS = 10   # cheap check of NewtonIntegrator.maxVelocitySq between full guard ticks
 
 
 class GuardStop(RuntimeError):
@@ -288,6 +290,31 @@ class Session:
         g = self.g0 + v.amplitude_m * self.omega ** 2 * math.sin(self.omega * O.time) * self.vib_dir
         self.newton.gravity = (float(g[0]), float(g[1]), float(g[2]))
 
+    def speed_check(self):
+        """Cheap guard between ticks (every SPEED_CHECK_STEPS steps): the kinetic energy per
+        mass from YADE's C++ utils.kineticEnergy().  An explosion grows by orders of magnitude
+        within a few tens of steps and then slows every step down (measured: with the full
+        tick every 200 steps a forced 4x PWave run crawled for minutes; checking every 10
+        steps stopped it at iteration 640).  NewtonIntegrator.maxVelocitySq is not a
+        measurement in this YADE (it stayed 2.0), hence the energy."""
+        if self.state.guard_message:
+            return
+        mass = getattr(self, "_guard_mass", 0.0)
+        if mass <= 0.0:
+            return
+        from yade import utils
+        ek = float(utils.kineticEnergy()) / mass
+        lim = self.cfg.guard.max_kinetic_energy_per_mass_j_kg
+        if not ek <= lim:
+            O = self.O
+            self.state.guard_message = (
+                "run guard: kinetic energy per mass %.3g J/kg exceeds "
+                "guard.max_kinetic_energy_per_mass_j_kg = %g at t = %.6g s (iteration %d) with "
+                "dt = %.4g s (%.2f x the P-wave step): the integration is unstable; reduce "
+                "time.dt_s or time.dt_safety" % (ek, lim, O.time, O.iter, self.dt,
+                                                 self.dt / self.est["pwave_dt"]))
+            O.stopAtIter = O.iter + 1
+
     # ---- tick: removal, guard, feed, progress
     def _tick(self):
         O = self.O
@@ -347,6 +374,9 @@ class Session:
     def _guard(self, ids, rad, pos, vel):
         g, st, lay = self.cfg.guard, self.state, self.lay
         O = self.O
+        # total particle mass, cached for speed_check between ticks
+        self._guard_mass = float(self.cfg.material.particle_density_kg_m3 * 4.0 / 3.0 * math.pi
+                                 * np.sum(rad ** 3))
         speed = np.sqrt(np.sum(vel * vel, axis=1))
         vmax = float(np.max(speed))
         w = rad ** 3
@@ -530,7 +560,7 @@ class Session:
     def checkpoint_paths(self):
         import os
         stem = os.path.splitext(self.out_path)[0]
-        return stem + ".ckpt.json", stem + ".ckpt.%d.yade.gz"
+        return checkpoint_json(self.out_path), stem + ".ckpt.%d.yade.gz"
 
     def checkpoint(self):
         """O.save the scene (new name each time) and then atomically point the JSON at it; the
@@ -541,6 +571,7 @@ class Session:
         ypath = ypat % O.iter
         tmp = ypath + ".tmp.yade.gz"
         O.save(tmp)
+        _fsync(tmp)
         os.replace(tmp, ypath)
         old = None
         if os.path.exists(jpath):
@@ -552,6 +583,8 @@ class Session:
         with open(jpath + ".tmp", "w") as fh:
             json.dump({"scene": os.path.basename(ypath), "time": O.time, "iteration": O.iter,
                        "state": json.loads(self.state.to_json()), "config": json.loads(self.cfg.to_json())}, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(jpath + ".tmp", jpath)
         if old and old != os.path.basename(ypath):
             try:
@@ -590,6 +623,16 @@ class Session:
         return {"fed": list(st.fed), "passed": list(st.passed), "discharged": list(st.discharged),
                 "present": present,
                 "ok": sum(st.fed) == present + sum(st.passed) + sum(st.discharged)}
+
+
+def _fsync(path):
+    """Push a file's data to the disk before it is renamed into place (power loss safety)."""
+    import os
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _lookup(ids, keys):
@@ -682,6 +725,8 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
     if v.method == "frame" and v.amplitude_m > 0:
         engines.append(W.PyRunner(iterPeriod=1, command=GRAVITY_CMD, label="sf_gravity"))
     engines.append(W.PyRunner(iterPeriod=cfg.guard.check_every_steps, command=TICK_CMD, label="sf_tick"))
+    if cfg.guard.check_every_steps > SPEED_CHECK_STEPS:
+        engines.append(W.PyRunner(iterPeriod=SPEED_CHECK_STEPS, command=SPEED_CMD, label="sf_speed"))
     e = cfg.export
     if e.every_steps > 0:
         engines.append(W.PyRunner(iterPeriod=e.every_steps, command=EXPORT_CMD, label="sf_export"))
@@ -722,6 +767,25 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
     return sess
 
 
+def checkpoint_json(out_path):
+    """The checkpoint sidecar of a run file (written by Session.checkpoint)."""
+    import os
+    return os.path.splitext(out_path)[0] + ".ckpt.json"
+
+
+def config_difference(old, new):
+    """None if two configurations (dicts) may continue one run (only time.duration_s and
+    time.threads may differ), else the differing keys in words."""
+    old, new = json.loads(json.dumps(old)), json.loads(json.dumps(new))
+    for d in (old, new):
+        d["time"] = {k: v for k, v in d.get("time", {}).items() if k not in ("duration_s", "threads")}
+    if old == new:
+        return None
+    diff = sorted("%s.%s" % (sec, k) for sec in new if isinstance(new[sec], dict)
+                  for k in new[sec] if (old.get(sec) or {}).get(k) != new[sec][k])
+    return ", ".join(diff) or "name"
+
+
 def resume(cfg, out_path, yade, quiet=False):
     """Continue the run in out_path from its last checkpoint: O.load the scene, restore the
     RunState, reopen the file (mode 'a') and drop the frames and passage rows written after
@@ -736,29 +800,53 @@ def resume(cfg, out_path, yade, quiet=False):
     if not os.path.exists(jpath):
         raise ConfigError("--resume: no checkpoint %s (export.checkpoint_every_frames = %d); "
                           "the run cannot be continued" % (jpath, cfg.export.checkpoint_every_frames))
-    with open(jpath) as fh:
-        ck = json.load(fh)
-    old, new = dict(ck["config"]), json.loads(cfg.to_json())
-    for d in (old, new):
-        d["time"] = {k: v for k, v in d["time"].items() if k not in ("duration_s", "threads")}
-    if old != new:
-        diff = sorted("%s.%s" % (sec, k) for sec in new if isinstance(new[sec], dict)
-                      for k in new[sec] if old.get(sec, {}).get(k) != new[sec][k])
+    try:
+        with open(jpath) as fh:
+            ck = json.load(fh)
+        scene_file = os.path.join(os.path.dirname(jpath), ck["scene"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError("--resume: the checkpoint %s is unreadable (%s)" % (jpath, e)) from None
+    if not os.path.exists(scene_file):
+        raise ConfigError("--resume: the checkpoint %s names the saved scene %s, which is missing"
+                          % (jpath, scene_file))
+    diff = config_difference(ck["config"], json.loads(cfg.to_json()))
+    if diff is not None:
         raise ConfigError("--resume: the configuration differs from the run's in %s; only "
-                          "time.duration_s and time.threads may change" % (", ".join(diff) or "name"))
+                          "time.duration_s and time.threads may change" % diff)
+    try:
+        w = schema.RunWriter(out_path, mode="a")
+    except (OSError, schema.SchemaError, KeyError) as e:
+        raise ConfigError("--resume: the run file %s cannot be continued: %s; move it away and "
+                          "run again without --resume" % (out_path, str(e).splitlines()[0])) from None
+    w.truncate_frames(ck["time"])
+    w.truncate_passage(ck["time"])
+    times = sorted(float(g.attrs["time"]) for g in w.f["frames"].values())
+    if not times or abs(times[-1] - ck["time"]) > 1e-9:
+        w.close()
+        raise ConfigError("--resume: the run file %s has no frame at the checkpoint time t = %.6g s "
+                          "(last frame %s): it does not belong to this checkpoint" % (
+                              out_path, ck["time"], "t = %.6g s" % times[-1] if times else "none"))
     O = yade.wrapper.Omega()
-    O.load(os.path.join(os.path.dirname(jpath), ck["scene"]))
+    O.load(scene_file)
     if O.periodic:
         O.bodies.enableRedirection = False
+    # The checkpoint was saved by the export PyRunner, the last engine, in the middle of step
+    # `iteration`: every engine of that step had run, only iter/time were not advanced yet.
+    # Finish that step without running any engine, else it would be integrated twice.
+    if O.iter == ck["iteration"] and O.engines and O.engines[-1].label == "sf_export":
+        dead = [e.dead for e in O.engines]
+        for e in O.engines:
+            e.dead = True
+        O.step()
+        for e, d in zip(O.engines, dead):
+            e.dead = d
     sess.state = RunState(**ck["state"])
     sess.rng.bit_generator.state = sess.state.rng_state
     sess.mat_p = [i for i, m in enumerate(O.materials) if m.label == "particle"][0]
     sess.newton = [e for e in O.engines if getattr(e, "label", "") == "newton"][0]
-    w = schema.RunWriter(out_path, mode="a")
-    w.truncate_frames(ck["time"])
-    w.truncate_passage(ck["time"])
     sess.writer = w
     sess.state.frames = w.next_index
     HOOKS = sess
-    sess.log("resumed %s at t = %.6g s (iteration %d) from %s" % (out_path, O.time, O.iter, ck["scene"]))
+    sess.log("resumed %s at t = %.6g s (iteration %d) from %s" % (
+        out_path, ck["time"], ck["iteration"], ck["scene"]))
     return sess

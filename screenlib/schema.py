@@ -32,8 +32,10 @@ This module imports only the standard library, numpy and h5py: both Pythons use 
 """
 from __future__ import annotations
 
+import io
 import json
 import os
+import re
 
 import numpy as np
 
@@ -234,96 +236,250 @@ class RunWriter:
         self.close()
 
 
-def validate(path, allow_incomplete_last=False):
-    """Check a run file against the contract.
+class _PaddedFile(io.RawIOBase):
+    """A read-only view of a truncated file as if it had its stored length, the missing tail
+    read as zeros: HDF5 refuses a file shorter than its superblock's end-of-file address, yet
+    the frames written before the cut are intact.  What lies in the missing tail is detected
+    by validate() (objects that fail to open, datasets whose storage ends past the real size)."""
 
-    Returns a summary dict (n_frames, n_passage, status, incomplete) if the file conforms;
-    raises SchemaError with the first violation in words otherwise.  A last frame that was
-    being written when the run was killed is a violation unless allow_incomplete_last.
-    """
+    def __init__(self, path, length):
+        super().__init__()
+        self._fh = open(path, "rb")
+        self.real_size = os.fstat(self._fh.fileno()).st_size
+        self.length = int(length)
+        self._pos = 0
+
+    def readable(self):
+        return True
+
+    def seekable(self):
+        return True
+
+    def seek(self, offset, whence=0):
+        base = {0: 0, 1: self._pos, 2: self.length}[whence]
+        self._pos = base + offset
+        return self._pos
+
+    def tell(self):
+        return self._pos
+
+    def readinto(self, b):
+        mv = memoryview(b).cast("B")
+        n = max(0, min(len(mv), self.length - self._pos))
+        got = 0
+        if self._pos < self.real_size:
+            self._fh.seek(self._pos)
+            got = self._fh.readinto(mv[:min(n, self.real_size - self._pos)]) or 0
+        mv[got:n] = bytes(n - got)
+        self._pos += n
+        return n
+
+    def close(self):
+        self._fh.close()
+        super().close()
+
+
+def open_readonly(path):
+    """Open a run file read-only without HDF5 file locking (a run being written can be read).
+
+    Returns (h5py.File, cut): cut is None for a whole file, or (real size, stored size) in
+    bytes for a file cut short (killed or disk full during a write), which is then opened
+    through a zero-padded view.  Raises SchemaError (one line) if the file is not HDF5."""
     import h5py
     path = os.fspath(path)
     if not os.path.exists(path):
         raise SchemaError("%s: no such file" % path)
+    if os.path.isdir(path):
+        raise SchemaError("%s: is a folder, not a run file" % path)
     try:
-        f = h5py.File(path, "r", locking=False)
+        return h5py.File(path, "r", locking=False), None
     except OSError as e:
-        raise SchemaError("%s: not a readable HDF5 file (%s)" % (path, e)) from None
-    with f:
-        for k, shp in ROOT_ATTRS.items():
-            if k not in f.attrs:
-                raise SchemaError("root attribute %r is missing" % k)
-            if shp is not None and np.shape(f.attrs[k]) != shp:
-                raise SchemaError("root attribute %r: shape %s, expected %s" % (
-                    k, np.shape(f.attrs[k]), shp))
-        schema = f.attrs["schema"]
-        schema = schema.decode() if isinstance(schema, bytes) else str(schema)
-        if schema != SCHEMA:
-            raise SchemaError("root attribute 'schema' is %r, expected %r" % (schema, SCHEMA))
+        msg = str(e)
+        m = re.search(r"truncated file: eof = (\d+).*stored_eof = (\d+)", msg)
+        if not m:
+            raise SchemaError("%s: not a readable HDF5 file (%s)" % (path, msg)) from None
+    real, stored = int(m.group(1)), int(m.group(2))
+    try:
+        view = _PaddedFile(path, stored)
+        f = h5py.File(view, "r", locking=False)
+    except (OSError, ValueError) as e:
+        raise SchemaError("%s: the file is cut short (%d of %d bytes) and its index is in the lost "
+                          "part: nothing can be read (%s)" % (path, real, stored, e)) from None
+    f._screenflow_view = view           # keeps the view alive as long as the file
+    return f, (real, stored)
+
+
+def _storage_end(d):
+    """Largest byte offset (exclusive) of a dataset's raw data in the file (0 if none/compact)."""
+    end = 0
+    try:
+        off = d.id.get_offset()
+    except Exception:                      # noqa: BLE001 - chunked layouts have no single offset
+        off = None
+    if off is not None:
+        return off + d.id.get_storage_size()
+    try:
+        for k in range(d.id.get_num_chunks()):
+            ci = d.id.get_chunk_info(k)
+            end = max(end, ci.byte_offset + ci.size)
+    except Exception:                      # noqa: BLE001 - contiguous unallocated / compact
+        pass
+    return end
+
+
+def validate(path, allow_incomplete_last=False, details=False):
+    """Check a run file against the contract.
+
+    Returns a summary dict if the file conforms: n_frames (complete, readable frames),
+    n_passage, status, incomplete (frames were lost at the end); with details=True also
+    lost_frames (their names), last_complete / last_time (the last good frame) and cut (None,
+    or (real, stored) bytes of a file cut short).  Raises SchemaError with the first violation in words otherwise.  Frames
+    damaged at the end (the last one killed while being written, or all those in the lost
+    part of a file cut short) are a violation unless allow_incomplete_last; then only the
+    frames before them count.
+    """
+    f, cut = open_readonly(path)
+    try:
+        info = validate_open(f, cut, allow_incomplete_last)
+    finally:
+        f.close()
+    if not details:
+        info = {k: info[k] for k in ("n_frames", "n_passage", "status", "incomplete")}
+    return info
+
+
+def validate_open(f, cut=None, allow_incomplete_last=False):
+    """validate() on a file already opened by open_readonly (f, cut): a reader that checks and
+    then reads through the same handle sees one state of a file that is being written.
+    Returns the detailed summary."""
+    try:
+        return _validate(f, cut, allow_incomplete_last)
+    except SchemaError:
+        raise
+    except Exception as e:                     # noqa: BLE001 - damaged or foreign HDF5 content
+        raise SchemaError("unreadable HDF5 content (%s: %s)%s" % (
+            type(e).__name__, str(e).splitlines()[0] if str(e) else "", _cut_words(cut))) from None
+
+
+def _validate(f, cut, allow_incomplete_last):
+    for k, shp in ROOT_ATTRS.items():
+        if k not in f.attrs:
+            raise SchemaError("root attribute %r is missing" % k)
+        if shp is not None and np.shape(f.attrs[k]) != shp:
+            raise SchemaError("root attribute %r: shape %s, expected %s" % (
+                k, np.shape(f.attrs[k]), shp))
+    schema = f.attrs["schema"]
+    schema = schema.decode() if isinstance(schema, bytes) else str(schema)
+    if schema != SCHEMA:
+        raise SchemaError("root attribute 'schema' is %r, expected %r" % (schema, SCHEMA))
+    try:
+        json.loads(f.attrs["config"])
+    except (TypeError, ValueError) as e:
+        raise SchemaError("root attribute 'config' is not JSON: %s" % e) from None
+    if not (np.isfinite(f.attrs["dt"]) and f.attrs["dt"] > 0):
+        raise SchemaError("root attribute 'dt' must be a positive number, got %r" % f.attrs["dt"])
+    axes = np.asarray(f.attrs["screen_axes"], float)
+    if not np.allclose(axes @ axes.T, np.eye(3), atol=1e-6):
+        raise SchemaError("root attribute 'screen_axes' is not orthonormal")
+    for grp in ("species", "frames", "passage"):
+        if grp not in f:
+            raise SchemaError("group /%s is missing" % grp)
+    missing = [k for k in SPECIES_FIELDS if k not in f["species"]]
+    if missing:
+        raise SchemaError("species: missing dataset %r" % missing[0])
+    ns = _check_table("species", {k: f["species"][k][...] for k in ("radius", "density")},
+                      {k: SPECIES_FIELDS[k] for k in ("radius", "density")})
+    if len(f["species"]["name"]) != ns:
+        raise SchemaError("species/name: length %d, expected %d" % (len(f["species"]["name"]), ns))
+    names = sorted(f["frames"].keys())
+    incomplete = False
+    lost = []
+    last_time = -np.inf
+    last_name = None
+    for i, name in enumerate(names):
+        where = "frames/%s" % name
+        if len(name) != FRAME_DIGITS or not name.isdigit():
+            raise SchemaError("%s: frame names must be %d digits" % (where, FRAME_DIGITS))
         try:
-            json.loads(f.attrs["config"])
-        except (TypeError, ValueError) as e:
-            raise SchemaError("root attribute 'config' is not JSON: %s" % e) from None
-        if not (np.isfinite(f.attrs["dt"]) and f.attrs["dt"] > 0):
-            raise SchemaError("root attribute 'dt' must be a positive number, got %r" % f.attrs["dt"])
-        axes = np.asarray(f.attrs["screen_axes"], float)
-        if not np.allclose(axes @ axes.T, np.eye(3), atol=1e-6):
-            raise SchemaError("root attribute 'screen_axes' is not orthonormal")
-        for grp in ("species", "frames", "passage"):
-            if grp not in f:
-                raise SchemaError("group /%s is missing" % grp)
-        missing = [k for k in SPECIES_FIELDS if k not in f["species"]]
-        if missing:
-            raise SchemaError("species: missing dataset %r" % missing[0])
-        ns = _check_table("species", {k: f["species"][k][...] for k in ("radius", "density")},
-                          {k: SPECIES_FIELDS[k] for k in ("radius", "density")})
-        if len(f["species"]["name"]) != ns:
-            raise SchemaError("species/name: length %d, expected %d" % (len(f["species"]["name"]), ns))
-        names = sorted(f["frames"].keys())
-        incomplete = False
-        last_time = -np.inf
-        for i, name in enumerate(names):
-            where = "frames/%s" % name
-            if len(name) != FRAME_DIGITS or not name.isdigit():
-                raise SchemaError("%s: frame names must be %d digits" % (where, FRAME_DIGITS))
-            g = f["frames"][name]
-            if not g.attrs.get("complete", 0):
-                if allow_incomplete_last and i == len(names) - 1:
-                    incomplete = True
-                    break
-                raise SchemaError("%s: incomplete frame (the run was killed while writing it)" % where)
-            for k in ("time", "iteration"):
-                if k not in g.attrs:
-                    raise SchemaError("%s: attribute %r is missing" % (where, k))
-            if not g.attrs["time"] > last_time:
-                raise SchemaError("%s: time %g does not increase (previous %g)" % (
-                    where, g.attrs["time"], last_time))
-            last_time = g.attrs["time"]
-            for grp, fields in (("particles", PARTICLE_FIELDS), ("contacts", CONTACT_FIELDS),
-                                ("screen", SCREEN_FIELDS)):
-                if grp not in g:
-                    raise SchemaError("%s/%s is missing" % (where, grp))
-                sub = g[grp]
-                table = {k: sub[k][...] for k in fields if k in sub}
-                if grp == "screen":
-                    for k in fields:
-                        if k not in table:
-                            raise SchemaError("%s/screen: missing dataset %r" % (where, k))
-                        if table[k].shape != (3,):
-                            raise SchemaError("%s/screen/%s: shape %s, expected (3,)" % (
-                                where, k, table[k].shape))
-                    continue
-                n = _check_table("%s/%s" % (where, grp), table, fields)
-                if grp == "particles" and n:
-                    sp = table["species"]
-                    if sp.min() < 0 or sp.max() >= ns:
-                        raise SchemaError("%s/particles/species: index out of range 0..%d" % (where, ns - 1))
-        passage = {k: f["passage"][k][...] for k in PASSAGE_FIELDS if k in f["passage"]}
-        npass = _check_table("passage", passage, PASSAGE_FIELDS)
-        status = f.attrs["status"]
-        status = status.decode() if isinstance(status, bytes) else str(status)
-        return {"n_frames": len(names) - int(incomplete), "n_passage": npass,
-                "status": status, "incomplete": incomplete}
+            problem = _check_frame(f, name, ns, last_time, cut)
+        except SchemaError:
+            raise
+        except Exception as e:             # noqa: BLE001 - damaged HDF5 objects
+            problem = "unreadable (%s: %s)" % (type(e).__name__, str(e).splitlines()[0] if str(e) else "")
+        if problem is None:
+            last_time = f["frames"][name].attrs["time"]
+            last_name = name
+            continue
+        # a damaged frame: acceptable only as the tail of a killed or cut run
+        tail = cut is not None or i == len(names) - 1
+        if allow_incomplete_last and tail:
+            incomplete = True
+            lost = names[i:]
+            break
+        hint = ("; the last complete frame is %s (t = %.6g s)" % (last_name, last_time)
+                if last_name else "; there is no complete frame before it")
+        if tail:
+            hint += "; accept the cut with allow_incomplete_last (validate --allow-incomplete)"
+        raise SchemaError("%s: %s%s%s" % (where, problem, hint, _cut_words(cut)))
+    passage = {k: f["passage"][k] for k in PASSAGE_FIELDS if k in f["passage"]}
+    if cut is not None:
+        for k, d in passage.items():
+            if _storage_end(d) > cut[0]:
+                raise SchemaError("passage/%s lies in the lost part of the file%s" % (k, _cut_words(cut)))
+    try:
+        passage = {k: d[...] for k, d in passage.items()}
+    except Exception as e:                 # noqa: BLE001
+        raise SchemaError("passage: unreadable (%s)%s" % (e, _cut_words(cut))) from None
+    npass = _check_table("passage", passage, PASSAGE_FIELDS)
+    status = f.attrs["status"]
+    status = status.decode() if isinstance(status, bytes) else str(status)
+    return {"n_frames": len(names) - len(lost), "n_passage": npass,
+            "status": status, "incomplete": incomplete, "lost_frames": lost,
+            "last_complete": last_name, "last_time": float(last_time) if last_name else None,
+            "cut": cut}
+
+
+def _cut_words(cut):
+    return "" if cut is None else " (the file is cut short: %d of %d bytes)" % cut
+
+
+def _check_frame(f, name, ns, last_time, cut):
+    """None if frame `name` is complete and conforms; a short reason if it is damaged (killed
+    or cut while written); raises SchemaError for a frame that violates the contract."""
+    where = "frames/%s" % name
+    g = f["frames"][name]
+    if not g.attrs.get("complete", 0):
+        return "incomplete frame (the run was killed while writing it)"
+    for k in ("time", "iteration"):
+        if k not in g.attrs:
+            raise SchemaError("%s: attribute %r is missing" % (where, k))
+    if not g.attrs["time"] > last_time:
+        raise SchemaError("%s: time %g does not increase (previous %g)" % (
+            where, g.attrs["time"], last_time))
+    for grp, fields in (("particles", PARTICLE_FIELDS), ("contacts", CONTACT_FIELDS),
+                        ("screen", SCREEN_FIELDS)):
+        if grp not in g:
+            raise SchemaError("%s/%s is missing" % (where, grp))
+        sub = g[grp]
+        if cut is not None:
+            for k in fields:
+                if k in sub and _storage_end(sub[k]) > cut[0]:
+                    return "%s/%s lies in the lost part of the file" % (grp, k)
+        table = {k: sub[k][...] for k in fields if k in sub}
+        if grp == "screen":
+            for k in fields:
+                if k not in table:
+                    raise SchemaError("%s/screen: missing dataset %r" % (where, k))
+                if table[k].shape != (3,):
+                    raise SchemaError("%s/screen/%s: shape %s, expected (3,)" % (
+                        where, k, table[k].shape))
+            continue
+        n = _check_table("%s/%s" % (where, grp), table, fields)
+        if grp == "particles" and n:
+            sp = table["species"]
+            if sp.min() < 0 or sp.max() >= ns:
+                raise SchemaError("%s/particles/species: index out of range 0..%d" % (where, ns - 1))
+    return None
 
 
 def read_config(path):

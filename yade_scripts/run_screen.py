@@ -2,7 +2,9 @@
 
     run_screen.py CONFIG.toml --out DIR [--threads N] [--set key=value ...] [--resume]
 
-Writes DIR/<export.file_name> (the screenflow/1 HDF5 contract).  Exit codes: 0 finished;
+Writes DIR/<export.file_name> (the screenflow/1 HDF5 contract).  --resume continues a killed
+run from its last checkpoint (DIR/<stem>.ckpt.json); a run killed before its first checkpoint
+is started again from t = 0 (with a message).  See docs/resilience.md.  Exit codes: 0 finished;
 2 bad configuration or input (one line, no traceback); 3 the run guard stopped the run (the
 frames written so far are kept); 1 any other error (traceback); 130 interrupted.
 """
@@ -12,7 +14,18 @@ import shutil
 import sys
 import time
 
-MIN_FREE_BYTES = 200 * 1024 * 1024
+MIN_FREE_MB_DEFAULT = 200     # override with the environment variable SCREENFLOW_MIN_FREE_MB
+
+
+def min_free_bytes():
+    v = os.environ.get("SCREENFLOW_MIN_FREE_MB", "")
+    try:
+        mb = float(v) if v.strip() else MIN_FREE_MB_DEFAULT
+    except ValueError:
+        fail("SCREENFLOW_MIN_FREE_MB = %r is not a number of megabytes" % v)
+    if not mb >= 0:
+        fail("SCREENFLOW_MIN_FREE_MB = %r must be >= 0" % v)
+    return mb * 2**20
 
 
 def fail(msg, code=2):
@@ -47,8 +60,33 @@ def check_out_dir(out):
     except OSError as e:
         fail("the output folder %s is not writable: %s" % (out, e.strerror))
     free = shutil.disk_usage(out).free
-    if free < MIN_FREE_BYTES:
-        fail("only %.0f MB free in %s (need at least %.0f MB)" % (free / 2**20, out, MIN_FREE_BYTES / 2**20))
+    need = min_free_bytes()
+    if free < need:
+        fail("only %.0f MB free in %s (need at least %.0f MB, SCREENFLOW_MIN_FREE_MB)" % (
+            free / 2**20, out, need / 2**20))
+
+
+def restart_without_checkpoint(cfg, path):
+    """--resume on a run that has no checkpoint yet: check that the file is this run's (when
+    it can still be read), then remove it so that the run starts again from t = 0."""
+    import json
+    from screenlib import schema
+    from screenlib.scene import checkpoint_json, config_difference
+    old = None
+    try:
+        old = schema.read_config(path)
+    except Exception:          # noqa: BLE001 - a file killed before its first flush
+        old = None
+    if old is not None:
+        diff = config_difference(old, json.loads(cfg.to_json()))
+        if diff is not None:
+            fail("--resume: %s was written with another configuration (differs in %s); "
+                 "refusing to replace it" % (path, diff))
+    print("run_screen: --resume: %s has no checkpoint yet (%s missing; "
+          "export.checkpoint_every_frames = %d): restarting the run from t = 0" % (
+              path, os.path.basename(checkpoint_json(path)), cfg.export.checkpoint_every_frames),
+          file=sys.stderr, flush=True)
+    os.remove(path)
 
 
 def main(argv=None):
@@ -68,6 +106,10 @@ def main(argv=None):
         dt, est = ts.choose_dt(cfg)
     except C.ConfigError as e:
         fail(str(e))
+    except UnicodeDecodeError:
+        fail("%s: not valid TOML: the file is not UTF-8 text" % a.config)
+    except OSError as e:
+        fail("cannot read the configuration %s: %s" % (a.config, e.strerror or e))
     check_out_dir(a.out)
     path = os.path.join(a.out, cfg.export.file_name)
     if os.path.exists(path) and not a.resume:
@@ -75,6 +117,12 @@ def main(argv=None):
              "or remove the file / choose another --out)" % path)
     if a.resume and not os.path.exists(path):
         fail("--resume: %s does not exist" % path)
+    from screenlib.scene import checkpoint_json
+    if a.resume and not os.path.exists(checkpoint_json(path)):
+        # killed before its first checkpoint: nothing to continue from.  The run is
+        # deterministic, so start it again from t = 0 (same configuration only).
+        restart_without_checkpoint(cfg, path)
+        a.resume = False
 
     from screenlib.yadeenv import import_yade
     yade = import_yade(threads=cfg.time.threads)

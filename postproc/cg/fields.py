@@ -25,13 +25,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .engine import CellList, default_workers, kernel_sum
+from .engine import CellList, _expand, default_workers, kernel_sum
 from .kernel import GaussianKernel
+from .separable import block_sum, grid_sum, rectilinear, single_threaded_blas
 
 _SYM = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
 # Gauss-Legendre nodes on [0, 1] for segments that straddle an averaging window's edge
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
 _GL_X, _GL_W = 0.5 * (_GL_X + 1), 0.5 * _GL_W
+# n-point Gauss-Legendre nodes on [0, 1]: contact segments as weighted point sources
+_G4_X, _G4_W = np.polynomial.legendre.leggauss(4)
+_G4_X, _G4_W = 0.5 * (_G4_X + 1), 0.5 * _G4_W
+_G2 = tuple(0.5 * v for v in np.polynomial.legendre.leggauss(2))
+_G2 = (_G2[0] + 0.5, _G2[1])
+LINE_RULES = ("auto", "exact", "split", "gauss2", "gauss3", "gauss4", "gauss6", "gauss8")
+ENGINES = ("auto", "pairs")
 
 
 def _sym_to_full(a):
@@ -235,10 +243,21 @@ class CoarseGrainer:
     gradients: compute density / momentum gradients (-> velocity gradient, shear rate);
     stress_divergence: also div sigma (3D only), the extra cost of the contact-stress gradient;
     workers: threads (default: 2 or the number of cores); chunk_pairs: memory bound per chunk.
+    engine: "auto" (separable BLAS contraction when the points form a rectilinear grid, dense
+    kernel blocks for the velocity at the particles; docs/cg-performance.md) or "pairs" (the
+    per-pair neighbour-search engine everywhere: the reference);
+    line_rule: the contact line integral on the grid path: "exact" (closed form per pair, the
+    reference), "split" (one kept axis: 4-point Gauss-Legendre on the sub-intervals of the
+    segment cut out by each profile point's cut-off: exact cut, ~1e-7), "gaussN" (N = 2, 3, 4,
+    6, 8 Gauss-Legendre point sources per segment, each cut on its own: ~1e-4 of the max stress,
+    from the kernel's jump at the cut-off, nearly independent of N; Love-Weber exact);
+    "auto" = "split" for one kept axis, else "gauss2" (measured error vs time,
+    docs/cg-performance.md).
     """
 
     def __init__(self, width=5e-3, cutoff=3.0, axes=(0, 1, 2), windows=None, gradients=True,
-                 stress_divergence=False, workers=None, chunk_pairs=262_144, progress=False):
+                 stress_divergence=False, workers=None, chunk_pairs=262_144, progress=False,
+                 engine="auto", line_rule="auto"):
         self.kernel = GaussianKernel(float(width), float(cutoff))
         axes = tuple(int(a) for a in axes)
         if not axes or len(set(axes)) != len(axes) or any(a not in (0, 1, 2) for a in axes):
@@ -263,6 +282,14 @@ class CoarseGrainer:
             raise ValueError("workers must be >= 1")
         self.chunk_pairs = int(chunk_pairs)
         self.progress = progress
+        if engine not in ENGINES:
+            raise ValueError("engine: one of %s, got %r" % (ENGINES, engine))
+        if line_rule not in LINE_RULES:
+            raise ValueError("line_rule: one of %s, got %r" % (LINE_RULES, line_rule))
+        if line_rule == "split" and len(self.axes) != 1:
+            raise ValueError("line_rule: 'split' is for one kept axis (depth profiles); use 'exact' or 'gauss4'")
+        self.engine = engine
+        self.line_rule = ("split" if len(self.axes) == 1 else "gauss2") if line_rule == "auto" else line_rule
         self._total = None
         self._partial = None
 
@@ -392,8 +419,105 @@ class CoarseGrainer:
             acc += wq * ln * val
         return acc
 
+    # -- separable grid path (separable.py) ----------------------------------------------
+    def _grid_point_sources(self, rect, x, W, group, G, grad_cols=None):
+        """sum_s W_s psi(p - x_s) (+ gradient columns) on rectilinear points: the same sum as
+        _point_sources (eq. 3.4 with the window factors of the averaged coordinates), contracted
+        per axis (separable.grid_sum)."""
+        k = self.kernel
+        ax = list(self.axes)
+        A = self._avg_factor(x)
+        keep = A > 0
+        xk = np.ascontiguousarray(x[keep][:, ax])
+        coords, lin = rect
+        out = grid_sum(k, coords, xk, xk - k.reach, xk + k.reach, W[keep] * A[keep, None],
+                       group[keep], G, grad_cols, workers=self.workers)
+        return out[lin]
+
+    def _grid_segments(self, rect, cells, start, B, W, group, G):
+        """Contact line integrals sum_s W_s int_0^1 psi(p - start_s - t B_s) dt (Weinhart et al.
+        2012 eq. 26) on rectilinear points, as Gauss-Legendre point sources.  'gaussN': N nodes
+        per segment, each cut on its own.  'split' (one kept axis u): the main term uses 4 nodes
+        with the support of the points that see the *whole* segment inside the cut-off
+        ([max end - c, min end + c]); every point u_j that sees it only partly gets 4 nodes on
+        the exact sub-interval of the segment within its reach, acting on u_j alone, so the
+        cut-off is exact and only the smooth Gaussian is integrated by quadrature.  Segments at
+        least as long as c along a kept axis take the exact pair path."""
+        k = self.kernel
+        ax = list(self.axes)
+        c = k.reach
+        coords, lin = rect
+        long_ = np.any(np.abs(B[:, ax]) >= c, axis=1)
+        out = 0.0
+        if np.any(long_):
+            out = self._segments(cells(), start[long_], B[long_], W[long_], group[long_], G)
+        short = ~long_
+        start, B, W, group = start[short], B[short], W[short], group[short]
+        K = start.shape[0]
+        if self.line_rule == "split":
+            gx, gw = _G4_X, _G4_W
+        else:
+            gx, gw = np.polynomial.legendre.leggauss(int(self.line_rule[5:]))
+            gx, gw = 0.5 * (gx + 1), 0.5 * gw
+        nq = gx.size
+        seg = np.repeat(np.arange(K), nq)
+        wt = np.tile(gw, K)
+        pos = start[seg] + np.tile(gx, K)[:, None] * B[seg]
+        if self.line_rule == "split":
+            u = coords[0]
+            e0 = start[:, ax[0]]
+            e1 = e0 + B[:, ax[0]]
+            emin, emax = np.minimum(e0, e1), np.maximum(e0, e1)
+            lo = (emax - c)[seg][:, None]
+            hi = (emin + c)[seg][:, None]
+            js, ps = [], []
+            for a0, a1 in ((np.searchsorted(u, emin - c, "left"), np.searchsorted(u, emax - c, "left")),
+                           (np.searchsorted(u, emin + c, "right"), np.searchsorted(u, emax + c, "right"))):
+                own, off = _expand(a1 - a0)
+                js.append(a0[own] + off)
+                ps.append(own)
+            j, p = np.concatenate(js), np.concatenate(ps)
+            Bz = B[p, ax[0]]                       # a partly seen segment has Bz != 0
+            d = u[j] - e0[p]
+            t1, t2 = (d - c) / Bz, (d + c) / Bz
+            s0 = np.clip(np.minimum(t1, t2), 0.0, 1.0)
+            ln = np.clip(np.maximum(t1, t2), 0.0, 1.0) - s0
+            good = ln > 0
+            j, p, s0, ln = j[good], p[good], s0[good], ln[good]
+            # sub-intervals shorter than w/10: 2 nodes ((l/w)^4 / 4320 < 3e-8 of that piece)
+            few = ln * np.linalg.norm(B[p], axis=1) <= 0.1 * k.width
+            for sel, (qx, qw) in ((few, _G2), (~few, (_G4_X, _G4_W))):
+                nq2 = qx.size
+                p_, s0_, ln_ = p[sel], s0[sel], ln[sel]
+                seg2 = np.repeat(p_, nq2)
+                sq = np.repeat(s0_, nq2) + np.repeat(ln_, nq2) * np.tile(qx, p_.size)
+                uj = np.repeat(u[j[sel]], nq2)[:, None]
+                seg = np.concatenate([seg, seg2])
+                wt = np.concatenate([wt, np.repeat(ln_, nq2) * np.tile(qw, p_.size)])
+                pos = np.concatenate([pos, start[seg2] + sq[:, None] * B[seg2]])
+                lo = np.concatenate([lo, uj])
+                hi = np.concatenate([hi, uj])
+            xk = pos[:, ax]
+        else:
+            xk = pos[:, ax]
+            lo, hi = xk - c, xk + c
+        A = self._avg_factor(pos) * wt
+        keep = A > 0
+        res = grid_sum(k, coords, np.ascontiguousarray(xk[keep]), lo[keep], hi[keep], W,
+                       group[seg[keep]], G, workers=self.workers, widx=seg[keep], wscale=A[keep])
+        return res[lin] + out
+
     # ---------------------------------------------------------------------------------
     def compute(self, particles, contacts, points, cell=None, cell_origin=None):
+        """Coarse-grain one frame at points (M, len(axes)) [m].  particles: dict with pos, vel,
+        mass, radius, species (and id if contacts refer to ids); contacts: dict with id1, id2,
+        force, branch1, branch2 (schema layout) or None; cell: periodic lengths (3,) along the
+        coordinate axes of the arrays (0 = not periodic): periodic images within the kernel's
+        reach are added (the periodic box starts at cell_origin, default 0).  Returns self."""
+        with single_threaded_blas():
+            return self._compute(particles, contacts, points, cell, cell_origin)
+
+    def _compute(self, particles, contacts, points, cell=None, cell_origin=None):
         """Coarse-grain one frame at points (M, len(axes)) [m].  particles: dict with pos, vel,
         mass, radius, species (and id if contacts refer to ids); contacts: dict with id1, id2,
         force, branch1, branch2 (schema layout) or None; cell: periodic lengths (3,) along the
@@ -421,11 +545,14 @@ class CoarseGrainer:
         xp = pos[pidx] + pshift
         gp = species[pidx]
         if N:
-            self_cells = CellList(pos, k.reach / 2)
-            full = CoarseGrainer(k.width, k.cutoff, gradients=False, workers=self.workers,
-                                 chunk_pairs=self.chunk_pairs)
             mv = np.column_stack([mass, mass[:, None] * vel])[pidx]
-            at = full._point_sources(self_cells, xp, mv, gp, G, label="velocity at particles")
+            if self.engine == "pairs":
+                self_cells = CellList(pos, k.reach / 2)
+                full = CoarseGrainer(k.width, k.cutoff, gradients=False, workers=self.workers,
+                                     chunk_pairs=self.chunk_pairs)
+                at = full._point_sources(self_cells, xp, mv, gp, G, label="velocity at particles")
+            else:
+                at = block_sum(k, pos, xp, mv, gp, G, workers=self.workers, self_sources=N)
             with np.errstate(invalid="ignore", divide="ignore"):
                 u_part = at[:, :, 1:] / at[:, :, :1]            # (N, G, 3) constituent
                 mix = at.sum(1)
@@ -446,10 +573,20 @@ class CoarseGrainer:
             full_m = np.column_stack([mass * vm[:, i] * vm[:, j] for i in range(3) for j in range(3)])
             full_p = np.column_stack([mass * vp[:, i] * vp[:, j] for i in range(3) for j in range(3)])
             W = np.column_stack([W, full_m[pidx], full_p[pidx]]) if N else np.zeros((0, 35))
-        cells = CellList(pts, self._cell_size(pts))
+        _cells = []
+
+        def cells():                                      # the pair engine's cell list, on demand
+            if not _cells:
+                _cells.append(CellList(pts, self._cell_size(pts)))
+            return _cells[0]
+
+        rect = rectilinear(pts) if self.engine == "auto" else None
         if self.want_div:
             grad_cols = (grad_cols or []) + list(range(17, 35))
-        res = self._point_sources(cells, xp, W, gp, G, grad_cols=grad_cols)
+        if rect is not None:
+            res = self._grid_point_sources(rect, xp, W, gp, G, grad_cols=grad_cols)
+        else:
+            res = self._point_sources(cells(), xp, W, gp, G, grad_cols=grad_cols)
         nW = W.shape[1]
         M = pts.shape[0]
         self._raw = {}
@@ -484,14 +621,19 @@ class CoarseGrainer:
         seg_g = np.concatenate([sp1[merge], sp1[~merge], sp2[half2]]).astype(np.int64)
         T = -(seg_F[:, :, None] * seg_B[:, None, :]).reshape(-1, 9)
         sidx, sshift = _images(seg_start, seg_start + seg_B, cell, reach, corg)
-        cs = self._segments(cells, seg_start[sidx] + sshift, seg_B[sidx], T[sidx], seg_g[sidx], G,
-                            div=self.want_div)
+        if rect is not None and not self.want_div and self.line_rule != "exact":
+            cs = self._grid_segments(rect, cells, seg_start[sidx] + sshift, seg_B[sidx], T[sidx],
+                                     seg_g[sidx], G)
+        else:
+            cs = self._segments(cells(), seg_start[sidx] + sshift, seg_B[sidx], T[sidx], seg_g[sidx], G,
+                                div=self.want_div)
         csig = cs[:, :, :9].reshape(M, G, 3, 3)
         # (4) boundary force density of the screen / walls at their contact points
         wall = ~cont
         widx, wshift = _images(cp[wall], cp[wall], cell, reach, corg)
-        bf = self._point_sources(cells, cp[wall][widx] + wshift, force[wall][widx],
-                                 sp1[wall][widx], G, label="walls")
+        wargs = (cp[wall][widx] + wshift, force[wall][widx], sp1[wall][widx], G)
+        bf = self._grid_point_sources(rect, *wargs) if rect is not None else \
+            self._point_sources(cells(), *wargs, label="walls")
         # assemble: partial fields per constituent g, mixture = sum (kinetic about the mixture)
         zeros = lambda *s: np.zeros((M,) + s)
         self._partial = []

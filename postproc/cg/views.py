@@ -25,7 +25,8 @@ from .fields import CGFields, CoarseGrainer
 @dataclass(frozen=True)
 class CGConfig:
     """Kernel and execution settings shared by the views.  width: kernel standard deviation w
-    [m] (default 5 mm = the large diameter, as the thesis); cutoff: in units of w."""
+    [m] (default 5 mm = the large diameter, as the thesis); cutoff: in units of w; engine and
+    line_rule: see CoarseGrainer ("auto": the exact separable fast paths, docs/cg-performance.md)."""
     width: float = 5e-3
     cutoff: float = 3.0
     gradients: bool = True
@@ -33,6 +34,8 @@ class CGConfig:
     workers: int | None = None
     chunk_pairs: int = 262_144
     progress: bool = False
+    engine: str = "auto"
+    line_rule: str = "auto"
 
 
 def time_average(fields_list, weights=None) -> CGFields:
@@ -99,7 +102,8 @@ class _View:
         c = self.config
         cg = CoarseGrainer(c.width, c.cutoff, axes=self.axes, windows=self._windows_for(parts, cell, corg),
                            gradients=c.gradients, stress_divergence=c.stress_divergence,
-                           workers=c.workers, chunk_pairs=c.chunk_pairs, progress=c.progress)
+                           workers=c.workers, chunk_pairs=c.chunk_pairs, progress=c.progress,
+                           engine=c.engine, line_rule=c.line_rule)
         cg.compute(parts, cont, self.points, cell=cell, cell_origin=corg)
         return t, cg.fields, cg.partial
 

@@ -1,0 +1,401 @@
+"""Exact fast paths of the kernel sums, using that the cube-cut Gaussian is separable:
+psi(d) = prod_k g(d_k), each 1D factor cut at |d_k| <= c (Weinhart et al. 2012 eq. 3.4 with a
+per-axis cut-off; kernel.py).
+
+* grid_sum: point sources on a rectilinear grid (the views' points).  Per-axis weight matrices
+  g(u_j - x_i) are contracted with BLAS: along the loop axis one grid line at a time (the sources
+  within reach are a contiguous run of the sources sorted there), across the other two axes dense
+  (rows x sources) @ (sources x (columns x F)) products, the sources banded so that each band
+  touches a compact block of the grid.  Gradients use g' = -(u - x)/w^2 g in the differentiated
+  axis.  Each source carries its own support interval [lo, hi] per axis (x +- c for a particle);
+  an interval of zero width (lo = hi = a grid coordinate) is a source acting on that one grid line.
+* block_sum: point sources at scattered points (the CG velocity at every particle's position):
+  dense (targets x candidates) kernel blocks from a cell list, contracted with BLAS.
+
+Both are exact (rounding only) against the pair engine (engine.py), which stays the reference.
+"""
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import re
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from .engine import CellList, _expand
+
+_BLAS_LOCK = threading.Lock()
+
+
+def _openblas():
+    """(set, get) thread-count functions of the OpenBLAS that numpy loaded, or None."""
+    try:
+        maps = open("/proc/self/maps").read()
+    except OSError:
+        return None
+    for path in sorted(set(re.findall(r"(/\S*openblas\S*\.so\S*)", maps))):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for sfx in ("64_", "_64_", ""):
+            try:
+                st = getattr(lib, "scipy_openblas_set_num_threads" + sfx)
+                gt = getattr(lib, "scipy_openblas_get_num_threads" + sfx)
+            except AttributeError:
+                try:
+                    st, gt = lib.openblas_set_num_threads, lib.openblas_get_num_threads
+                except AttributeError:
+                    continue
+            gt.restype = ctypes.c_int
+            return st, gt
+    return None
+
+
+_OB = [None, False, 0, 1]          # (set, get), looked up, active count, saved thread count
+
+
+@contextlib.contextmanager
+def single_threaded_blas():
+    """Run BLAS single-threaded inside (our own thread pool parallelises): OpenBLAS's threads
+    on these small products spin against each other on a shared 2-vCPU machine (10x slower
+    measured, docs/cg-performance.md)."""
+    if not _OB[1]:
+        _OB[0], _OB[1] = _openblas(), True
+    ob = _OB[0]
+    if ob is None:
+        yield
+        return
+    st, gt = ob
+    with _BLAS_LOCK:
+        if _OB[2] == 0:
+            _OB[3] = gt()
+            st(1)
+        _OB[2] += 1
+    try:
+        yield
+    finally:
+        with _BLAS_LOCK:
+            _OB[2] -= 1
+            if _OB[2] == 0:
+                st(_OB[3])
+
+
+def rectilinear(pts, max_fill=4.0):
+    """If the points (M, D) lie on the tensor grid of their unique coordinates (any order,
+    repeats allowed, grid at most max_fill times larger than M): (coords list, index (M,) of
+    each point in the ij-raveled grid); else None."""
+    M, D = pts.shape
+    if M == 0:
+        return None
+    us = [np.unique(pts[:, k]) for k in range(D)]
+    n = [u.size for u in us]
+    if np.prod(n, dtype=float) > max_fill * M:
+        return None
+    idx = [np.searchsorted(u, pts[:, k]) for k, u in enumerate(us)]
+    return us, np.ravel_multi_index(idx, n)
+
+
+def _factor(k, u, x, lo, hi, deriv=False):
+    """1D kernel factor g(u_j - x_i) on lo_i <= u_j <= hi_i, (len(u), len(x)) (eq. 3.4, one
+    axis of the separable psi); with deriv also dg/du = -(u - x)/w^2 g (analytic gradient)."""
+    d = u[:, None] - x[None, :]
+    E = np.exp(d * d * (-0.5 / k.width ** 2))
+    E *= k.norm1d
+    E *= (u[:, None] >= lo[None, :]) & (u[:, None] <= hi[None, :])
+    if deriv:
+        return E, d * E * (-1.0 / k.width ** 2)
+    return E, None
+
+
+def _spacing(u):
+    return float(np.median(np.diff(u))) if u.size > 1 else np.inf
+
+
+def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=None, wscale=None,
+             band_frac=0.35, ab_frac=0.6):
+    """out[p, g, :] for p on the ij-raveled grid of coords (D arrays, sorted, unique):
+    columns [0:F] = sum_s W_s prod_k g(p_k - x_sk) over sources of group g, then for each kept
+    axis j the gradient d/dp_j of the columns grad_cols (columns F + j*ng ...), the same layout
+    as engine.kernel_sum.  x, lo, hi: (K, D) source positions and support intervals; the
+    weights of source s are W[s], or wscale[s] * W[widx[s]] if widx is given (quadrature nodes
+    sharing their segment's tensor)."""
+    D = len(coords)
+    n = [u.size for u in coords]
+    F = W.shape[1]
+    gc = list(grad_cols) if grad_cols is not None else []
+    ng = len(gc)
+    nout = F + D * ng
+    M = int(np.prod(n))
+    if x.shape[0] == 0 or M == 0:
+        return np.zeros((M, G, nout))
+    # sources with an empty support on some axis contribute nothing
+    jlo = np.stack([np.searchsorted(coords[j], lo[:, j], "left") for j in range(D)], 1)
+    jhi = np.stack([np.searchsorted(coords[j], hi[:, j], "right") for j in range(D)], 1)
+    ok = np.all(jhi > jlo, axis=1)
+    if widx is None:
+        widx, wscale = np.arange(x.shape[0]), np.ones(x.shape[0])
+    if not np.all(ok):
+        x, lo, hi, group, jlo, jhi = x[ok], lo[ok], hi[ok], group[ok], jlo[ok], jhi[ok]
+        widx, wscale = widx[ok], wscale[ok]
+
+    def weights(idx):
+        return W[widx[idx]] * wscale[idx, None]
+
+    if D == 1:
+        return _grid1(k, coords[0], x[:, 0], lo[:, 0], hi[:, 0], jlo[:, 0], jhi[:, 0], weights, F,
+                      group, G, gc)
+    # roles: loop axis (most points), rows (fewest, or a dummy axis in 2D), columns
+    order = sorted(range(D), key=lambda j: -n[j])
+    L = order[0]
+    if D == 2:
+        R, C = None, order[1]
+    else:
+        R, C = order[2], order[1]
+    nR = n[R] if R is not None else 1
+    out = np.zeros((G, n[L], nR, nout, n[C]))
+    strideC = max(1, int(round(band_frac * k.reach / _spacing(coords[C]))))
+    strideR = max(1, int(round(band_frac * k.reach / _spacing(coords[R])))) if R is not None else 1
+    keyC = jlo[:, C] // strideC
+    keyR = jlo[:, R] // strideR if R is not None else np.zeros(x.shape[0], np.int64)
+    band = (group * (keyR.max() + 1) + keyR) * (keyC.max() + 1) + keyC
+    srt = np.lexsort((lo[:, L], band))
+    band = band[srt]
+    cuts = np.flatnonzero(np.diff(band)) + 1
+    edges = np.concatenate([[0], cuts, [band.size]])
+    jobs = [srt[a:b] for a, b in zip(edges[:-1], edges[1:])]
+    N1 = k.norm1d
+    w2 = k.width ** 2
+    uL = coords[L]
+    ab = max(1, 1 + int(ab_frac * k.reach / _spacing(uL)))
+    cols = slice(0, F)
+    gL = slice(F + L * ng, F + (L + 1) * ng)
+    gR = slice(F + R * ng, F + (R + 1) * ng) if R is not None else None
+    gC = slice(F + C * ng, F + (C + 1) * ng)
+
+    def run(job_list, res):
+        for idx in job_list:
+            g = int(group[idx[0]])
+            c0, c1 = int(jlo[idx, C].min()), int(jhi[idx, C].max())
+            EC, ECd = _factor(k, coords[C][c0:c1], x[idx, C], lo[idx, C], hi[idx, C], deriv=ng > 0)
+            if R is not None:
+                r0, r1 = int(jlo[idx, R].min()), int(jhi[idx, R].max())
+                ER, ERd = _factor(k, coords[R][r0:r1], x[idx, R], lo[idx, R], hi[idx, R], deriv=ng > 0)
+            else:
+                r0, r1 = 0, 1
+                ER, ERd = np.ones((1, idx.size)), None
+            nr, nc = r1 - r0, c1 - c0
+            Wb = weights(idx)
+            Z = (Wb[:, :, None] * EC.T[:, None, :]).reshape(idx.size, F * nc)
+            if ng:
+                Zg = np.ascontiguousarray(Z.reshape(idx.size, F, nc)[:, gc, :]).reshape(idx.size, ng * nc)
+                Zd = (Wb[:, gc][:, :, None] * ECd.T[:, None, :]).reshape(idx.size, ng * nc)
+            loL, hiL, xL = lo[idx, L], hi[idx, L], x[idx, L]
+            maxw = float((hiL - loL).max())
+            a0 = int(np.searchsorted(uL, loL[0], "left"))
+            a1 = int(np.searchsorted(uL, hiL.max(), "right"))
+            ends = np.searchsorted(loL, uL[a0:a1], "right")
+            starts = np.searchsorted(loL, uL[a0:a1] - maxw, "left")
+            for b0 in range(a0, a1, ab):                  # ab grid lines per product
+                b1 = min(a1, b0 + ab)
+                s0, e = int(starts[b0 - a0]), int(ends[b1 - 1 - a0])
+                if e <= s0:
+                    continue
+                na = b1 - b0
+                ua = uL[b0:b1, None]
+                dl = ua - xL[s0:e]
+                r = N1 * np.exp(dl * dl * (-0.5 / w2)) * ((hiL[s0:e] >= ua) & (loL[s0:e] <= ua))
+                ERs = ER[:, s0:e]
+                Lm = (r[:, None, :] * ERs[None]).reshape(na * nr, e - s0)
+                blk = res[g, b0:b1, r0:r1]
+                blk[:, :, cols, c0:c1] += (Lm @ Z[s0:e]).reshape(na, nr, F, nc)
+                if ng:
+                    rd = dl * r * (-1.0 / w2)
+                    blk[:, :, gL, c0:c1] += ((rd[:, None, :] * ERs[None]).reshape(na * nr, e - s0)
+                                             @ Zg[s0:e]).reshape(na, nr, ng, nc)
+                    if R is not None:
+                        blk[:, :, gR, c0:c1] += ((r[:, None, :] * ERd[None, :, s0:e]).reshape(na * nr, e - s0)
+                                                 @ Zg[s0:e]).reshape(na, nr, ng, nc)
+                    blk[:, :, gC, c0:c1] += (Lm @ Zd[s0:e]).reshape(na, nr, ng, nc)
+        return res
+
+    if workers > 1 and len(jobs) > 1:
+        # balance by source count; each worker accumulates into its own array
+        sizes = np.array([j.size for j in jobs])
+        parts = [[] for _ in range(workers)]
+        load = np.zeros(workers)
+        for i in np.argsort(-sizes):
+            w = int(np.argmin(load)); parts[w].append(jobs[i]); load[w] += sizes[i]
+        bufs = [out] + [np.zeros_like(out) for _ in range(workers - 1)]
+        with ThreadPoolExecutor(workers) as ex:
+            list(ex.map(run, parts, bufs))
+        for b_ in bufs[1:]:
+            out += b_
+    else:
+        run(jobs, out)
+    # (G, nL, nR, nout, nC) -> grid ij order of the original axes, (M, G, nout)
+    if R is None:
+        arr = out[:, :, 0]                                   # (G, nL, nout, nC)
+        perm = {L: 1, C: 3}
+        arr = np.transpose(arr, (perm[0], perm[1], 0, 2))
+    else:
+        perm = {L: 1, R: 2, C: 4}
+        arr = np.transpose(out, (perm[0], perm[1], perm[2], 0, 3))
+    return np.ascontiguousarray(arr).reshape(M, G, nout)
+
+
+def _grid1(k, u, x, lo, hi, jlo, jhi, weights, F, group, G, gc, chunk=2048):
+    """1D grid: sources sorted by (group, single-point support, first index), chunks of sources
+    against the rows they reach, (rows x chunk) @ (chunk x F)."""
+    n = u.size
+    ng = len(gc)
+    out = np.zeros((n, G, F + ng))
+    single = (jhi - jlo) == 1
+    srt = np.lexsort((jlo, single, group))
+    key = (group * 2 + single)[srt]
+    cuts = np.flatnonzero(np.diff(key)) + 1
+    edges = np.concatenate([[0], cuts, [key.size]])
+    for a, b in zip(edges[:-1], edges[1:]):
+        for s in range(a, b, chunk):
+            idx = srt[s:min(b, s + chunk)]
+            g = int(group[idx[0]])
+            r0, r1 = int(jlo[idx].min()), int(jhi[idx].max())
+            E, Ed = _factor(k, u[r0:r1], x[idx], lo[idx], hi[idx], deriv=ng > 0)
+            Wb = weights(idx)
+            out[r0:r1, g, :F] += E @ Wb
+            if ng:
+                out[r0:r1, g, F:] += Ed @ Wb[:, gc]
+    return out
+
+
+def _kernel_block(t, xs, c2, sc):
+    """exp(-|t - x|^2 / 2w^2) on the cube max_k |t_k - x_k| <= c, 0 outside, (len(t), len(xs))
+    (eq. 3.4 without the normalisation)."""
+    d = t[:, 0:1] - xs[:, 0]
+    q = d * d
+    m = q.copy()
+    for a in (1, 2):
+        d = np.subtract(t[:, a:a + 1], xs[:, a], out=d)
+        d *= d
+        np.maximum(m, d, out=m)
+        q += d
+    q *= sc
+    E = np.exp(q, out=q)
+    E[m > c2] = 0.0
+    return E
+
+
+def _sym_sum(k, p, WG, workers):
+    """out = sum_j WG_j psi(p_i - p_j) for the points' own kernel sum, each pair evaluated once
+    (psi is even): cells of side c/R, each cell against itself and the half of its (2R+1)^3
+    stencil that follows it in cell order, used both ways."""
+    N = p.shape[0]
+    c = k.reach
+    # cells of side c/R (|dx| <= c -> cell indices differ by <= R): R = 2 (half-stencil of
+    # 62 cells of c/2, less waste) unless that leaves too few points per cell
+    span = np.maximum(np.ptp(p, axis=0), c)
+    R = 2 if N * (c / 2) ** 3 / np.prod(span) >= 12 else 1
+    h = c / R * (1 + 1e-9)
+    c2, sc, N3 = c * c, -0.5 / k.width ** 2, k.norm1d ** 3
+    lo = p.min(0)
+    ci = np.floor((p - lo) / h).astype(np.int64)
+    nc = ci.max(0) + 1
+    lin = np.ravel_multi_index(ci.T, nc)
+    order = np.argsort(lin, kind="stable")
+    ps, Ws = p[order], WG[order]
+    starts = np.searchsorted(lin[order], np.arange(int(np.prod(nc)) + 1))
+    cells = np.unique(lin)
+    offs = [(dx, dy) for dx in range(0, R + 1) for dy in range(-R if dx else 0, R + 1)]
+
+    def run(cell_list, out):
+        for cl in cell_list:
+            ix, iy, iz = np.unravel_index(cl, nc)
+            s0, e0 = starts[cl], starts[cl + 1]
+            rng = [(s0, e0)]
+            for dx, dy in offs:
+                jx, jy = ix + dx, iy + dy
+                if jx >= nc[0] or not 0 <= jy < nc[1]:
+                    continue
+                z0 = iz + 1 if (dx == 0 and dy == 0) else max(iz - R, 0)
+                z1 = min(iz + R, nc[2] - 1)
+                if z1 < z0:
+                    continue
+                base = (jx * nc[1] + jy) * nc[2]
+                a, b = starts[base + z0], starts[base + z1 + 1]
+                if b > a:
+                    rng.append((a, b))
+            cand = np.concatenate([np.arange(a, b) for a, b in rng])
+            E = _kernel_block(ps[s0:e0], ps[cand], c2, sc)
+            out[s0:e0] += E @ Ws[cand]
+            n0 = e0 - s0
+            if cand.size > n0:
+                out[cand[n0:]] += E[:, n0:].T @ Ws[s0:e0]
+        return None
+
+    bufs = [np.zeros_like(Ws) for _ in range(max(1, workers))]
+    if workers > 1 and cells.size > 1:
+        with ThreadPoolExecutor(workers) as ex:
+            list(ex.map(run, [cells[i::workers] for i in range(workers)], bufs))
+    else:
+        run(cells, bufs[0])
+    out = sum(bufs[1:], bufs[0]) * N3
+    res = np.empty_like(out)
+    res[order] = out
+    return res
+
+
+def block_sum(k, targets, x, W, group, G, workers=1, block=0.4, self_sources=0):
+    """out[t, g, :] = sum over sources s of group g of W_s psi(targets_t - x_s), 3D, exact
+    (eq. 3.4): the first self_sources sources may be the targets themselves (same order; their
+    pairs are evaluated once, _sym_sum); the others by blocks of targets (side block * c)
+    against their candidate sources from a cell list, dense kernel (targets x candidates) @ W."""
+    M = targets.shape[0]
+    F = W.shape[1]
+    out = np.zeros((M, G, F))
+    if M == 0 or x.shape[0] == 0:
+        return out
+    WG = np.zeros((x.shape[0], G * F))
+    for g in range(G):
+        s = group == g
+        WG[s, g * F:(g + 1) * F] = W[s]
+    res = np.zeros((M, G * F))
+    ns = int(self_sources)
+    if ns:
+        res += _sym_sum(k, targets, WG[:ns], workers)
+        x, WG = x[ns:], WG[ns:]
+        if x.shape[0] == 0:
+            return res.reshape(M, G, F)
+    c = k.reach
+    c2 = c * c
+    sc = -0.5 / k.width ** 2
+    N3 = k.norm1d ** 3
+    src = CellList(x, c / 8)
+    WG = WG[src.order]
+    xs_all = src.sorted_points
+    lo = targets.min(0)
+    h = block * c
+    ci = np.floor((targets - lo) / h).astype(np.int64)
+    lin = np.ravel_multi_index(ci.T, ci.max(0) + 1)
+    order = np.argsort(lin, kind="stable")
+    cuts = np.flatnonzero(np.diff(lin[order])) + 1
+    blocks = np.split(order, cuts)
+
+    def run(blist):
+        for idx in blist:
+            t = targets[idx]
+            _, st, en = src._columns((t.min(0) - c)[None], (t.max(0) + c)[None])
+            own, off = _expand(en - st)
+            cand = st[own] + off
+            if cand.size == 0:
+                continue
+            res[idx] += (_kernel_block(t, xs_all[cand], c2, sc) @ WG[cand]) * N3
+        return None
+
+    if workers > 1 and len(blocks) > 1:
+        with ThreadPoolExecutor(workers) as ex:
+            list(ex.map(run, [blocks[i::workers] for i in range(workers)]))
+    else:
+        run(blocks)
+    return res.reshape(M, G, F)

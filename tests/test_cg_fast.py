@@ -1,0 +1,136 @@
+"""The fast paths of postproc.cg (separable grid contraction, dense particle blocks, Gauss-Legendre
+contact nodes) against the reference pair engine (engine="pairs", closed-form line integral) and
+against physics (mass / Love-Weber integrals, lattice solid fraction)."""
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, os.path.dirname(__file__))
+from test_cg_synth import grid, lattice, random_frame  # noqa: E402
+
+from postproc.cg import CoarseGrainer, DepthProfile, Grid3D, PlaneXZ  # noqa: E402
+from postproc.cg.separable import rectilinear  # noqa: E402
+
+IRR = np.array([math.sqrt(2), math.sqrt(3), math.sqrt(5)]) * 1e-5
+NAMES = ("density", "volume_fraction", "momentum", "kinetic_stress", "contact_stress",
+         "boundary_force", "density_gradient", "momentum_gradient")
+
+
+def rel(a, b):
+    return np.abs(np.asarray(a) - np.asarray(b)).max() / max(np.abs(b).max(), 1e-300)
+
+
+def assert_same(fast, ref, tol, names=NAMES, contact_tol=None):
+    for name in names:
+        t = contact_tol if (name == "contact_stress" and contact_tol is not None) else tol
+        assert rel(getattr(fast, name), getattr(ref, name)) <= t, name
+
+
+@pytest.fixture(scope="module")
+def frame():
+    return random_frame(250, box=(0.03, 0.02, 0.025), seed=3)
+
+
+def test_rectilinear_detection_any_order_and_repeats():
+    x, y = np.array([0.0, 1.0, 3.0]), np.array([2.0, 5.0])
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    pts = np.column_stack([X.ravel(), Y.ravel()])
+    perm = np.random.default_rng(0).permutation(len(pts))
+    coords, lin = rectilinear(np.concatenate([pts[perm], pts[:2]]))
+    assert np.array_equal(coords[0], x) and np.array_equal(coords[1], y)
+    assert np.array_equal(lin[:len(pts)], perm) and np.array_equal(lin[len(pts):], [0, 1])
+    assert rectilinear(np.random.default_rng(1).uniform(size=(50, 3))) is None
+
+
+def test_depth_profile_fast_equals_reference(frame):
+    """Profile: particle fields and gradients to rounding; contacts with line_rule 'split'
+    (exact cut, Gauss-Legendre on the smooth pieces) to 1e-6 of the reference closed form."""
+    P, C = frame
+    z = np.linspace(-0.004, 0.03, 57)
+    kw = dict(x_window=(0.004, 0.022), y_window=(-0.01, 0.015), width=3e-3)
+    ref = DepthProfile(z, engine="pairs", **kw).compute((P, C)).fields
+    fast = DepthProfile(z, **kw).compute((P, C)).fields
+    assert_same(fast, ref, 1e-10, contact_tol=1e-6)
+    g4 = DepthProfile(z, line_rule="gauss4", **kw).compute((P, C)).fields
+    assert rel(g4.contact_stress, ref.contact_stress) < 2e-3
+
+
+def test_periodic_profile_fast_equals_reference(frame):
+    P, C = frame
+    z = np.linspace(0.0, 0.025, 31)
+    cell = (0.03, 0.02, 0)
+    ref = DepthProfile(z, engine="pairs", width=2.5e-3).compute((P, C, cell))
+    fast = DepthProfile(z, width=2.5e-3).compute((P, C, cell))
+    assert_same(fast.fields, ref.fields, 1e-10, contact_tol=1e-6)
+    for s in (0, 1):
+        assert_same(fast.partial[s], ref.partial[s], 1e-10, contact_tol=1e-6)
+
+
+@pytest.mark.parametrize("rule,tol", [("exact", 1e-12), ("gauss4", 1e-3), ("gauss2", 2e-3)])
+def test_grid_fast_equals_reference(frame, rule, tol):
+    """3D grid: particle fields, gradients, kinetic stress (the CG velocity at the particles
+    from dense blocks) to rounding; the contact stress exact with 'exact', within the documented
+    ~1e-4 (bounded here by 1e-3 / 2e-3) with Gauss-Legendre nodes."""
+    P, C = frame
+    pts, _ = grid((-0.003, -0.002, -0.002), (0.033, 0.022, 0.027), 1.5e-3)
+    ref = CoarseGrainer(3e-3, 3.0, engine="pairs").compute(P, C, pts)
+    fast = CoarseGrainer(3e-3, 3.0, line_rule=rule).compute(P, C, pts)
+    assert_same(fast.fields, ref.fields, 1e-10, contact_tol=tol)
+    for s in (0, 1):
+        assert_same(fast.partial[s], ref.partial[s], 1e-10, contact_tol=tol)
+
+
+def test_plane_and_grid_views_fast_equal_reference(frame):
+    P, C = frame
+    x = np.linspace(0.0, 0.03, 13); y = np.linspace(0.0, 0.02, 5); z = np.linspace(0.0, 0.025, 11)
+    for cls, args in ((PlaneXZ, (x, z)), (Grid3D, (x, y, z))):
+        ref = cls(*args, engine="pairs", width=3e-3).compute((P, C)).fields
+        fast = cls(*args, width=3e-3, line_rule="exact").compute((P, C)).fields
+        assert_same(fast, ref, 1e-10)
+
+
+def test_stress_divergence_on_grid_matches_reference(frame):
+    P, C = frame
+    pts, _ = grid((0.0, 0.0, 0.0), (0.03, 0.02, 0.025), 2.5e-3)
+    ref = CoarseGrainer(3e-3, 3.0, engine="pairs", stress_divergence=True).compute(P, C, pts + IRR).fields
+    fast = CoarseGrainer(3e-3, 3.0, stress_divergence=True).compute(P, C, pts + IRR).fields
+    assert rel(fast.stress_divergence, ref.stress_divergence) < 1e-10
+
+
+def test_fast_grid_mass_and_love_weber_integrals():
+    """Physics on the fast path with the default Gauss-Legendre nodes: integral of rho = mass,
+    of phi = particle volume, of sigma_c = sum f (x) (r_1 - r_2) (each node integrates to its
+    weight, so Love-Weber holds exactly whatever the rule)."""
+    P, C = random_frame(150, seed=5)
+    h = 2.5e-3
+    pts, _ = grid((-0.032,) * 3, (0.062,) * 3, h)
+    f = CoarseGrainer(5e-3, 6.0).compute(P, C, pts + IRR).fields
+    dV = h ** 3
+    assert f.density.sum() * dV == pytest.approx(P["mass"].sum(), rel=1e-6)
+    assert f.volume_fraction.sum() * dV == pytest.approx((4 / 3 * np.pi * P["radius"] ** 3).sum(), rel=1e-6)
+    wall = C["id2"] < 0
+    fc, b1, b2 = C["force"], C["branch1"], C["branch2"]
+    expect = np.einsum("ci,cj->ij", fc[~wall], b2[~wall] - b1[~wall]) - np.einsum("ci,cj->ij", fc[wall], b1[wall])
+    assert np.allclose(f.contact_stress.sum(0) * dV, expect, rtol=1e-6, atol=1e-6 * np.abs(expect).max())
+
+
+def test_fast_lattice_solid_fraction_periodic_grid():
+    a, n = 2e-3, 12
+    P = lattice(n=(n, n, n), a=a, r=a / 2, vel=(0.3, -0.1, 0.05))
+    u = np.linspace(0, n * a, 9, endpoint=False) + 1e-4
+    g = Grid3D(u, u, u, width=a).compute((P, None, (n * a,) * 3))
+    assert np.allclose(g.fields.volume_fraction, np.pi / 6, rtol=5e-3)
+    assert np.allclose(g.fields.velocity, [0.3, -0.1, 0.05], rtol=1e-12)
+    assert np.allclose(g.fields.temperature, 0, atol=1e-20)
+
+
+def test_bad_engine_and_rule_name_the_argument():
+    with pytest.raises(ValueError, match="engine"):
+        CoarseGrainer(engine="gpu")
+    with pytest.raises(ValueError, match="line_rule"):
+        CoarseGrainer(line_rule="gauss5")
+    with pytest.raises(ValueError, match="line_rule"):
+        CoarseGrainer(line_rule="split")
