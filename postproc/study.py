@@ -38,6 +38,8 @@ class ProbeConfig:
     width_m: float = 5e-3            # CG kernel width (thesis: the large diameter)
     cutoff: float = 4.0              # in units of width (4: 0.2 % shear-rate bias, see cg docs)
     min_phi: float = 0.05            # rheology only where the bed is (phi above this)
+    fit_min_phi: float = 0.2         # fits across runs: dense points only, and z > width_m (the
+                                     # screen's half-empty kernels bias phi there, docs/coarse-graining.md)
     bed_method: str = "threshold"    # bed depth definition (postproc.scaling.bed_depth)
     fit_partition: bool = True       # fit k_t of the chapter-4 model to tau(z)
 
@@ -85,6 +87,13 @@ class RunAnalysis:
             passage = run.passage
             fed = self._fed(run, idx[-1])
             self.screen_length = float(_cfg_get(cfg, "screen", "length_m", default=0.45))
+            cellx, celly = float(run.cell[0]), float(run.cell[1])
+            if _cfg_get(cfg, "scene", "kind") == "strip":
+                Ls = float(_cfg_get(cfg, "scene", "strip_length_m", default=0.0)) or self.screen_length
+                self.screen_area = (cellx if cellx > 0 else Ls) * (celly if celly > 0 else
+                                                                   float(_cfg_get(cfg, "scene", "strip_width_m", default=0.0)))
+            else:
+                self.screen_area = self.screen_length * float(_cfg_get(cfg, "screen", "width_m", default=0.308))
             self.screen_origin = np.asarray(run.screen_origin)
             self.screen_axes = np.asarray(run.screen_axes)
         f = view.fields
@@ -154,6 +163,10 @@ class RunAnalysis:
                      scaled_velocity=s.scaled_velocity, q_star=s.q_star_printed)
         if r is not None and np.any(r.valid):
             v = r.valid
+            reg = np.asarray(partition.regime_by_volume_fraction(r.volume_fraction[v]))
+            m.update(I_min=float(np.min(r.inertial_number[v])), I_max=float(np.max(r.inertial_number[v])),
+                     share_quasi_static=float(np.mean(reg == 0)), share_dense=float(np.mean(reg == 1)),
+                     share_inertial=float(np.mean(reg == 2)))
             m.update(I_median=float(np.median(r.inertial_number[v])), mu_median=float(np.median(r.effective_friction[v])),
                      phi_max_measured=float(np.max(r.volume_fraction)),
                      shear_rate_median=float(np.median(r.shear_rate[v])))
@@ -162,6 +175,14 @@ class RunAnalysis:
             m["k_t_stderr"] = float(self.partition_fit.stderr["k_t"])
         if self.screening is not None:
             m.update(asdict(self.screening))
+        if self.passage is not None and len(self.passage["time"]):
+            # passage rate of undersize through the apertures in the probe's time window, per
+            # screen area: meaningful also for periodic strips, where passed particles are re-fed
+            t0, t1 = self.meta["t_window_s"]
+            pt, sp, kind = (np.asarray(self.passage[k]) for k in ("time", "species", "kind"))
+            n = np.sum((pt >= t0) & (pt <= t1) & (sp == 0) & (kind == 0))
+            if t1 > t0 and self.screen_area > 0:
+                m["passage_rate_small_per_s_m2"] = float(n / (t1 - t0) / self.screen_area)
         return m
 
 
@@ -212,7 +233,7 @@ class Study:
             r = ra.rheology
             if r is None:
                 continue
-            v = r.valid & (r.volume_fraction > 0)
+            v = r.valid & (r.volume_fraction > self.probe.fit_min_phi) & (r.z > self.probe.width_m)
             I_all.append(r.inertial_number[v]); mu_all.append(r.effective_friction[v])
             phi_all.append(r.volume_fraction[v]); lab.append(np.full(v.sum(), k))
         self.fits = {}
@@ -262,28 +283,33 @@ class Study:
         if self.failed:
             L += ["**Runs that could not be analysed:**", ""] + ["- `%s`: %s" % f for f in self.failed] + [""]
         L += ["## Runs", "", "| run | f [Hz] | a [mm] | Gamma | frames | t window [s] | h/d | <V> [m/s] | "
-              "<V>/sqrt(gd) | median I | median mu | k_t | undersize recovery | Newton eff. |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "<V>/sqrt(gd) | median I | median mu | k_t | undersize recovery | Newton eff. | passage rate [1/(s m^2)] |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for ra in self.runs:
             s = ra.summary()
-            L.append("| %s | %s | %s | %s | %d | %s-%s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+            L.append("| %s | %s | %s | %s | %d | %s-%s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
                 s["name"], _fmt(s["frequency_hz"]), _fmt(s["amplitude_m"] * 1e3), _fmt(s["Gamma"]),
                 s["n_frames"], _fmt(s["t_window_s"][0]), _fmt(s["t_window_s"][1]), _fmt(s.get("h_over_d")),
                 _fmt(s.get("mean_velocity_m_s")), _fmt(s.get("scaled_velocity")), _fmt(s.get("I_median")),
                 _fmt(s.get("mu_median")), _fmt(s.get("k_t")), _fmt(s.get("undersize_recovery")),
-                _fmt(s.get("newton_efficiency"))))
+                _fmt(s.get("newton_efficiency")), _fmt(s.get("passage_rate_small_per_s_m2"))))
         L += ["", "## Transition inertial numbers (Tables 5.1 / 5.2 analogues)", "",
-              "From the chapter-4 model mu(I) (eq. 4.31, Table 4.1 constants, k_t fitted per run to the "
-              "measured tau(z)). Thesis base case: 0.018 (quasi-static -> dense) and 0.49 (dense -> "
+              "Measured: the range of I over the bed and the share of bed points in each phi regime "
+              "(quasi-static phi >= 0.58, dense 0.4-0.58, inertial < 0.4). Model: the chapter-4 mu(I) "
+              "(eq. 4.31, Table 4.1 constants, k_t fitted per run to the measured tau(z)). Thesis base case: 0.018 (quasi-static -> dense) and 0.49 (dense -> "
               "inertial). The consistent variant (p_c = tau_c/3) has no maximum with these constants.", "",
-              "| run | f [Hz] | a [mm] | QS->dense (printed) | dense->inertial (printed) | QS->dense (consistent) | dense->inertial (consistent) |",
-              "|---|---|---|---|---|---|---|"]
+              "| run | f [Hz] | a [mm] | Gamma | measured I range | bed share QS / dense / inertial (by phi) | QS->dense (model, printed) | dense->inertial (model, printed) | QS->dense (consistent) | dense->inertial (consistent) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
         for ra in self.runs:
             tr = self.transitions.get(ra.meta["name"])
             if tr is None:
                 continue
-            L.append("| %s | %s | %s | %s | %s | %s | %s |" % (
+            sm = ra.summary()
+            L.append("| %s | %s | %s | %s | %s-%s | %s / %s / %s | %s | %s | %s | %s |" % (
                 ra.meta["name"], _fmt(ra.meta["frequency_hz"]), _fmt(ra.meta["amplitude_m"] * 1e3),
+                _fmt(ra.meta["Gamma"]), _fmt(sm.get("I_min")), _fmt(sm.get("I_max")),
+                _fmt(sm.get("share_quasi_static"), ".2f"), _fmt(sm.get("share_dense"), ".2f"),
+                _fmt(sm.get("share_inertial"), ".2f"),
                 _fmt(tr["printed"].quasi_static_to_dense), _fmt(tr["printed"].dense_to_inertial),
                 _fmt(tr["consistent"].quasi_static_to_dense), _fmt(tr["consistent"].dense_to_inertial)))
         L += ["", "## Fits across runs", "", "| fit | parameters (+- standard error) | R^2 | thesis |", "|---|---|---|---|"]
