@@ -8,11 +8,12 @@ Pure Python (no YADE).  Definitions:
   3 mm beads: 5.49e-5 s, so PWave = 0.183 Rayleigh.
 
 Measured with YADE 2023.02a on this scene (a bed of 3/5 mm beads on the facet screen,
-Hertz-Mindlin with restitution damping): with e = 0.1 the bed is stable up to 1.2 x PWave,
-blows up after ~1800 steps at 1.4 x and within 50-70 steps at >= 1.6 x; with e = 0.9 even
-4 x PWave is stable.  The viscous damping of low restitution is what shrinks the limit: for
+Hertz-Mindlin with restitution damping): with e = 0.1 the probes saw a bed stable up to 1.2 x
+PWave; benchmarks/stability_map.py (docs/stability.md, a poured bed run 0.3 s) and the
+periodic study strip (docs/speed-accuracy.md) blew up at 1.2 x and were stable at 1.0 x, so
+1.0 x is the measured limit; with e = 0.3 4 x, with e >= 0.5 6 x PWave is stable.  The viscous damping of low restitution is what shrinks the limit: for
 an explicit integrator with damping ratio z the limit scales as sqrt(1 + z^2) - z.  The limit
-used here is that scaling calibrated on the measured 1.2 x at e = 0.1 (conservative at high e:
+used here is that scaling calibrated on the measured 1.0 x at e = 0.1 (conservative at high e:
 2.0 x at e = 0.9 where 4 x was measured stable).  The common "20-40 % of the Rayleigh time"
 rule (1.1-2.2 x PWave) is therefore unsafe for e = 0.1.
 """
@@ -23,10 +24,11 @@ import math
 from .config import ConfigError
 
 MEASURED = {  # restitution -> (largest stable factor, smallest unstable factor) of PWave
-    0.1: (1.2, 1.4),
-    0.9: (4.0, None),
+    0.1: (1.0, 1.2),      # docs/stability.md, docs/speed-accuracy.md
+    0.3: (4.0, 5.0),
+    0.9: (6.0, None),
 }
-_CAL_E, _CAL_FACTOR = 0.1, 1.2
+_CAL_E, _CAL_FACTOR = 0.1, 1.0
 
 
 def young(shear_modulus, poisson):

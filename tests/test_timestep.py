@@ -12,7 +12,7 @@ def test_estimates_table31():
     assert est["pwave_dt"] == pytest.approx(1.004e-5, rel=1e-3)      # YADE PWaveTimeStep
     assert est["rayleigh_dt"] == pytest.approx(5.494e-5, rel=1e-3)
     assert est["pwave_dt"] / est["rayleigh_dt"] == pytest.approx(0.183, abs=0.002)
-    assert est["limit_factor"] == pytest.approx(1.2)
+    assert est["limit_factor"] == pytest.approx(1.0)      # docs/stability.md: 1.2x blew up at e = 0.1
     assert est["default_dt"] == pytest.approx(C.RunConfig().time.dt_safety * est["pwave_dt"])
 
 
@@ -62,7 +62,7 @@ def test_force_overrides():
 
 
 def test_high_restitution_allows_larger_dt():
-    cfg = C.from_flat({"restitution_pp": 0.9, "restitution_ps": 0.9, "dt_s": 1.8e-5})
+    cfg = C.from_flat({"restitution_pp": 0.9, "restitution_ps": 0.9, "dt_s": 1.6e-5})
     dt, _ = ts.choose_dt(cfg)
-    assert dt == 1.8e-5
+    assert dt == 1.6e-5
     assert math.isclose(ts.scene_estimates(cfg)["limit_factor"], ts.stability_factor(0.9))
