@@ -52,7 +52,7 @@ def test_bad_input_names_the_argument():
     with pytest.raises(ValueError, match="windows"):
         CoarseGrainer(axes=(2,))
     with pytest.raises(ValueError, match="cell"):
-        coarse_grain(P, C, pts, cell=(0.01, 0, 0))     # shorter than the kernel's reach
+        coarse_grain(P, C, pts, cell=(-0.01, 0, 0))    # a negative periodic length
 
 
 # -- exactness -------------------------------------------------------------------------------

@@ -211,24 +211,28 @@ def _wrap(pos, cell, origin):
 
 def _images(starts, ends, cell, reach, origin=np.zeros(3)):
     """Indices and shifts of periodic images of sources spanning [starts, ends] (K, 3):
-    returns (index (K',), shift (K', 3)) including the originals."""
+    returns (index (K',), shift (K', 3)) including the originals.  A cell shorter than the
+    kernel reach gets as many image layers as needed (image n along k matters if it can reach
+    a point of [0, L): lo + nL < L + reach, or hi - nL > -reach)."""
     idx = np.arange(starts.shape[0])
     shift = np.zeros((starts.shape[0], 3))
     for k in range(3):
         L = cell[k]
         if L <= 0:
             continue
-        if reach >= L:
-            raise ValueError("cell: periodic length %g along axis %d is not longer than the kernel "
-                             "reach %g; use a smaller width or cutoff" % (L, k, reach))
         lo = np.minimum(starts[idx, k], ends[idx, k]) + shift[:, k] - origin[k]
         hi = np.maximum(starts[idx, k], ends[idx, k]) + shift[:, k] - origin[k]
-        up = lo < reach
-        dn = hi > L - reach
-        s_up = shift[up].copy(); s_up[:, k] += L
-        s_dn = shift[dn].copy(); s_dn[:, k] -= L
-        idx = np.concatenate([idx, idx[up], idx[dn]])
-        shift = np.concatenate([shift, s_up, s_dn])
+        nmax = int(np.ceil(reach / L)) + 1
+        new_idx, new_shift = [idx], [shift]
+        for n in range(1, nmax + 1):
+            up = lo + n * L < L + reach
+            dn = hi - n * L > -reach
+            s_up = shift[up].copy(); s_up[:, k] += n * L
+            s_dn = shift[dn].copy(); s_dn[:, k] -= n * L
+            new_idx += [idx[up], idx[dn]]
+            new_shift += [s_up, s_dn]
+        idx = np.concatenate(new_idx)
+        shift = np.concatenate(new_shift)
     return idx, shift
 
 
@@ -531,6 +535,8 @@ class CoarseGrainer:
         pts = _as("points", points, (None, D))
         self.points = pts
         cell = np.zeros(3) if cell is None else _as("cell", cell, (3,))
+        if np.any(cell < 0):
+            raise ValueError("cell: periodic lengths must be >= 0 (0 = not periodic), got %s" % (cell,))
         if np.any(cell < 0):
             raise ValueError("cell: periodic lengths must be >= 0")
         G = int(species.max()) + 1 if N else 1
