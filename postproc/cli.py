@@ -3,6 +3,7 @@
     screenflow post profile RUN.h5 --out DIR   time-averaged CG depth profile (.vtr + .csv)
     screenflow post plane   RUN.h5 --out DIR   x-z plane averaged over the width, per frame (.pvd)
     screenflow post grid    RUN.h5 --out DIR   3D grid, per frame (.pvd) or time-averaged
+    screenflow post particles RUN.h5 --out DIR particles per frame (.vtp + .pvd)
     screenflow post study   RUN.h5 ... --out DIR   the study report (markdown + PNG)
 """
 from __future__ import annotations
@@ -98,10 +99,41 @@ def cmd_fields(a, kind):
                 p = write_grid(os.path.join(a.out, name), ax[0], [0.0], ax[2], data)
             else:
                 p = write_grid(os.path.join(a.out, name), ax[0], ax[1], ax[2], data)
-            entries.append((fr.time, os.path.basename(p)))
+            entries.append((fr.time, p))
     pvd = os.path.join(a.out, "%s.pvd" % kind)
     write_pvd(pvd, entries)
     print("%d frames -> %s (open it in ParaView)" % (len(entries), pvd))
+    return 0
+
+
+def cmd_particles(a):
+    """Particles of every frame in the window as .vtp point clouds (radius, species, id, vel,
+    angvel as point data) plus a .pvd series: open in ParaView, glyph with a sphere scaled by
+    radius.  Global coordinates, as in the run file."""
+    import pyvista as pv
+    from tqdm.auto import tqdm
+    from .io import open_run
+    from .vtkio import _atomic, write_pvd
+    os.makedirs(a.out, exist_ok=True)
+    entries = []
+    with open_run(a.run) as run:
+        t = run.times
+        idx = run.indices(a.t0, a.t1, a.stride)
+        if len(idx) == 0:
+            raise ValueError("no frame in the time window (frames span %g..%g s)" % (t[0], t[-1]))
+        for i in tqdm(idx, desc="particles"):
+            fr = run.frame(int(i))
+            p = fr.particles
+            cloud = pv.PolyData(np.asarray(p["pos"], float)) if len(p["id"]) else pv.PolyData()
+            if len(p["id"]):
+                for k in ("radius", "species", "id", "vel", "angvel", "mass"):
+                    cloud.point_data[k] = np.asarray(p[k])
+            name = "particles_%06d.vtp" % int(i)
+            _atomic(os.path.join(a.out, name), lambda tmp, c=cloud: c.save(tmp))
+            entries.append((fr.time, os.path.join(a.out, name)))
+    pvd = os.path.join(a.out, "particles.pvd")
+    write_pvd(pvd, entries)
+    print("%d frames -> %s" % (len(entries), pvd))
     return 0
 
 
@@ -130,6 +162,13 @@ def add_parser(sub):
         q.add_argument("run")
         _common(q)
         q.set_defaults(func=lambda a, k=kind: _guard(lambda b: cmd_fields(b, k), a))
+    q = ps.add_parser("particles", help="particles per frame -> .vtp + .pvd (ParaView)")
+    q.add_argument("run")
+    q.add_argument("--out", required=True)
+    q.add_argument("--t0", type=float, default=None)
+    q.add_argument("--t1", type=float, default=None)
+    q.add_argument("--stride", type=int, default=1)
+    q.set_defaults(func=lambda a: _guard(cmd_particles, a))
     s = ps.add_parser("study", help="post-process a sweep into one report")
     s.add_argument("runs", nargs="+")
     s.add_argument("--out", required=True)

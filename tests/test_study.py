@@ -108,3 +108,31 @@ def test_cli_errors_are_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "screenlib.cli", "post", "profile", str(p), "--out",
                         str(tmp_path / "o"), "--t0", "5", "--t1", "6"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "no frame in" in r.stderr
+
+
+def test_cli_particles_series_reads_back(tmp_path):
+    import pyvista as pv
+    p = make_run(tmp_path / "run.h5", n_frames=3)
+    r = subprocess.run([sys.executable, "-m", "screenlib.cli", "post", "particles", str(p), "--out",
+                        str(tmp_path / "pp")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    reader = pv.get_reader(str(tmp_path / "pp" / "particles.pvd"))
+    assert np.allclose(reader.time_values, [0.1, 0.2, 0.3])
+    reader.set_active_time_value(0.2)
+    cloud = reader.read()[0]
+    assert cloud.n_points == NX * NY * NZ
+    assert np.allclose(np.asarray(cloud["radius"]), R)
+
+
+def test_cli_plane_series_reads_back(tmp_path):
+    import pyvista as pv
+    p = make_run(tmp_path / "run.h5", n_frames=2)
+    r = subprocess.run([sys.executable, "-m", "screenlib.cli", "post", "plane", str(p), "--out",
+                        str(tmp_path / "pl"), "--t0", "0", "--spacing", "2e-3", "--width", "2e-3"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    reader = pv.get_reader(str(tmp_path / "pl" / "plane.pvd"))
+    assert np.allclose(reader.time_values, [0.1, 0.2])
+    grid = reader.read()[0]
+    phi = np.asarray(grid["volume_fraction"])
+    assert abs(np.max(phi) - np.pi / 6) < 0.02 * np.pi / 6
