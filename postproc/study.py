@@ -33,6 +33,8 @@ class ProbeConfig:
     t_end_s: float = -1.0            # < 0: the last frame
     stride: int = 1                  # every n-th frame of the window
     x_window_m: tuple | None = None  # probe window along the flow; None: the whole strip
+    n_x_windows: int = 1             # > 1: runs not periodic along x are probed in this many
+                                     # windows along the plate (h and <V> vary along the screen)
     dz_m: float = 0.5e-3             # profile spacing
     z_max_m: float = 0.0             # 0: up to the highest particle + one large diameter
     width_m: float = 5e-3            # CG kernel width (thesis: the large diameter)
@@ -74,6 +76,7 @@ class RunAnalysis:
                     path, t0, t1, times[0], times[-1]))
             cfg = run.config
             species = run.species
+            self.status = run.status
             zmax = pr.z_max_m
             if zmax <= 0:
                 last = run.frame(idx[-1]).to_screen()
@@ -112,6 +115,7 @@ class RunAnalysis:
         rho_p = float(np.median(np.asarray(species["density"], float)))
         self.meta = {
             "path": os.fspath(path), "name": _cfg_get(cfg, "name", default=os.path.basename(os.fspath(path))),
+            "status": self.status,
             "frequency_hz": vib_f, "amplitude_m": vib_a,
             "Gamma": float(scaling.vibration_intensity(vib_a, vib_f)) if np.isfinite(vib_f * vib_a) else np.nan,
             "direction": _cfg_get(cfg, "vibration", "direction", default="?"),
@@ -211,9 +215,14 @@ class Study:
     def compute(self, paths, progress=True):
         from tqdm.auto import tqdm
         self.runs, self.failed = [], []
+        from dataclasses import replace
         for p in tqdm(list(paths), desc="runs", disable=not progress):
             try:
-                self.runs.append(RunAnalysis(self.probe).compute(p))
+                for probe, tag in self._probes_for(p):
+                    ra = RunAnalysis(probe).compute(p)
+                    if tag:
+                        ra.meta["name"] = "%s_%s" % (ra.meta["name"], tag)
+                    self.runs.append(ra)
             except Exception as e:  # one broken run must not stop the study
                 self.failed.append((os.fspath(p), "%s: %s" % (type(e).__name__, e)))
         seen = {}
@@ -226,6 +235,27 @@ class Study:
             raise ValueError("no run could be analysed: " + "; ".join("%s (%s)" % f for f in self.failed))
         self._fit_across()
         return self
+
+    def _probes_for(self, path):
+        """[(ProbeConfig, name tag)]: one probe, or n_x_windows along a plate open along x."""
+        from dataclasses import replace
+        pr = self.probe
+        if pr.n_x_windows <= 1 or pr.x_window_m is not None:
+            return [(pr, "")]
+        with open_run(path) as run:
+            if run.cell[0] > 0 or run.n_frames == 0:
+                return [(pr, "")]
+            cfg = run.config
+            fr = run.frame(-1).to_screen()
+            x = np.asarray(fr.particles["pos"])[:, 0]
+        if x.size == 0:
+            return [(pr, "")]
+        L = float(_cfg_get(cfg, "scene", "strip_length_m", default=0.0)) or float(
+            _cfg_get(cfg, "screen", "length_m", default=0.45))
+        x0 = float(np.min(x))
+        edges = np.linspace(x0, x0 + L, pr.n_x_windows + 1)
+        return [(replace(pr, x_window_m=(float(a), float(b))), "x%02d" % k)
+                for k, (a, b) in enumerate(zip(edges[:-1], edges[1:]))]
 
     def _fit_across(self):
         I_all, mu_all, phi_all, lab = [], [], [], []
@@ -282,6 +312,9 @@ class Study:
             ", ".join("%s = %s" % kv for kv in asdict(self.probe).items())), ""]
         if self.failed:
             L += ["**Runs that could not be analysed:**", ""] + ["- `%s`: %s" % f for f in self.failed] + [""]
+        unfinished = [ra.meta["name"] for ra in self.runs if ra.meta.get("status") != "finished"]
+        if unfinished:
+            L += ["**Not finished (running or failed) when analysed:** " + ", ".join(unfinished), ""]
         L += ["## Runs", "", "| run | f [Hz] | a [mm] | Gamma | frames | t window [s] | h/d | <V> [m/s] | "
               "<V>/sqrt(gd) | median I | median mu | k_t | undersize recovery | Newton eff. | passage rate [1/(s m^2)] |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]

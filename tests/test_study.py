@@ -16,12 +16,12 @@ NX, NY, NZ = 20, 14, 10            # bed height 20 mm, periodic in x and y
 GAMMA = 5.0                        # shear rate [1/s]
 
 
-def make_run(path, freq=4.0, amp=1e-3, n_frames=4, passed=(30, 0), fed=(100, 40)):
+def make_run(path, freq=4.0, amp=1e-3, n_frames=4, passed=(30, 0), fed=(100, 40), periodic_x=True):
     cfg = {"name": "f%g" % freq, "vibration": {"frequency_hz": freq, "amplitude_m": amp},
-           "screen": {"length_m": 0.45}, "scene": {"kind": "strip"}}
+           "screen": {"length_m": 0.45}, "scene": {"kind": "strip", "strip_length_m": NX * A}}
     w = schema.RunWriter(path, config=cfg, dt=1e-6, species=[
         {"name": "small", "radius": R, "density": RHO}, {"name": "large", "radius": 1.6 * R, "density": RHO}],
-        cell=(NX * A, NY * A, 0.0), gravity=(4.15, 0, -8.89))
+        cell=(NX * A if periodic_x else 0.0, NY * A, 0.0), gravity=(4.15, 0, -8.89))
     for k in range(n_frames):
         p = lattice((NX, NY, NZ), a=A, r=R, density=RHO)
         p["vel"][:, 0] = GAMMA * p["pos"][:, 2]
@@ -136,3 +136,17 @@ def test_cli_plane_series_reads_back(tmp_path):
     grid = reader.read()[0]
     phi = np.asarray(grid["volume_fraction"])
     assert abs(np.max(phi) - np.pi / 6) < 0.02 * np.pi / 6
+
+
+def test_open_strip_probed_in_windows_along_x(tmp_path):
+    p = make_run(tmp_path / "open.h5", periodic_x=False)
+    st = Study(ProbeConfig(cutoff=4.0, width_m=2e-3, dz_m=0.5e-3, fit_partition=False,
+                           n_x_windows=2)).compute([p], progress=False)
+    assert [ra.meta["name"] for ra in st.runs] == ["f4_x00", "f4_x01"]
+    for ra in st.runs:
+        z, phi = ra.profile["z"], ra.profile["phi"]
+        bulk = (z > 8e-3) & (z < 12e-3)
+        # each window holds half the lattice: the bulk fraction is at most pi/6, less the part of
+        # the window beyond the lattice's open end and the kernel mass lost there (< 10 %)
+        assert np.all(phi[bulk] <= np.pi / 6 * 1.001) and np.all(phi[bulk] > 0.9 * np.pi / 6)
+        assert ra.meta["status"] == "finished"
