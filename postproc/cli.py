@@ -141,7 +141,8 @@ def cmd_study(a):
     from .study import ProbeConfig, Study
     xw = tuple(a.x_window) if a.x_window else None
     probe = ProbeConfig(t_start_s=-1.0 if a.t0 is None else a.t0, t_end_s=-1.0 if a.t1 is None else a.t1,
-                        stride=a.stride, x_window_m=xw, width_m=a.width, cutoff=a.cutoff)
+                        stride=a.stride, x_window_m=xw, width_m=a.width, cutoff=a.cutoff,
+                        n_x_windows=a.x_windows)
     st = Study(probe).compute(a.runs)
     path = st.write_report(a.out)
     for p, why in st.failed:
@@ -177,6 +178,7 @@ def add_parser(sub):
     s.add_argument("--stride", type=int, default=1)
     s.add_argument("--width", type=float, default=5e-3)
     s.add_argument("--cutoff", type=float, default=4.0)
+    s.add_argument("--x-windows", type=int, default=1, help="probe open (non-periodic) strips in N windows along x")
     s.add_argument("--x-window", type=float, nargs=2, default=None, metavar=("X0", "X1"),
                    help="probe window along the flow [m] (default: the whole strip)")
     s.set_defaults(func=lambda a: _guard(cmd_study, a))
