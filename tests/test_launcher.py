@@ -13,19 +13,7 @@ pytestmark = pytest.mark.yade
 DRIVER = os.path.join(os.path.dirname(__file__), "yade_drivers", "tiny_plate.py")
 
 
-def listening_ports():
-    """TCP ports in LISTEN state, from /proc/net/tcp and tcp6."""
-    ports = set()
-    for fn in ("/proc/net/tcp", "/proc/net/tcp6"):
-        try:
-            lines = open(fn).read().splitlines()[1:]
-        except OSError:
-            continue
-        for ln in lines:
-            parts = ln.split()
-            if parts[3] == "0A":
-                ports.add(int(parts[1].rsplit(":", 1)[1], 16))
-    return ports
+from netutil import listening_ports  # noqa: E402
 
 
 def test_clean_env_has_no_venv():

@@ -35,19 +35,7 @@ SETS = ["duration_s=%g" % DURATION, "checkpoint_every_frames=%d" % K]
 
 
 # ---------------------------------------------------------------- helpers
-def listening_ports():
-    """TCP ports in LISTEN state (IPv4 and IPv6), from /proc/net/tcp*."""
-    ports = set()
-    for fn in ("/proc/net/tcp", "/proc/net/tcp6"):
-        try:
-            lines = open(fn).read().splitlines()[1:]
-        except OSError:
-            continue
-        for ln in lines:
-            parts = ln.split()
-            if len(parts) > 3 and parts[3] == "0A":
-                ports.add(int(parts[1].rsplit(":", 1)[1], 16))
-    return ports
+from netutil import listening_ports  # noqa: E402
 
 
 def frames_of(path):
