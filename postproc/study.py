@@ -138,7 +138,7 @@ class RunAnalysis:
             if ok.sum() >= 4:
                 h = self.scaling.h if self.scaling is not None else None
                 try:
-                    fit = partition.PartitionFit(free=("k_t",), params=partition.DEFAULTS.with_(
+                    fit = partition.PartitionFit(free=("k_t", "k"), params=partition.DEFAULTS.with_(
                         d=d_mean, rho_p=rho_p)).compute(
                         r.z[ok], r.shear_stress[ok], r.pressure[ok], r.shear_rate[ok],
                         r.volume_fraction[ok], d=r.diameter[ok], h=h)
@@ -175,8 +175,9 @@ class RunAnalysis:
                      phi_max_measured=float(np.max(r.volume_fraction)),
                      shear_rate_median=float(np.median(r.shear_rate[v])))
         if self.partition_fit is not None:
-            m["k_t"] = float(self.partition_fit.params["k_t"])
-            m["k_t_stderr"] = float(self.partition_fit.stderr["k_t"])
+            for k in self.partition_fit.params:
+                m[k] = float(self.partition_fit.params[k])
+                m[k + "_stderr"] = float(self.partition_fit.stderr[k])
         if self.screening is not None:
             m.update(asdict(self.screening))
         if self.passage is not None and len(self.passage["time"]):
@@ -316,20 +317,21 @@ class Study:
         if unfinished:
             L += ["**Not finished (running or failed) when analysed:** " + ", ".join(unfinished), ""]
         L += ["## Runs", "", "| run | f [Hz] | a [mm] | Gamma | frames | t window [s] | h/d | <V> [m/s] | "
-              "<V>/sqrt(gd) | median I | median mu | k_t | undersize recovery | Newton eff. | passage rate [1/(s m^2)] |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "<V>/sqrt(gd) | median I | median mu | k_t | k (eq. 4.17) | undersize recovery | Newton eff. | passage rate [1/(s m^2)] |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for ra in self.runs:
             s = ra.summary()
-            L.append("| %s | %s | %s | %s | %d | %s-%s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+            L.append("| %s | %s | %s | %s | %d | %s-%s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
                 s["name"], _fmt(s["frequency_hz"]), _fmt(s["amplitude_m"] * 1e3), _fmt(s["Gamma"]),
                 s["n_frames"], _fmt(s["t_window_s"][0]), _fmt(s["t_window_s"][1]), _fmt(s.get("h_over_d")),
                 _fmt(s.get("mean_velocity_m_s")), _fmt(s.get("scaled_velocity")), _fmt(s.get("I_median")),
-                _fmt(s.get("mu_median")), _fmt(s.get("k_t")), _fmt(s.get("undersize_recovery")),
+                _fmt(s.get("mu_median")), _fmt(s.get("k_t")), _fmt(s.get("k")), _fmt(s.get("undersize_recovery")),
                 _fmt(s.get("newton_efficiency")), _fmt(s.get("passage_rate_small_per_s_m2"))))
         L += ["", "## Transition inertial numbers (Tables 5.1 / 5.2 analogues)", "",
               "Measured: the range of I over the bed and the share of bed points in each phi regime "
               "(quasi-static phi >= 0.58, dense 0.4-0.58, inertial < 0.4). Model: the chapter-4 mu(I) "
-              "(eq. 4.31, Table 4.1 constants, k_t fitted per run to the measured tau(z)). Thesis base case: 0.018 (quasi-static -> dense) and 0.49 (dense -> "
+              "(eq. 4.31, Table 4.1 constants, k_t and the collisional prefactor k of eq. 4.17 fitted per "
+              "run to the measured tau(z)). Thesis base case: 0.018 (quasi-static -> dense) and 0.49 (dense -> "
               "inertial). The consistent variant (p_c = tau_c/3) has no maximum with these constants.", "",
               "| run | f [Hz] | a [mm] | Gamma | measured I range | bed share QS / dense / inertial (by phi) | QS->dense (model, printed) | dense->inertial (model, printed) | QS->dense (consistent) | dense->inertial (consistent) |",
               "|---|---|---|---|---|---|---|---|---|---|"]
