@@ -103,7 +103,7 @@ class ExportConfig:
     every_steps: int = 0                    # > 0: use an iteration period instead
     contacts: bool = True
     vtk: bool = False                       # also write particle .vtu + .pvd for ParaView
-    checkpoint_every_frames: int = 20       # O.save every K frames (resume); 0: never
+    checkpoint_every_frames: int = 1        # O.save every K frames (resume recomputes < K periods); 0: never
     progress_every_s: float = 10.0          # wall-clock seconds between progress lines
     file_name: str = "run.h5"
 

@@ -560,7 +560,7 @@ class Session:
     def checkpoint_paths(self):
         import os
         stem = os.path.splitext(self.out_path)[0]
-        return checkpoint_json(self.out_path), stem + ".ckpt.%d.yade.gz"
+        return checkpoint_json(self.out_path), stem + ".ckpt.%d.yade.bin"
 
     def checkpoint(self):
         """O.save the scene (new name each time) and then atomically point the JSON at it; the
@@ -569,7 +569,7 @@ class Session:
         O = self.O
         jpath, ypat = self.checkpoint_paths()
         ypath = ypat % O.iter
-        tmp = ypath + ".tmp.yade.gz"
+        tmp = ypath + ".tmp.yade.bin"
         O.save(tmp)
         _fsync(tmp)
         os.replace(tmp, ypath)

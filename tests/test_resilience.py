@@ -265,7 +265,7 @@ def test_checkpoints_leave_no_temporaries(killed_and_resumed):
     r = killed_and_resumed
     names = os.listdir(r["out"])
     assert not [n for n in names if ".tmp" in n], names
-    scenes = [n for n in names if n.endswith(".yade.gz") and ".tmp" not in n]
+    scenes = [n for n in names if n.endswith(".yade.bin") and ".tmp" not in n]
     assert len(scenes) == 1, names          # the previous scene is removed once replaced
     ck = json.load(open(os.path.join(r["out"], "small_strip.ckpt.json")))
     assert ck["scene"] == scenes[0]
