@@ -170,7 +170,15 @@ def add_parser(sub):
     q.add_argument("--t1", type=float, default=None)
     q.add_argument("--stride", type=int, default=1)
     q.set_defaults(func=lambda a: _guard(cmd_particles, a))
-    s = ps.add_parser("study", help="post-process a sweep into one report")
+    _study_args(ps.add_parser("study", help="post-process a sweep into one report"))
+
+
+def add_study_parser(sub):
+    """`screenflow study RUNS...` (the same as `screenflow post study`)."""
+    _study_args(sub.add_parser("study", help="post-process a sweep of runs into one report (markdown + PNG)"))
+
+
+def _study_args(s):
     s.add_argument("runs", nargs="+")
     s.add_argument("--out", required=True)
     s.add_argument("--t0", type=float, default=None)

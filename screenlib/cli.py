@@ -124,16 +124,17 @@ def build_parser():
     v.add_argument("--allow-incomplete", action="store_true",
                    help="accept a last frame cut off by a killed run")
     v.set_defaults(func=cmd_validate)
-    for name, mod in _EXTRA_COMMANDS:
+    for name, mod, fn in _EXTRA_COMMANDS:
         try:
-            __import__(mod, fromlist=["add_parser"]).add_parser(sub)
+            getattr(__import__(mod, fromlist=[fn]), fn)(sub)
         except ImportError:
             pass
     return p
 
 
 # subcommands living in other modules: (name, module exposing add_parser(subparsers))
-_EXTRA_COMMANDS = [("batch", "screenlib.batch"), ("post", "postproc.cli")]
+_EXTRA_COMMANDS = [("batch", "screenlib.batch", "add_parser"), ("post", "postproc.cli", "add_parser"),
+                   ("study", "postproc.cli", "add_study_parser")]
 
 
 def main(argv=None):

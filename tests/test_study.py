@@ -150,3 +150,12 @@ def test_open_strip_probed_in_windows_along_x(tmp_path):
         # the window beyond the lattice's open end and the kernel mass lost there (< 10 %)
         assert np.all(phi[bulk] <= np.pi / 6 * 1.001) and np.all(phi[bulk] > 0.9 * np.pi / 6)
         assert ra.meta["status"] == "finished"
+
+
+def test_cli_study_top_level_command(tmp_path):
+    paths = [str(make_run(tmp_path / ("r%d.h5" % k), freq=f)) for k, f in enumerate((4.0, 8.0))]
+    r = subprocess.run([sys.executable, "-m", "screenlib.cli", "study", *paths, "--out", str(tmp_path / "rep"),
+                        "--width", "2e-3"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "| f4 | 4 |" in text and "| f8 | 8 |" in text
