@@ -90,3 +90,22 @@ def test_fuzz_parse_table_only_raises_table_error(tmp_path_factory, text):
     except batch.TableError:
         return
     assert all(isinstance(r, dict) for _, r in rows)
+
+
+@pytest.mark.yade
+def test_real_batch_failed_job_does_not_stop_the_other_and_rerun_skips(tmp_path, project_root):
+    """Two real YADE jobs: one finishes, one is stopped by the run guard (forced unstable dt).
+    The batch reports both; a rerun skips the finished one and retries the failed one."""
+    from screenlib import schema
+    base = os.path.join(project_root, "examples", "small_strip.toml")
+    t = write(tmp_path, "description duration_s initial_particles dt_s force_dt rate_per_s\n"
+                        "good 0.04 60 0 false 7000\n"
+                        "bad 0.2 150 4e-5 true 0\n")
+    out = tmp_path / "out"
+    res = batch.run_batch(t, out, base=base, jobs=2, timeout=240, log=lambda *a: None)
+    assert res["good"][0] == "ok" and res["good"][1] == 0
+    assert res["bad"][0] == "FAILED" and res["bad"][1] == 3      # exit 3: the run guard
+    assert schema.validate(out / "good" / "small_strip.h5")["status"] == "finished"
+    assert "run guard" in (out / "bad" / "log.txt").read_text()
+    res2 = batch.run_batch(t, out, base=base, jobs=2, timeout=240, log=lambda *a: None)
+    assert res2["good"][0].startswith("skipped") and res2["bad"][0] == "FAILED"
