@@ -101,16 +101,22 @@ def layout(cfg) -> Layout:
         lx = L if px else ox + L + 8.0 * dl
         cell = (lx, W, oz + top)
     below = 2.0 * dl
-    feed_lo = (ox, 0.0, oz + fd.feed_height_m)
-    feed_hi = (ox + min(fd.feed_zone_length_m, L), W, oz + fd.feed_height_m + box_h)
+    # Keep new beads clear of the walls by more than the screen's travel: the walls move with
+    # the screen (a "vertical" stroke has a -a sin(theta) component along x), and a bead placed
+    # tangent to the back wall was overlapped by up to 0.42 mm and shot out at 5 m/s.
+    gap = cfg.vibration.amplitude_m + 0.25 * fd.d_small_m
+    gx = gap if back else 0.0
+    gy = gap if sides else 0.0
+    feed_lo = (ox + gx, gy, oz + fd.feed_height_m)
+    feed_hi = (ox + min(fd.feed_zone_length_m, L), W - gy, oz + fd.feed_height_m + box_h)
     # initial bed: a loose cloud over the plate, ~15 % solid (denser clouds leave large spheres
     # unplaced and bias the 50/50 split), at least 3 large diameters high
     vs, vl = (4 / 3) * math.pi * (fd.d_small_m / 2) ** 3, (4 / 3) * math.pi * (dl / 2) ** 3
     pn = geo.number_fraction_small(fd.small_volume_fraction, fd.d_small_m / 2, dl / 2)
     vol = fd.initial_particles * (pn * vs + (1 - pn) * vl)
     h = max(3 * dl, vol / (0.15 * L * W))
-    bed_lo = (ox, 0.0, oz + 0.5 * fd.d_small_m)
-    bed_hi = (ox + L, W, oz + 0.5 * fd.d_small_m + h)
+    bed_lo = (ox + gx, gy, oz + 0.5 * fd.d_small_m)
+    bed_hi = (ox + L, W - gy, oz + 0.5 * fd.d_small_m + h)
     if sc.kind != "full":
         need = bed_hi[2] - oz + 0.02
         if px:   # periodic flow: the re-feed box rides on the bed; room for twice its height
