@@ -9,7 +9,6 @@ file in the same folder, then ``os.replace``).
 from __future__ import annotations
 
 import os
-import tempfile
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -38,19 +37,10 @@ def _new(figsize=(4.5, 3.5)) -> tuple[Figure, object]:
 
 def save_figure(fig: Figure, path, dpi=200) -> str:
     """Save ``fig`` as PNG at ``path`` atomically (temp file + os.replace)."""
+    from .vtkio import _atomic
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp_", suffix=".png", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    return path
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    return _atomic(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi))
 
 
 def _finish(fig, path, dpi):

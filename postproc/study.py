@@ -192,10 +192,13 @@ class RunAnalysis:
 
 
 def _atomic_write(path, text):
-    tmp = path + ".tmp%d" % os.getpid()
-    with open(tmp, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+    """Write text atomically (temp file in the same folder + os.replace; no temp left on error)."""
+    from .vtkio import _atomic
+
+    def w(tmp):
+        with open(tmp, "w") as fh:
+            fh.write(text)
+    return _atomic(path, w)
 
 
 def _fmt(v, spec=".3g"):
