@@ -12,8 +12,10 @@ Conventions
   enter the momentum balance as the boundary force density t = sum_w F_w psi(r - c_w)
   (Weinhart et al. 2012 eq. 30), so that for a static packing  div sigma = rho g + t.
 * Velocity is momentum / density (eq. 3.10): NaN where no particle's kernel reaches.
-* Fluctuations v' are taken about the CG velocity at each particle's own position (the full 3D
-  kernel), of the mixture for the mixture's kinetic stress, of the constituent for its partial one.
+* Fluctuations v' are taken about the CG velocity at each particle's own position: the velocity
+  field of the same coarse-graining (the view's kernel, default) or of the full 3D kernel
+  (kinetic_reference="local3d"); of the mixture for the mixture's kinetic stress, of the
+  constituent for its partial one.
 * "Views" keep some coordinates and average the others over a window [lo, hi]: averaging a field
   over a window is done exactly by replacing the kernel factor of that coordinate with the
   fraction of the 1D kernel inside the window divided by the window's length.
@@ -21,13 +23,14 @@ Conventions
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .engine import CellList, _expand, default_workers, kernel_sum
 from .kernel import GaussianKernel
-from .separable import block_sum, grid_sum, rectilinear, single_threaded_blas
+from .separable import block_sum, gauss_sum_1d, grid_sum, rectilinear, single_threaded_blas
 
 _SYM = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
 # Gauss-Legendre nodes on [0, 1] for segments that straddle an averaging window's edge
@@ -38,8 +41,13 @@ _G4_X, _G4_W = np.polynomial.legendre.leggauss(4)
 _G4_X, _G4_W = 0.5 * (_G4_X + 1), 0.5 * _G4_W
 _G2 = tuple(0.5 * v for v in np.polynomial.legendre.leggauss(2))
 _G2 = (_G2[0] + 0.5, _G2[1])
-LINE_RULES = ("auto", "exact", "split", "gauss2", "gauss3", "gauss4", "gauss6", "gauss8")
+LINE_RULES = ("auto", "exact", "split", "split_v1", "gauss2", "gauss3", "gauss4", "gauss6", "gauss8")
 ENGINES = ("auto", "pairs")
+KINETIC_REFERENCES = ("view", "local3d")
+_SPLIT_LIMITS = (0.11, 0.49)   # L/w below which 2, 3 Gauss-Legendre nodes integrate a segment to 1e-7
+# 3-point Gauss-Legendre nodes on [0, 1]: the main term of the 'split' profile rule
+_G3_X, _G3_W = np.polynomial.legendre.leggauss(3)
+_G3_X, _G3_W = 0.5 * (_G3_X + 1), 0.5 * _G3_W
 
 
 def _sym_to_full(a):
@@ -256,12 +264,19 @@ class CoarseGrainer:
     6, 8 Gauss-Legendre point sources per segment, each cut on its own: ~1e-4 of the max stress,
     from the kernel's jump at the cut-off, nearly independent of N; Love-Weber exact);
     "auto" = "split" for one kept axis, else "gauss2" (measured error vs time,
-    docs/cg-performance.md).
+    docs/cg-performance.md);
+    kinetic_reference: the velocity the fluctuations v' = v_i - u(r_i) are taken about, at each
+    particle's own position: "view" (default) the CG velocity field of this same coarse-graining
+    (the kept coordinates' kernel with the window averages: u(z_i) for a depth profile, u(x_i,
+    z_i) for a plane, the 3D field for a grid), so that the kinetic stress, the velocity and the
+    density belong to one continuum description; "local3d" the full 3D kernel's velocity at the
+    particle whatever the view (the definition before 2026-12; it also removes mean-flow
+    variations inside the window).  Identical on 3D grids.
     """
 
     def __init__(self, width=5e-3, cutoff=3.0, axes=(0, 1, 2), windows=None, gradients=True,
                  stress_divergence=False, workers=None, chunk_pairs=262_144, progress=False,
-                 engine="auto", line_rule="auto"):
+                 engine="auto", line_rule="auto", kinetic_reference="view"):
         self.kernel = GaussianKernel(float(width), float(cutoff))
         axes = tuple(int(a) for a in axes)
         if not axes or len(set(axes)) != len(axes) or any(a not in (0, 1, 2) for a in axes):
@@ -290,8 +305,11 @@ class CoarseGrainer:
             raise ValueError("engine: one of %s, got %r" % (ENGINES, engine))
         if line_rule not in LINE_RULES:
             raise ValueError("line_rule: one of %s, got %r" % (LINE_RULES, line_rule))
-        if line_rule == "split" and len(self.axes) != 1:
+        if line_rule in ("split", "split_v1") and len(self.axes) != 1:
             raise ValueError("line_rule: 'split' is for one kept axis (depth profiles); use 'exact' or 'gauss4'")
+        if kinetic_reference not in KINETIC_REFERENCES:
+            raise ValueError("kinetic_reference: one of %s, got %r" % (KINETIC_REFERENCES, kinetic_reference))
+        self.kinetic_reference = kinetic_reference
         self.engine = engine
         self.line_rule = ("split" if len(self.axes) == 1 else "gauss2") if line_rule == "auto" else line_rule
         self._total = None
@@ -423,6 +441,33 @@ class CoarseGrainer:
             acc += wq * ln * val
         return acc
 
+    def _view_at_particles(self, pos, xp, mv, gp, G):
+        """sum_s mv_s A_s psi_D(kept coords) at every particle (N, G, F): the view's own kernel
+        (kept coordinates, window factors A of the averaged ones; eq. 3.4 and 3.10) at the
+        particles' positions.  pairs engine: the reference; one kept axis: separable.gauss_sum_1d
+        (exact, O(N)); two: dense blocks with the averaged coordinate set to zero."""
+        k = self.kernel
+        ax = list(self.axes)
+        N, F = pos.shape[0], mv.shape[1]
+        if self.engine == "pairs":
+            cells = CellList(np.ascontiguousarray(pos[:, ax]), k.reach / 2)
+            return self._point_sources(cells, xp, mv, gp, G, label="velocity at particles")
+        A = self._avg_factor(xp)
+        keep = A > 0
+        x, g, Wv = xp[keep], gp[keep], mv[keep] * A[keep, None]
+        if len(ax) == 1:
+            out = np.zeros((N, G, F))
+            for gi in range(G):
+                s = g == gi
+                out[:, gi] = gauss_sum_1d(k, pos[:, ax[0]], x[s, ax[0]], Wv[s])
+            return out
+        t3, x3 = pos.copy(), x.copy()
+        for a in self.avg:
+            t3[:, a] = 0.0
+            x3[:, a] = 0.0
+        # block_sum's 3D kernel has the factor norm1d along the zeroed axis: take it out
+        return block_sum(k, t3, x3, Wv, g, G, workers=self.workers) / k.norm1d ** len(self.avg)
+
     # -- separable grid path (separable.py) ----------------------------------------------
     def _grid_point_sources(self, rect, x, W, group, G, grad_cols=None):
         """sum_s W_s psi(p - x_s) (+ gradient columns) on rectilinear points: the same sum as
@@ -459,6 +504,8 @@ class CoarseGrainer:
         start, B, W, group = start[short], B[short], W[short], group[short]
         K = start.shape[0]
         if self.line_rule == "split":
+            return self._split_segments(coords, start, B, W, group, G)[lin] + out
+        if self.line_rule == "split_v1":
             gx, gw = _G4_X, _G4_W
         else:
             gx, gw = np.polynomial.legendre.leggauss(int(self.line_rule[5:]))
@@ -511,6 +558,112 @@ class CoarseGrainer:
                        group[seg[keep]], G, workers=self.workers, widx=seg[keep], wscale=A[keep])
         return res[lin] + out
 
+    def _split_segments(self, coords, start, B, W, group, G):
+        """The 'split' rule on a depth profile (one kept axis u, points coords[0]): contact line
+        integrals sum_s W_s int_0^1 psi(u_j - z_s(t)) A_s(t) dt (Weinhart et al. 2012 eq. 26; A:
+        the window factors of the averaged coordinates), exact in the cut-off.
+
+        Main term: 3 Gauss-Legendre nodes per segment as point sources, each cut on its own
+        (separable.grid_sum; error (L/w)^6 / 1.3e5 ~ 3e-7 of a segment for L = 0.6 w).  That is
+        exact in the cut wherever a segment lies wholly inside or outside a point's reach; for
+        the (segment, point) pairs whose reach boundary u_j -+ c cuts the segment, the main
+        term's share is replaced by 4 Gauss-Legendre nodes on the exact sub-interval inside the
+        reach (pairs found by sorted search; segments are shorter than c here)."""
+        k = self.kernel
+        a = self.axes[0]
+        c, w2 = k.reach, k.width ** 2
+        u = coords[0]
+        K = start.shape[0]
+        nu = u.size
+        if K == 0:
+            return np.zeros((nu, G, W.shape[1]))
+        inside = np.ones(K, bool)
+        ins_axis = {}
+        for b in self.avg:
+            lo, hi = self.windows[b]
+            smin = np.minimum(start[:, b], start[:, b] + B[:, b])
+            smax = np.maximum(start[:, b], start[:, b] + B[:, b])
+            ins_axis[b] = (smin - c >= lo) & (smax + c <= hi)
+            inside &= ins_axis[b]
+        cst = 1.0
+        for b in self.avg:
+            cst /= (self.windows[b][1] - self.windows[b][0])
+
+        def factor(seg, t):
+            """window factor A at start[seg] + t B[seg] (the averaged coordinates' kernel
+            fractions; constant along an axis whose window holds the segment's whole reach)."""
+            A = np.full(seg.size, cst)
+            for b in self.avg:
+                o = np.flatnonzero(~ins_axis[b][seg])
+                if o.size:
+                    lo, hi = self.windows[b]
+                    A[o] *= k.window(lo, hi, start[seg[o], b] + t[o] * B[seg[o], b])
+            return A
+
+        # nodes per segment from its length on the scale of the integrand (the kept axis; all
+        # axes where the window factors vary): GL2 error ~7e-4 (L/w)^4, GL3 ~7.5e-6 (L/w)^6 of
+        # the kernel's peak, both <= 1e-7 below these lengths; GL4 beyond
+        Ls = np.where(inside, np.abs(B[:, a]), np.abs(B).max(1)) / k.width
+        nodes = np.where(Ls <= _SPLIT_LIMITS[0], 2, np.where(Ls <= _SPLIT_LIMITS[1], 3, 4))
+        segs, tqs, wqs = [], [], []
+        for n, (gx, gw) in ((2, _G2), (3, (_G3_X, _G3_W)), (4, (_G4_X, _G4_W))):
+            ids = np.flatnonzero(nodes == n)
+            segs.append(np.repeat(ids, n))
+            tqs.append(np.tile(gx, ids.size))
+            wqs.append(np.tile(gw, ids.size))
+        seg, tq = np.concatenate(segs), np.concatenate(tqs)
+        wq = np.concatenate(wqs) * factor(seg, tq)
+        zq = start[seg, a] + tq * B[seg, a]
+        keep = wq != 0
+        res = grid_sum(k, coords, np.ascontiguousarray(zq[keep, None]), (zq[keep] - c)[:, None],
+                       (zq[keep] + c)[:, None], W, group[seg[keep]], G, workers=self.workers,
+                       widx=seg[keep], wscale=wq[keep])
+        # pairs whose reach boundary cuts the segment
+        e0 = start[:, a]
+        Bz = B[:, a]
+        emin, emax = np.minimum(e0, e0 + Bz), np.maximum(e0, e0 + Bz)
+        js, ps = [], []
+        for sgn in (1.0, -1.0):                       # boundary u - c (sgn +1) or u + c (sgn -1)
+            j0 = np.searchsorted(u, emin + sgn * c, "right")
+            j1 = np.searchsorted(u, emax + sgn * c, "left")
+            own, off = _expand(np.maximum(j1 - j0, 0))
+            js.append(j0[own] + off)
+            ps.append(own)
+        j, p = np.concatenate(js), np.concatenate(ps)
+        if j.size == 0:
+            return res
+        d = u[j] - e0[p]
+        t1, t2 = (d - c) / Bz[p], (d + c) / Bz[p]
+        s0 = np.clip(np.minimum(t1, t2), 0.0, 1.0)
+        ln = np.clip(np.maximum(t1, t2), 0.0, 1.0) - s0
+        N1 = k.norm1d
+        corr = np.zeros(j.size)
+        for n, (gx, gw) in ((2, _G2), (3, (_G3_X, _G3_W)), (4, (_G4_X, _G4_W))):
+            sel = np.flatnonzero(nodes[p] == n)      # exact part: the sub-interval in reach,
+            if sel.size == 0:                        # with the segment's own node count
+                continue
+            ps, ds, ss, ls = p[sel], d[sel], s0[sel], ln[sel]
+            for xq, wq_ in zip(gx, gw):
+                t = ss + ls * xq
+                e = ds - t * Bz[ps]
+                corr[sel] += wq_ * ls * N1 * np.exp(-0.5 * e * e / w2) * factor(ps, t)
+        # minus the main term's share: the nodes of segment p seen by u_j (main nodes are
+        # grouped by segment: first node of p at first[p], nodes[p] of them)
+        first = np.zeros(K + 1, np.int64)
+        order = np.argsort(seg, kind="stable")
+        first[1:] = np.cumsum(np.bincount(seg, minlength=K))
+        for q in range(4):
+            has = nodes[p] > q
+            pq, jq = p[has], np.flatnonzero(has)
+            nid = order[first[pq] + q]
+            e = u[j[jq]] - zq[nid]
+            corr[jq] -= wq[nid] * N1 * np.exp(-0.5 * e * e / w2) * (np.abs(e) <= c)
+        idx = j * G + group[p]
+        F = W.shape[1]
+        cw = corr[:, None] * W[p]
+        add = np.stack([np.bincount(idx, weights=cw[:, f], minlength=nu * G) for f in range(F)], axis=1)
+        return res + add.reshape(nu, G, F)
+
     # ---------------------------------------------------------------------------------
     def compute(self, particles, contacts, points, cell=None, cell_origin=None):
         """Coarse-grain one frame at points (M, len(axes)) [m].  particles: dict with pos, vel,
@@ -546,13 +699,56 @@ class CoarseGrainer:
         reach = k.reach * 1.000001
         vol = 4.0 / 3.0 * math.pi * radius ** 3
 
-        # (1) CG velocity at every particle's own position (3D kernel), mixture and constituent
+        _cells = []
+
+        def cells():                                      # the pair engine's cell list, on demand
+            if not _cells:
+                _cells.append(CellList(pts, self._cell_size(pts)))
+            return _cells[0]
+
+        rect = rectilinear(pts) if self.engine == "auto" else None
+        # (3) contacts, independent of the particle sums: on a thread of their own for profiles
+        C = i1.size
+        cont = i2 >= 0
+        sp1 = species[i1] if C else np.zeros(0, np.int64)
+        sp2 = np.where(cont, species[np.maximum(i2, 0)], -1) if C else np.zeros(0, np.int64)
+        cp = pos[i1] + b1 if C else np.zeros((0, 3))
+
+        def contact_part():
+            # segments with their tensors -F (x) B (compression-positive)
+            cross = np.linalg.norm(np.cross(b1, b2), axis=1) if C else np.zeros(0)
+            collinear = cross <= 1e-9 * np.linalg.norm(b1, axis=1) * np.linalg.norm(b2, axis=1) + 1e-300
+            merge = cont & (sp1 == sp2) & collinear
+            half2 = cont & ~merge
+            seg_start = np.concatenate([pos[i1][merge], pos[i1][~merge], (cp - b2)[half2]])
+            seg_B = np.concatenate([(b1 - b2)[merge], b1[~merge], b2[half2]])
+            seg_F = np.concatenate([force[merge], force[~merge], -force[half2]])
+            seg_g = np.concatenate([sp1[merge], sp1[~merge], sp2[half2]]).astype(np.int64)
+            T = -(seg_F[:, :, None] * seg_B[:, None, :]).reshape(-1, 9)
+            sidx, sshift = _images(seg_start, seg_start + seg_B, cell, reach, corg)
+            if rect is not None and not self.want_div and self.line_rule != "exact":
+                cs = self._grid_segments(rect, cells, seg_start[sidx] + sshift, seg_B[sidx], T[sidx],
+                                         seg_g[sidx], G)
+            else:
+                cs = self._segments(cells(), seg_start[sidx] + sshift, seg_B[sidx], T[sidx], seg_g[sidx], G,
+                                    div=self.want_div)
+            return cs
+
+        fut = None
+        pool = None
+        if len(self.axes) == 1 and self.workers > 1 and i1.size:
+            pool = ThreadPoolExecutor(1)
+            fut = pool.submit(contact_part)
+        # (1) CG velocity at every particle's own position (the view's kernel or the 3D one), mixture
+        #     and constituent
         pidx, pshift = _images(pos, pos, cell, reach, corg)
         xp = pos[pidx] + pshift
         gp = species[pidx]
         if N:
             mv = np.column_stack([mass, mass[:, None] * vel])[pidx]
-            if self.engine == "pairs":
+            if self.kinetic_reference == "view" and len(self.axes) < 3:
+                at = self._view_at_particles(pos, xp, mv, gp, G)
+            elif self.engine == "pairs":
                 self_cells = CellList(pos, k.reach / 2)
                 full = CoarseGrainer(k.width, k.cutoff, gradients=False, workers=self.workers,
                                      chunk_pairs=self.chunk_pairs)
@@ -579,14 +775,6 @@ class CoarseGrainer:
             full_m = np.column_stack([mass * vm[:, i] * vm[:, j] for i in range(3) for j in range(3)])
             full_p = np.column_stack([mass * vp[:, i] * vp[:, j] for i in range(3) for j in range(3)])
             W = np.column_stack([W, full_m[pidx], full_p[pidx]]) if N else np.zeros((0, 35))
-        _cells = []
-
-        def cells():                                      # the pair engine's cell list, on demand
-            if not _cells:
-                _cells.append(CellList(pts, self._cell_size(pts)))
-            return _cells[0]
-
-        rect = rectilinear(pts) if self.engine == "auto" else None
         if self.want_div:
             grad_cols = (grad_cols or []) + list(range(17, 35))
         if rect is not None:
@@ -611,28 +799,11 @@ class CoarseGrainer:
                 dkp = dk[..., 9:].reshape(M, G, 3, 3, 3)
                 div_kin_m = np.einsum("mgjij->mgi", dkm)
                 div_kin_p = np.einsum("mgjij->mgi", dkp)
-        # (3) contacts: segments with their tensors -F (x) B (compression-positive)
-        C = i1.size
-        cont = i2 >= 0
-        sp1 = species[i1] if C else np.zeros(0, np.int64)
-        sp2 = np.where(cont, species[np.maximum(i2, 0)], -1) if C else np.zeros(0, np.int64)
-        cp = pos[i1] + b1 if C else np.zeros((0, 3))
-        cross = np.linalg.norm(np.cross(b1, b2), axis=1) if C else np.zeros(0)
-        collinear = cross <= 1e-9 * np.linalg.norm(b1, axis=1) * np.linalg.norm(b2, axis=1) + 1e-300
-        merge = cont & (sp1 == sp2) & collinear
-        half2 = cont & ~merge
-        seg_start = np.concatenate([pos[i1][merge], pos[i1][~merge], (cp - b2)[half2]])
-        seg_B = np.concatenate([(b1 - b2)[merge], b1[~merge], b2[half2]])
-        seg_F = np.concatenate([force[merge], force[~merge], -force[half2]])
-        seg_g = np.concatenate([sp1[merge], sp1[~merge], sp2[half2]]).astype(np.int64)
-        T = -(seg_F[:, :, None] * seg_B[:, None, :]).reshape(-1, 9)
-        sidx, sshift = _images(seg_start, seg_start + seg_B, cell, reach, corg)
-        if rect is not None and not self.want_div and self.line_rule != "exact":
-            cs = self._grid_segments(rect, cells, seg_start[sidx] + sshift, seg_B[sidx], T[sidx],
-                                     seg_g[sidx], G)
+        if fut is not None:
+            cs = fut.result()
+            pool.shutdown()
         else:
-            cs = self._segments(cells(), seg_start[sidx] + sshift, seg_B[sidx], T[sidx], seg_g[sidx], G,
-                                div=self.want_div)
+            cs = contact_part()
         csig = cs[:, :, :9].reshape(M, G, 3, 3)
         # (4) boundary force density of the screen / walls at their contact points
         wall = ~cont

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import math
 import re
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -399,3 +400,83 @@ def block_sum(k, targets, x, W, group, G, workers=1, block=0.4, self_sources=0):
     else:
         run(blocks)
     return res.reshape(M, G, F)
+
+
+def gauss_sum_1d(k, t, x, W, block_frac=0.5):
+    """out[i, :] = sum_j W_j g(t_i - x_j) over |t_i - x_j| <= c, the 1D cut Gaussian (eq. 3.4,
+    one kept coordinate), exact to ~1e-14 at scattered targets t (M,) for sources x (K,) with
+    weights W (K, F), in O((M + K) F) per block instead of O(M K).
+
+    Targets are cut into blocks of width block_frac * w around centres t_B; with a = (t - t_B)/w
+    and s = (x - t_B)/w,  exp(-(a - s)^2 / 2) = exp(-a^2/2) exp(-s^2/2) sum_n a^n s^n / n!
+    (the Taylor series of a fast Gauss transform, Greengard & Strain 1991; |a s| <= 0.81 at
+    c = 3w: ~17 terms leave 1e-17).  The cut-off, which depends on each target, is exact: the
+    sources within reach of every target of a block are summed once (a BLAS product), those
+    near the edges of the reach by prefix sums over the sorted sources."""
+    t = np.asarray(t, float)
+    x = np.asarray(x, float)
+    W = np.asarray(W, float)
+    M, F = t.size, W.shape[1]
+    out = np.zeros((M, F))
+    if M == 0 or x.size == 0:
+        return out
+    w, c = k.width, k.reach
+    xo = np.argsort(x, kind="stable")
+    xs, Ws = x[xo], W[xo]
+    to = np.argsort(t, kind="stable")
+    ts = t[to]
+    lo_all = np.searchsorted(xs, ts - c, "left")     # first source with x >= t - c
+    hi_all = np.searchsorted(xs, ts + c, "right")    # first source with x > t + c
+    delta = block_frac * w
+    # Taylor terms: |a s| <= r, remainder r^n / n! e^r below 1e-17
+    r = 0.5 * block_frac * (k.cutoff + 0.5 * block_frac)
+    terms, rem = 1, 1.0
+    while rem * math.exp(r) > 1e-17 or terms < 8:
+        rem *= r / terms
+        terms += 1
+    key = np.floor((ts - ts[0]) / delta).astype(np.int64)
+    cuts = np.flatnonzero(np.diff(key)) + 1
+    edges = np.concatenate([[0], cuts, [M]])
+    res = np.empty((M, F))
+    TF = terms * F
+    for i0, i1 in zip(edges[:-1], edges[1:]):
+        tb = 0.5 * (ts[i0] + ts[i1 - 1])
+        lo, hi = lo_all[i0:i1], hi_all[i0:i1]
+        j0, j1 = int(lo.min()), int(hi.max())
+        if j1 <= j0:
+            res[i0:i1] = 0.0
+            continue
+        s = (xs[j0:j1] - tb) / w
+        n = s.size
+        V = np.empty((terms, n))                     # exp(-s^2/2) s^n / n!
+        np.exp(-0.5 * s * s, out=V[0])
+        for p in range(1, terms):
+            np.multiply(V[p - 1], s, out=V[p])
+            V[p] *= 1.0 / p
+        a = (ts[i0:i1] - tb) / w
+        A = np.empty((i1 - i0, terms))               # exp(-a^2/2) a^n
+        A[:, 0] = np.exp(-0.5 * a * a)
+        for p in range(1, terms):
+            np.multiply(A[:, p - 1], a, out=A[:, p])
+        Wb = Ws[j0:j1]
+        jA, jB = int(lo.max()) - j0, int(hi.min()) - j0                   # common core
+
+        def prefix(a0, a1):
+            """cumulative sums over sources a0..a1 of V (x) W, (a1 - a0 + 1, terms * F)."""
+            P = np.zeros((a1 - a0 + 1, TF))
+            if a1 > a0:
+                np.cumsum((V[:, a0:a1].T[:, :, None] * Wb[a0:a1, None, :]).reshape(a1 - a0, TF),
+                          axis=0, out=P[1:])
+            return P
+        if jB >= jA:
+            core = (V[:, jA:jB] @ Wb[jA:jB]).reshape(TF)                  # (terms * F)
+            Pl = prefix(0, jA)
+            Pr = prefix(jB, n)
+            D = core[None] + (Pl[-1][None] - Pl[lo - j0]) + Pr[hi - j0 - jB]
+        else:                                        # reaches that do not overlap: all by prefix
+            P = prefix(0, n)
+            D = P[hi - j0] - P[lo - j0]
+        D = D.reshape(-1, terms, F)
+        res[i0:i1] = np.einsum("mn,mnf->mf", A, D)
+    out[to] = res * k.norm1d
+    return out

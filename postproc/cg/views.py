@@ -26,7 +26,8 @@ from .fields import CGFields, CoarseGrainer
 class CGConfig:
     """Kernel and execution settings shared by the views.  width: kernel standard deviation w
     [m] (default 5 mm = the large diameter, as the thesis); cutoff: in units of w; engine and
-    line_rule: see CoarseGrainer ("auto": the exact separable fast paths, docs/cg-performance.md)."""
+    line_rule, kinetic_reference: see CoarseGrainer ("auto": the exact separable fast paths,
+    docs/cg-performance.md; "view": kinetic fluctuations about the view's own velocity field)."""
     width: float = 5e-3
     cutoff: float = 3.0
     gradients: bool = True
@@ -36,6 +37,7 @@ class CGConfig:
     progress: bool = False
     engine: str = "auto"
     line_rule: str = "auto"
+    kinetic_reference: str = "view"
 
 
 def time_average(fields_list, weights=None) -> CGFields:
@@ -103,7 +105,7 @@ class _View:
         cg = CoarseGrainer(c.width, c.cutoff, axes=self.axes, windows=self._windows_for(parts, cell, corg),
                            gradients=c.gradients, stress_divergence=c.stress_divergence,
                            workers=c.workers, chunk_pairs=c.chunk_pairs, progress=c.progress,
-                           engine=c.engine, line_rule=c.line_rule)
+                           engine=c.engine, line_rule=c.line_rule, kinetic_reference=c.kinetic_reference)
         cg.compute(parts, cont, self.points, cell=cell, cell_origin=corg)
         return t, cg.fields, cg.partial
 
