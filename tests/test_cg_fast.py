@@ -69,10 +69,11 @@ def test_periodic_profile_fast_equals_reference(frame):
         assert_same(fast.partial[s], ref.partial[s], 1e-10, contact_tol=1e-6)
 
 
-@pytest.mark.parametrize("rule,tol", [("exact", 1e-12), ("gauss4", 1e-3), ("gauss2", 2e-3)])
+@pytest.mark.parametrize("rule,tol", [("exact", 1e-12), ("split", 1e-6), ("gauss4", 1e-3), ("gauss2", 2e-3)])
 def test_grid_fast_equals_reference(frame, rule, tol):
     """3D grid: particle fields, gradients, kinetic stress (the CG velocity at the particles
-    from dense blocks) to rounding; the contact stress exact with 'exact', within the documented
+    from dense blocks) to rounding; the contact stress exact with 'exact' and 'split' (exact cut,
+    quadrature on the smooth Gaussian only), within the documented
     ~1e-4 (bounded here by 1e-3 / 2e-3) with Gauss-Legendre nodes."""
     P, C = frame
     pts, _ = grid((-0.003, -0.002, -0.002), (0.033, 0.022, 0.027), 1.5e-3)
@@ -132,5 +133,18 @@ def test_bad_engine_and_rule_name_the_argument():
         CoarseGrainer(engine="gpu")
     with pytest.raises(ValueError, match="line_rule"):
         CoarseGrainer(line_rule="gauss5")
-    with pytest.raises(ValueError, match="line_rule"):
-        CoarseGrainer(line_rule="split")
+
+
+@pytest.mark.parametrize("cell", [None, (0.0, 0.02, 0.0)])
+def test_plane_split_rule_is_exact_in_the_cut(frame, cell):
+    """x-z plane averaged over y: 'split' against the closed form to 1e-6 when the y window holds
+    every kernel (periodic y); with the particles' own extent as window the window factor's
+    kink at its edge -+ c is integrated by quadrature in both, which bounds them at 1e-5."""
+    P, C = frame
+    x = np.linspace(0.0, 0.03, 13); z = np.linspace(0.0, 0.025, 11)
+    fr = (P, C) if cell is None else (P, C, cell)
+    ref = PlaneXZ(x, z, engine="pairs", width=3e-3).compute(fr).fields.contact_stress
+    split = PlaneXZ(x, z, width=3e-3, line_rule="split").compute(fr).fields.contact_stress
+    g2 = PlaneXZ(x, z, width=3e-3, line_rule="gauss2").compute(fr).fields.contact_stress
+    assert rel(split, ref) <= (1e-6 if cell is not None else 1e-5)
+    assert rel(split, ref) < 0.1 * rel(g2, ref)

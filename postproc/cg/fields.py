@@ -41,13 +41,31 @@ _G4_X, _G4_W = np.polynomial.legendre.leggauss(4)
 _G4_X, _G4_W = 0.5 * (_G4_X + 1), 0.5 * _G4_W
 _G2 = tuple(0.5 * v for v in np.polynomial.legendre.leggauss(2))
 _G2 = (_G2[0] + 0.5, _G2[1])
-LINE_RULES = ("auto", "exact", "split", "split_v1", "gauss2", "gauss3", "gauss4", "gauss6", "gauss8")
+LINE_RULES = ("auto", "exact", "split", "gauss2", "gauss3", "gauss4", "gauss6", "gauss8")
 ENGINES = ("auto", "pairs")
 KINETIC_REFERENCES = ("view", "local3d")
 _SPLIT_LIMITS = (0.11, 0.49)   # L/w below which 2, 3 Gauss-Legendre nodes integrate a segment to 1e-7
 # 3-point Gauss-Legendre nodes on [0, 1]: the main term of the 'split' profile rule
 _G3_X, _G3_W = np.polynomial.legendre.leggauss(3)
 _G3_X, _G3_W = 0.5 * (_G3_X + 1), 0.5 * _G3_W
+
+
+def _node_counts(L):
+    """Gauss-Legendre nodes per contact segment from its length L / w on the scale of the
+    integrand: GL2 error ~7e-4 (L/w)^4, GL3 ~7.5e-6 (L/w)^6 of the kernel's peak, both <= 1e-7
+    below the limits; GL4 beyond."""
+    return np.where(L <= _SPLIT_LIMITS[0], 2, np.where(L <= _SPLIT_LIMITS[1], 3, 4))
+
+
+def _segment_nodes(nodes):
+    """(segment index, t in [0, 1], weight) of the Gauss-Legendre nodes of every segment."""
+    segs, tqs, wqs = [], [], []
+    for n, (gx, gw) in ((2, _G2), (3, (_G3_X, _G3_W)), (4, (_G4_X, _G4_W))):
+        ids = np.flatnonzero(nodes == n)
+        segs.append(np.repeat(ids, n))
+        tqs.append(np.tile(gx, ids.size))
+        wqs.append(np.tile(gw, ids.size))
+    return np.concatenate(segs), np.concatenate(tqs), np.concatenate(wqs)
 
 
 def _sym_to_full(a):
@@ -259,12 +277,13 @@ class CoarseGrainer:
     kernel blocks for the velocity at the particles; docs/cg-performance.md) or "pairs" (the
     per-pair neighbour-search engine everywhere: the reference);
     line_rule: the contact line integral on the grid path: "exact" (closed form per pair, the
-    reference), "split" (one kept axis: 4-point Gauss-Legendre on the sub-intervals of the
-    segment cut out by each profile point's cut-off: exact cut, ~1e-7), "gaussN" (N = 2, 3, 4,
-    6, 8 Gauss-Legendre point sources per segment, each cut on its own: ~1e-4 of the max stress,
-    from the kernel's jump at the cut-off, nearly independent of N; Love-Weber exact);
-    "auto" = "split" for one kept axis, else "gauss2" (measured error vs time,
-    docs/cg-performance.md);
+    reference), "split" (exact in the cut-off: Gauss-Legendre on the parts of each segment that
+    each grid point's cube reach cuts out, 2-4 nodes by length: ~1e-7 of the max stress;
+    ~1.8x the cost of gauss2 on 3D grids), "gaussN" (N = 2, 3, 4, 6, 8 Gauss-Legendre point
+    sources per segment, each cut on its own: ~1e-4 of the max stress, from the kernel's jump
+    at the cut-off, nearly independent of N; Love-Weber exact);
+    "auto" = "split" for depth profiles (one kept axis), "gauss2" for planes and grids
+    (measured error vs time, docs/cg-performance.md);
     kinetic_reference: the velocity the fluctuations v' = v_i - u(r_i) are taken about, at each
     particle's own position: "view" (default) the CG velocity field of this same coarse-graining
     (the kept coordinates' kernel with the window averages: u(z_i) for a depth profile, u(x_i,
@@ -305,8 +324,6 @@ class CoarseGrainer:
             raise ValueError("engine: one of %s, got %r" % (ENGINES, engine))
         if line_rule not in LINE_RULES:
             raise ValueError("line_rule: one of %s, got %r" % (LINE_RULES, line_rule))
-        if line_rule in ("split", "split_v1") and len(self.axes) != 1:
-            raise ValueError("line_rule: 'split' is for one kept axis (depth profiles); use 'exact' or 'gauss4'")
         if kinetic_reference not in KINETIC_REFERENCES:
             raise ValueError("kinetic_reference: one of %s, got %r" % (KINETIC_REFERENCES, kinetic_reference))
         self.kinetic_reference = kinetic_reference
@@ -486,12 +503,9 @@ class CoarseGrainer:
     def _grid_segments(self, rect, cells, start, B, W, group, G):
         """Contact line integrals sum_s W_s int_0^1 psi(p - start_s - t B_s) dt (Weinhart et al.
         2012 eq. 26) on rectilinear points, as Gauss-Legendre point sources.  'gaussN': N nodes
-        per segment, each cut on its own.  'split' (one kept axis u): the main term uses 4 nodes
-        with the support of the points that see the *whole* segment inside the cut-off
-        ([max end - c, min end + c]); every point u_j that sees it only partly gets 4 nodes on
-        the exact sub-interval of the segment within its reach, acting on u_j alone, so the
-        cut-off is exact and only the smooth Gaussian is integrated by quadrature.  Segments at
-        least as long as c along a kept axis take the exact pair path."""
+        per segment, each cut on its own (~1e-4 of the max stress, from the kernel's jump at the
+        cut-off).  'split': exact in the cut-off (_split_segments).  Segments at least as long
+        as c along a kept axis take the exact pair path."""
         k = self.kernel
         ax = list(self.axes)
         c = k.reach
@@ -505,53 +519,14 @@ class CoarseGrainer:
         K = start.shape[0]
         if self.line_rule == "split":
             return self._split_segments(coords, start, B, W, group, G)[lin] + out
-        if self.line_rule == "split_v1":
-            gx, gw = _G4_X, _G4_W
-        else:
-            gx, gw = np.polynomial.legendre.leggauss(int(self.line_rule[5:]))
-            gx, gw = 0.5 * (gx + 1), 0.5 * gw
+        gx, gw = np.polynomial.legendre.leggauss(int(self.line_rule[5:]))
+        gx, gw = 0.5 * (gx + 1), 0.5 * gw
         nq = gx.size
         seg = np.repeat(np.arange(K), nq)
         wt = np.tile(gw, K)
         pos = start[seg] + np.tile(gx, K)[:, None] * B[seg]
-        if self.line_rule == "split":
-            u = coords[0]
-            e0 = start[:, ax[0]]
-            e1 = e0 + B[:, ax[0]]
-            emin, emax = np.minimum(e0, e1), np.maximum(e0, e1)
-            lo = (emax - c)[seg][:, None]
-            hi = (emin + c)[seg][:, None]
-            js, ps = [], []
-            for a0, a1 in ((np.searchsorted(u, emin - c, "left"), np.searchsorted(u, emax - c, "left")),
-                           (np.searchsorted(u, emin + c, "right"), np.searchsorted(u, emax + c, "right"))):
-                own, off = _expand(a1 - a0)
-                js.append(a0[own] + off)
-                ps.append(own)
-            j, p = np.concatenate(js), np.concatenate(ps)
-            Bz = B[p, ax[0]]                       # a partly seen segment has Bz != 0
-            d = u[j] - e0[p]
-            t1, t2 = (d - c) / Bz, (d + c) / Bz
-            s0 = np.clip(np.minimum(t1, t2), 0.0, 1.0)
-            ln = np.clip(np.maximum(t1, t2), 0.0, 1.0) - s0
-            good = ln > 0
-            j, p, s0, ln = j[good], p[good], s0[good], ln[good]
-            # sub-intervals shorter than w/10: 2 nodes ((l/w)^4 / 4320 < 3e-8 of that piece)
-            few = ln * np.linalg.norm(B[p], axis=1) <= 0.1 * k.width
-            for sel, (qx, qw) in ((few, _G2), (~few, (_G4_X, _G4_W))):
-                nq2 = qx.size
-                p_, s0_, ln_ = p[sel], s0[sel], ln[sel]
-                seg2 = np.repeat(p_, nq2)
-                sq = np.repeat(s0_, nq2) + np.repeat(ln_, nq2) * np.tile(qx, p_.size)
-                uj = np.repeat(u[j[sel]], nq2)[:, None]
-                seg = np.concatenate([seg, seg2])
-                wt = np.concatenate([wt, np.repeat(ln_, nq2) * np.tile(qw, p_.size)])
-                pos = np.concatenate([pos, start[seg2] + sq[:, None] * B[seg2]])
-                lo = np.concatenate([lo, uj])
-                hi = np.concatenate([hi, uj])
-            xk = pos[:, ax]
-        else:
-            xk = pos[:, ax]
-            lo, hi = xk - c, xk + c
+        xk = pos[:, ax]
+        lo, hi = xk - c, xk + c
         A = self._avg_factor(pos) * wt
         keep = A > 0
         res = grid_sum(k, coords, np.ascontiguousarray(xk[keep]), lo[keep], hi[keep], W,
@@ -559,24 +534,107 @@ class CoarseGrainer:
         return res[lin] + out
 
     def _split_segments(self, coords, start, B, W, group, G):
-        """The 'split' rule on a depth profile (one kept axis u, points coords[0]): contact line
-        integrals sum_s W_s int_0^1 psi(u_j - z_s(t)) A_s(t) dt (Weinhart et al. 2012 eq. 26; A:
-        the window factors of the averaged coordinates), exact in the cut-off.
-
-        Main term: 3 Gauss-Legendre nodes per segment as point sources, each cut on its own
-        (separable.grid_sum; error (L/w)^6 / 1.3e5 ~ 3e-7 of a segment for L = 0.6 w).  That is
-        exact in the cut wherever a segment lies wholly inside or outside a point's reach; for
-        the (segment, point) pairs whose reach boundary u_j -+ c cuts the segment, the main
-        term's share is replaced by 4 Gauss-Legendre nodes on the exact sub-interval inside the
-        reach (pairs found by sorted search; segments are shorter than c here)."""
+        """The 'split' rule on rectilinear points (any number of kept axes): contact line
+        integrals exact in the cube cut-off (Weinhart et al. 2012 eq. 26), Gauss-Legendre only on
+        the smooth Gaussian.  Around a segment every grid point is, along each kept axis k,
+        either 'full' (u_k in [emax_k - c, emin_k + c]: it sees the whole segment along k) or
+        'partial' (a reach boundary u_k -+ c cuts the segment).  Points full along every axis
+        get the segment's 2-4 nodes (by its length); points partial along a set S of axes get
+        nodes on the exact sub-interval inside all their cuts, as sources acting on those single
+        grid lines / planes / points (supports of zero width along S, full along the rest)."""
         k = self.kernel
-        a = self.axes[0]
-        c, w2 = k.reach, k.width ** 2
-        u = coords[0]
+        ax = list(self.axes)
+        D = len(ax)
+        c = k.reach
         K = start.shape[0]
-        nu = u.size
+        n_out = [u.size for u in coords]
         if K == 0:
-            return np.zeros((nu, G, W.shape[1]))
+            return np.zeros((int(np.prod(n_out)), G, W.shape[1]))
+        factor, inside, ins_axis = self._window_factor_fn(start, B)
+        Lb = np.abs(B[:, ax]).max(1)
+        for b in self.avg:
+            Lb = np.where(ins_axis[b], Lb, np.maximum(Lb, np.abs(B[:, b])))
+        nodes = _node_counts(Lb / k.width)
+        e0 = start[:, ax]
+        e1 = e0 + B[:, ax]
+        emin, emax = np.minimum(e0, e1), np.maximum(e0, e1)
+        full_lo, full_hi = emax - c, emin + c                # (K, D) the 'full' supports
+
+        def sources(p, s0, ln, fixed):
+            """nodes of segments p on t in [s0, s0 + ln] (their count from the sub-interval's
+            length); fixed {kk: u values}: the single lines / planes they act on."""
+            ps, ts, ws = [], [], []
+            idx = []
+            nn = _node_counts(ln * Lb[p] / k.width)
+            for n, (gx, gw) in ((2, _G2), (3, (_G3_X, _G3_W)), (4, (_G4_X, _G4_W))):
+                sel = np.flatnonzero(nn == n)
+                for xq, wq_ in zip(gx, gw):
+                    ps.append(p[sel]); ts.append(s0[sel] + ln[sel] * xq)
+                    ws.append(wq_ * ln[sel]); idx.append(sel)
+            pp, tt, idx = np.concatenate(ps), np.concatenate(ts), np.concatenate(idx)
+            ww = np.concatenate(ws) * factor(pp, tt)
+            keep = ww != 0
+            pp, tt, ww, idx = pp[keep], tt[keep], ww[keep], idx[keep]
+            xk = np.ascontiguousarray((start[pp] + tt[:, None] * B[pp])[:, ax])
+            lo, hi = full_lo[pp].copy(), full_hi[pp].copy()
+            for kk, uval in fixed.items():
+                lo[:, kk] = hi[:, kk] = uval[idx]
+            loop = min(fixed) if fixed else None
+            return grid_sum(k, coords, xk, lo, hi, W, group[pp], G, workers=self.workers,
+                            widx=pp, wscale=ww, loop_axis=loop, lines_per_product=None)
+
+        ones = np.ones(K)
+        res = sources(np.arange(K), np.zeros(K), ones, {})
+        # per axis: (segment, grid index) pairs cut by a reach boundary, with the t-interval inside
+        single = {}
+        for kk in range(D):
+            u = coords[kk]
+            js, ps = [], []
+            for sgn in (1.0, -1.0):
+                j0 = np.searchsorted(u, emin[:, kk] + sgn * c, "right")
+                j1 = np.searchsorted(u, emax[:, kk] + sgn * c, "left")
+                own, off = _expand(np.maximum(j1 - j0, 0))
+                js.append(j0[own] + off)
+                ps.append(own)
+            j, p = np.concatenate(js), np.concatenate(ps)
+            Bk = B[p, ax[kk]]
+            d = u[j] - e0[p, kk]
+            t1, t2 = (d - c) / Bk, (d + c) / Bk
+            s0 = np.clip(np.minimum(t1, t2), 0.0, 1.0)
+            s1 = np.clip(np.maximum(t1, t2), 0.0, 1.0)
+            good = s1 > s0
+            single[kk] = (p[good], {kk: j[good]}, s0[good], s1[good])
+        # every non-empty set S of axes: join the pair lists on the segment, intersect intervals
+        level = {(kk,): single[kk] for kk in range(D)}
+        while level:
+            nxt = {}
+            for S, (p, js, s0, s1) in level.items():
+                if p.size:
+                    res += sources(p, s0, s1 - s0, {kk: coords[kk][j] for kk, j in js.items()})
+                for mm in range(max(S) + 1, D):
+                    pm, jm, sm0, sm1 = single[mm]
+                    order_ = np.argsort(p, kind="stable")
+                    cnt = np.bincount(p, minlength=K)
+                    fst = np.concatenate([[0], np.cumsum(cnt)])
+                    own, off = _expand(cnt[pm])             # (tuple of S, pair of mm) on one segment
+                    it = order_[fst[pm[own]] + off]
+                    a0 = np.maximum(s0[it], sm0[own])
+                    a1 = np.minimum(s1[it], sm1[own])
+                    g_ = a1 > a0
+                    it, own = it[g_], own[g_]
+                    js2 = {kk: j[it] for kk, j in js.items()}
+                    js2[mm] = jm[mm][own]
+                    nxt[S + (mm,)] = (pm[own], js2, a0[g_], a1[g_])
+            level = nxt
+        return res
+
+    def _window_factor_fn(self, start, B):
+        """(factor(seg, t), inside, ins_axis): the window factor A of the averaged coordinates at
+        start[seg] + t B[seg] (constant along an axis whose window holds the segment's whole
+        reach), and which segments are so inside (all averaged axes / per axis)."""
+        k = self.kernel
+        c = k.reach
+        K = start.shape[0]
         inside = np.ones(K, bool)
         ins_axis = {}
         for b in self.avg:
@@ -590,8 +648,6 @@ class CoarseGrainer:
             cst /= (self.windows[b][1] - self.windows[b][0])
 
         def factor(seg, t):
-            """window factor A at start[seg] + t B[seg] (the averaged coordinates' kernel
-            fractions; constant along an axis whose window holds the segment's whole reach)."""
             A = np.full(seg.size, cst)
             for b in self.avg:
                 o = np.flatnonzero(~ins_axis[b][seg])
@@ -599,70 +655,7 @@ class CoarseGrainer:
                     lo, hi = self.windows[b]
                     A[o] *= k.window(lo, hi, start[seg[o], b] + t[o] * B[seg[o], b])
             return A
-
-        # nodes per segment from its length on the scale of the integrand (the kept axis; all
-        # axes where the window factors vary): GL2 error ~7e-4 (L/w)^4, GL3 ~7.5e-6 (L/w)^6 of
-        # the kernel's peak, both <= 1e-7 below these lengths; GL4 beyond
-        Ls = np.where(inside, np.abs(B[:, a]), np.abs(B).max(1)) / k.width
-        nodes = np.where(Ls <= _SPLIT_LIMITS[0], 2, np.where(Ls <= _SPLIT_LIMITS[1], 3, 4))
-        segs, tqs, wqs = [], [], []
-        for n, (gx, gw) in ((2, _G2), (3, (_G3_X, _G3_W)), (4, (_G4_X, _G4_W))):
-            ids = np.flatnonzero(nodes == n)
-            segs.append(np.repeat(ids, n))
-            tqs.append(np.tile(gx, ids.size))
-            wqs.append(np.tile(gw, ids.size))
-        seg, tq = np.concatenate(segs), np.concatenate(tqs)
-        wq = np.concatenate(wqs) * factor(seg, tq)
-        zq = start[seg, a] + tq * B[seg, a]
-        keep = wq != 0
-        res = grid_sum(k, coords, np.ascontiguousarray(zq[keep, None]), (zq[keep] - c)[:, None],
-                       (zq[keep] + c)[:, None], W, group[seg[keep]], G, workers=self.workers,
-                       widx=seg[keep], wscale=wq[keep])
-        # pairs whose reach boundary cuts the segment
-        e0 = start[:, a]
-        Bz = B[:, a]
-        emin, emax = np.minimum(e0, e0 + Bz), np.maximum(e0, e0 + Bz)
-        js, ps = [], []
-        for sgn in (1.0, -1.0):                       # boundary u - c (sgn +1) or u + c (sgn -1)
-            j0 = np.searchsorted(u, emin + sgn * c, "right")
-            j1 = np.searchsorted(u, emax + sgn * c, "left")
-            own, off = _expand(np.maximum(j1 - j0, 0))
-            js.append(j0[own] + off)
-            ps.append(own)
-        j, p = np.concatenate(js), np.concatenate(ps)
-        if j.size == 0:
-            return res
-        d = u[j] - e0[p]
-        t1, t2 = (d - c) / Bz[p], (d + c) / Bz[p]
-        s0 = np.clip(np.minimum(t1, t2), 0.0, 1.0)
-        ln = np.clip(np.maximum(t1, t2), 0.0, 1.0) - s0
-        N1 = k.norm1d
-        corr = np.zeros(j.size)
-        for n, (gx, gw) in ((2, _G2), (3, (_G3_X, _G3_W)), (4, (_G4_X, _G4_W))):
-            sel = np.flatnonzero(nodes[p] == n)      # exact part: the sub-interval in reach,
-            if sel.size == 0:                        # with the segment's own node count
-                continue
-            ps, ds, ss, ls = p[sel], d[sel], s0[sel], ln[sel]
-            for xq, wq_ in zip(gx, gw):
-                t = ss + ls * xq
-                e = ds - t * Bz[ps]
-                corr[sel] += wq_ * ls * N1 * np.exp(-0.5 * e * e / w2) * factor(ps, t)
-        # minus the main term's share: the nodes of segment p seen by u_j (main nodes are
-        # grouped by segment: first node of p at first[p], nodes[p] of them)
-        first = np.zeros(K + 1, np.int64)
-        order = np.argsort(seg, kind="stable")
-        first[1:] = np.cumsum(np.bincount(seg, minlength=K))
-        for q in range(4):
-            has = nodes[p] > q
-            pq, jq = p[has], np.flatnonzero(has)
-            nid = order[first[pq] + q]
-            e = u[j[jq]] - zq[nid]
-            corr[jq] -= wq[nid] * N1 * np.exp(-0.5 * e * e / w2) * (np.abs(e) <= c)
-        idx = j * G + group[p]
-        F = W.shape[1]
-        cw = corr[:, None] * W[p]
-        add = np.stack([np.bincount(idx, weights=cw[:, f], minlength=nu * G) for f in range(F)], axis=1)
-        return res + add.reshape(nu, G, F)
+        return factor, inside, ins_axis
 
     # ---------------------------------------------------------------------------------
     def compute(self, particles, contacts, points, cell=None, cell_origin=None):

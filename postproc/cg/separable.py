@@ -116,13 +116,15 @@ def _spacing(u):
 
 
 def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=None, wscale=None,
-             band_frac=0.35, ab_frac=0.6):
+             band_frac=0.35, ab_frac=0.6, loop_axis=None, lines_per_product=None):
     """out[p, g, :] for p on the ij-raveled grid of coords (D arrays, sorted, unique):
     columns [0:F] = sum_s W_s prod_k g(p_k - x_sk) over sources of group g, then for each kept
     axis j the gradient d/dp_j of the columns grad_cols (columns F + j*ng ...), the same layout
     as engine.kernel_sum.  x, lo, hi: (K, D) source positions and support intervals; the
     weights of source s are W[s], or wscale[s] * W[widx[s]] if widx is given (quadrature nodes
-    sharing their segment's tensor)."""
+    sharing their segment's tensor).  loop_axis: force the axis looped over one grid line at a
+    time (default: the one with most points); lines_per_product: grid lines per BLAS product
+    along it (default ~0.6 c / spacing; 1 for sources that act on single lines)."""
     D = len(coords)
     n = [u.size for u in coords]
     F = W.shape[1]
@@ -150,6 +152,8 @@ def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=
                       group, G, gc)
     # roles: loop axis (most points), rows (fewest, or a dummy axis in 2D), columns
     order = sorted(range(D), key=lambda j: -n[j])
+    if loop_axis is not None:            # e.g. sources acting on single planes of that axis
+        order = [loop_axis] + [j for j in order if j != loop_axis]
     L = order[0]
     if D == 2:
         R, C = None, order[1]
@@ -170,7 +174,7 @@ def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=
     N1 = k.norm1d
     w2 = k.width ** 2
     uL = coords[L]
-    ab = max(1, 1 + int(ab_frac * k.reach / _spacing(uL)))
+    ab = max(1, 1 + int(ab_frac * k.reach / _spacing(uL))) if lines_per_product is None else int(lines_per_product)
     cols = slice(0, F)
     gL = slice(F + L * ng, F + (L + 1) * ng)
     gR = slice(F + R * ng, F + (R + 1) * ng) if R is not None else None
