@@ -80,7 +80,7 @@ def main():
     k = GaussianKernel(5e-3, 3.0)
     print("frame: %d particles, %d contacts, phi %.3f" % (n, C["id1"].size,
           (4 / 3 * np.pi * P["radius"] ** 3).sum() / box.prod()))
-    res = {"n": n, "contacts": int(C["id1"].size)}
+    res = {"n": n, "contacts": int(C["id1"].size), "load0": os.getloadavg()[0]}
 
     # reading floor: the same frame from HDF5
     with tempfile.TemporaryDirectory() as tmp:
@@ -97,19 +97,21 @@ def main():
     # depth profile, 100 points, averaged over the full box in x and y
     z = np.linspace(0, box[2], 100)
     win = dict(x_window=(0, box[0]), y_window=(0, box[1]))
-    t = time.perf_counter()
-    prof = DepthProfile(z, **win).compute((P, C))
-    res["profile"] = time.perf_counter() - t
+    res["profile"], prof = best(lambda: DepthProfile(z, **win).compute((P, C)))
+    res["profile_1w"], _ = best(lambda: DepthProfile(z, workers=1, **win).compute((P, C)))
+    res["profile_l3"], prof_l3 = best(lambda: DepthProfile(z, kinetic_reference="local3d", **win).compute((P, C)))
     t = time.perf_counter()
     prof_ref = DepthProfile(z, engine="pairs", **win).compute((P, C))
     res["profile_ref"] = time.perf_counter() - t
-    t = time.perf_counter()
-    prof_g4 = DepthProfile(z, line_rule="gauss4", **win).compute((P, C))
-    res["profile_g4"] = time.perf_counter() - t
+    res["profile_g4"], prof_g4 = best(lambda: DepthProfile(z, line_rule="gauss4", **win).compute((P, C)))
     res["profile_err"] = fields_err(prof.fields, prof_ref.fields)
     res["profile_g4_err"] = rel(prof_g4.fields.contact_stress, prof_ref.fields.contact_stress)
-    print("depth profile (100 points, all fields): %.2f s (reference pair engine %.2f s, gauss4 %.2f s); "
-          "max rel. difference %s" % (res["profile"], res["profile_ref"], res["profile_g4"], res["profile_err"]))
+    bulk = prof.fields.density > 0.5 * prof.fields.density.max()
+    res["T_ratio"] = float(np.median(prof.fields.temperature[bulk] / prof_l3.fields.temperature[bulk]))
+    print("depth profile (100 points, all fields): %.3f s (1 worker %.3f s; kinetic about the 3D velocity %.3f s; "
+          "reference pair engine %.2f s, gauss4 %.3f s); max rel. difference %s; T(view) / T(local3d) = %.3f"
+          % (res["profile"], res["profile_1w"], res["profile_l3"], res["profile_ref"], res["profile_g4"],
+             res["profile_err"], res["T_ratio"]))
 
     # 3D grid 50 x 25 x 40 (scaled with --quick)
     s = (n / 20000) ** (1 / 3)
@@ -118,15 +120,10 @@ def main():
     zz = (np.arange(nz) + 0.5) * box[2] / nz
     X, Y, Z = np.meshgrid(x, y, zz, indexing="ij")
     pts = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
-    t = time.perf_counter()
-    cg = CoarseGrainer(5e-3, 3.0).compute(P, C, pts)
-    res["grid"] = time.perf_counter() - t
-    t = time.perf_counter()
-    CoarseGrainer(5e-3, 3.0, workers=1).compute(P, C, pts)
-    res["grid_1w"] = time.perf_counter() - t
-    t = time.perf_counter()
-    cg4 = CoarseGrainer(5e-3, 3.0, line_rule="gauss4").compute(P, C, pts)
-    res["grid_g4"] = time.perf_counter() - t
+    res["grid"], cg = best(lambda: CoarseGrainer(5e-3, 3.0).compute(P, C, pts), 2)
+    res["grid_1w"], _ = best(lambda: CoarseGrainer(5e-3, 3.0, workers=1).compute(P, C, pts), 2)
+    res["grid_g4"], cg4 = best(lambda: CoarseGrainer(5e-3, 3.0, line_rule="gauss4").compute(P, C, pts), 1)
+    res["grid_split"], cgs = best(lambda: CoarseGrainer(5e-3, 3.0, line_rule="split").compute(P, C, pts), 2)
     t = time.perf_counter()
     cgp = CoarseGrainer(5e-3, 3.0).compute(P, None, pts)
     res["grid_particles"] = time.perf_counter() - t
@@ -149,15 +146,16 @@ def main():
     res["direct_err_rho_mom"] = max(rel(f.density[sub], rho_d), rel(f.momentum[sub], mom_d))
     res["direct_err_sig"] = rel(f.contact_stress[sub], sig_d)
     res["direct_err_sig_g4"] = rel(cg4.fields.contact_stress[sub], sig_d)
+    res["direct_err_sig_split"] = rel(cgs.fields.contact_stress[sub], sig_d)
     t = time.perf_counter()
     sig_x = CoarseGrainer(5e-3, 3.0, line_rule="exact", gradients=False).compute(P, C, pts[sub]).fields.contact_stress
     res["exact_sub"] = time.perf_counter() - t
     res["direct_err_sig_exact"] = rel(sig_x, sig_d)
     res["direct_err"] = res["direct_err_rho_mom"]
     print("direct all-pairs (scaled from %d points): %.0f s -> speed-up %.0fx; max rel. difference density/momentum %.1e, "
-          "contact stress %.1e (gauss2), %.1e (gauss4), %.1e (exact rule)"
+          "contact stress %.1e (gauss2), %.1e (gauss4), %.1e (split, %.2f s), %.1e (exact rule)"
           % (len(sub), td, td / res["grid"], res["direct_err_rho_mom"], res["direct_err_sig"], res["direct_err_sig_g4"],
-             res["direct_err_sig_exact"]))
+             res["direct_err_sig_split"], res["grid_split"], res["direct_err_sig_exact"]))
 
     # cut-off 2w..5w: error of the profile against 8w, and time
     cut_rows = []
@@ -210,6 +208,16 @@ def main():
     res["fast"] = fa_rows
     charts(res)
     write_doc(res)
+
+
+def best(fn, repeat=3):
+    """(min wall time over repeats, last result): the machine is shared and noisy."""
+    ts = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t)
+    return min(ts), out
 
 
 def rel(a, b):
@@ -271,28 +279,33 @@ def charts(res):
 def write_doc(res):
     nx, ny, nz = res["grid_shape"]
     lines = ["# Coarse-graining performance (benchmarks/cg_speed.py)", "",
-             "Generated by `benchmarks/cg_speed.py`%s on this machine (2 vCPUs, shared with other jobs while "
-             "measured: timings are noisy, see the note below)." % (" --quick" if res["n"] != 20000 else ""), "",
+             "Generated by `benchmarks/cg_speed.py`%s on this machine (2 vCPUs; load average %.2f at the start, "
+             "%.2f at the end: timings are the best of 1-3 repeats, compare ratios within the table)."
+             % (" --quick" if res["n"] != 20000 else "", res["load0"], os.getloadavg()[0]), "",
              "Case: %d spheres (radii 0.86 / 1.43 mm, phi ~ 0.5), %d contacts, Gaussian w = 5 mm cut at 3w." % (res["n"], res["contacts"]), "",
              "| task | ours [s] | MercuryCG anchor [s] | goal | max rel. difference vs reference (particle fields / contact stress) |",
              "|---|---|---|---|---|",
              "| read the frame from HDF5 (floor) | %.2f | 0.2 (ASCII) | | |" % res["read"],
-             "| 100-point depth profile, all fields (default: separable, line rule `split`) | %.2f | 0.37 | well under 0.5 | %s |"
+             "| 100-point depth profile, all fields (default: kinetic about the profile's velocity, line rule `split`, 2 workers) | %.3f | 0.37 | within 3x of the read | %s |"
              % (res["profile"], res["profile_err"]),
-             "| same profile, line rule `gauss4` | %.2f | | | contact stress %.1e |" % (res["profile_g4"], res["profile_g4_err"]),
-             "| same profile, reference pair engine (`engine=\"pairs\"`, the code before) | %.2f | | | (reference) |" % res["profile_ref"],
+             "| same profile, 1 worker | %.3f | | | |" % res["profile_1w"],
+             "| same profile, kinetic about the 3D velocity at each particle (`kinetic_reference=\"local3d\"`, the definition before) | %.3f | | | T(view) / T(local3d) = %.3f in the bulk |" % (res["profile_l3"], res["T_ratio"]),
+             "| same profile, line rule `gauss4` | %.3f | | | contact stress %.1e |" % (res["profile_g4"], res["profile_g4_err"]),
+             "| same profile, reference pair engine (`engine=\"pairs\"`) | %.2f | | | (reference) |" % res["profile_ref"],
              "| %dx%dx%d grid, all fields (default: 2 workers, line rule `gauss2`) | %.2f | 9.4 | <= 2 | %.1e / %.1e (vs direct) |"
              % (nx, ny, nz, res["grid"], res["direct_err_rho_mom"], res["direct_err_sig"]),
              "| same grid, 1 worker | %.2f | | | |" % res["grid_1w"],
              "| same grid, line rule `gauss4` | %.2f | | | contact stress %.1e (vs direct) |" % (res["grid_g4"], res["direct_err_sig_g4"]),
+             "| same grid, line rule `split` (exact in the cut-off) | %.2f | | | contact stress %.1e (vs direct) |" % (res["grid_split"], res["direct_err_sig_split"]),
              "| same grid, particle fields only | %.2f | 1.6 | | %s |" % (res["grid_particles"], res["grid_particles_err"].split(" / ")[0]),
              "| same, reference pair engine | %.1f | | | (reference) |" % res["grid_particles_ref"],
              "| direct all-pairs numpy, same grid (scaled) | %.0f | | | |" % res["direct"], "",
              "Separable grid path vs direct all-pairs: **%.0fx** faster (all fields; particle fields only: %.0fx); max relative "
              "difference %.1e for density and momentum, %.1e for the contact stress with the default `gauss2` nodes "
-             "(%.1e with `gauss4`, %.1e with the exact rule; goal >= 20x at 1e-6)."
+             "(%.1e with `gauss4`, %.1e with `split` at %.0fx, %.1e with the exact rule; goal >= 20x at 1e-6)."
              % (res["direct"] / res["grid"], res["direct"] / res["grid_particles"], res["direct_err_rho_mom"],
-                res["direct_err_sig"], res["direct_err_sig_g4"], res["direct_err_sig_exact"]), "",
+                res["direct_err_sig"], res["direct_err_sig_g4"], res["direct_err_sig_split"],
+                res["direct"] / res["grid_split"], res["direct_err_sig_exact"]), "",
              "## Cut-off 2w..5w", "", "![cutoff](cg_cutoff.png)", "",
              "| cut-off | time/profile [s] | phi err (vs 8w) | sigma_zz err | shear-rate bias (lattice, w = spacing) |",
              "|---|---|---|---|---|"]
