@@ -74,9 +74,13 @@ def direct(P, C, pts, k):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="5k particles, smaller grid")
+    ap.add_argument("--timing", action="store_true",
+                    help="only re-time the headline tasks (best of 5) and rewrite the 'Re-timed' section")
     args = ap.parse_args()
     n = 5000 if args.quick else 20000
     P, C, box = frame(n)
+    if args.timing:
+        return retime(P, C, box)
     k = GaussianKernel(5e-3, 3.0)
     print("frame: %d particles, %d contacts, phi %.3f" % (n, C["id1"].size,
           (4 / 3 * np.pi * P["radius"] ** 3).sum() / box.prod()))
@@ -208,6 +212,55 @@ def main():
     res["fast"] = fa_rows
     charts(res)
     write_doc(res)
+
+
+def retime(P, C, box):
+    """Best of 5 for the headline rows, written as the 'Re-timed' section of the doc (run it on
+    an idle machine: the full benchmark's absolute times suffer from shared vCPUs)."""
+    load0 = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "run.h5")
+        with schema.RunWriter(path, dt=1e-5, species=[{"name": "s", "radius": RADII[0], "density": 2500},
+                                                      {"name": "l", "radius": RADII[1], "density": 2500}]) as w:
+            w.write_frame(0.0, 0, P, C)
+
+        def read():
+            with open_run(path) as run:
+                return run.frame(0)
+        t_read, _ = best(read, 5)
+    z = np.linspace(0, box[2], 100)
+    win = dict(x_window=(0, box[0]), y_window=(0, box[1]))
+    x = (np.arange(50) + 0.5) * box[0] / 50; y = (np.arange(25) + 0.5) * box[1] / 25
+    zz = (np.arange(40) + 0.5) * box[2] / 40
+    X, Y, Z = np.meshgrid(x, y, zz, indexing="ij")
+    pts = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+    rows = [("read the frame from HDF5 (the floor)", t_read, "0.2 (ASCII)", "")]
+    t_p, _ = best(lambda: DepthProfile(z, **win).compute((P, C)), 5)
+    rows.append(("100-point depth profile, all fields (defaults)", t_p, "0.37",
+                 "within 3x of the read: %.1fx" % (t_p / t_read)))
+    t_p1, _ = best(lambda: DepthProfile(z, workers=1, **win).compute((P, C)), 5)
+    rows.append(("same, 1 worker", t_p1, "", ""))
+    t_pl, _ = best(lambda: DepthProfile(z, kinetic_reference="local3d", **win).compute((P, C)), 3)
+    rows.append(("same, kinetic about the local 3D velocity", t_pl, "", ""))
+    t_g, _ = best(lambda: CoarseGrainer(5e-3, 3.0).compute(P, C, pts), 3)
+    rows.append(("50x25x40 grid, all fields (defaults: 2 workers, gauss2)", t_g, "9.4", "<= 2 s"))
+    t_g1, _ = best(lambda: CoarseGrainer(5e-3, 3.0, workers=1).compute(P, C, pts), 3)
+    rows.append(("same, 1 worker", t_g1, "", ""))
+    t_gs, _ = best(lambda: CoarseGrainer(5e-3, 3.0, line_rule="split").compute(P, C, pts), 3)
+    rows.append(("same, line rule `split` (exact cut-off)", t_gs, "", ""))
+    load1 = os.getloadavg()[0]
+    lines = ["## Re-timed (`benchmarks/cg_speed.py --timing`, best of 3-5; load average %.2f at the start, %.2f at the end)"
+             % (load0, load1), "", "| task | time [s] | MercuryCG [s] | goal |", "|---|---|---|---|"]
+    lines += ["| %s | %.3f | %s | %s |" % r for r in rows]
+    for line in lines:
+        print(line)
+    path = os.path.join(ROOT, "docs", "cg-performance.md")
+    old = open(path).read()
+    head = old[:old.index("## Re-timed")] if "## Re-timed" in old else old.rstrip() + "\n\n"
+    rest = old[old.index("## Re-timed"):] if "## Re-timed" in old else ""
+    nxt = rest.find("\n## ", 5)
+    tail = rest[nxt + 1:] if nxt >= 0 else ""
+    open(path, "w").write(head + "\n".join(lines) + "\n\n" + tail)
 
 
 def best(fn, repeat=3):
