@@ -518,6 +518,8 @@ class CoarseGrainer:
         start, B, W, group = start[short], B[short], W[short], group[short]
         K = start.shape[0]
         if self.line_rule == "split":
+            if len(ax) == 1:
+                return self._split_profile(coords, start, B, W, group, G)[lin] + out
             return self._split_segments(coords, start, B, W, group, G)[lin] + out
         gx, gw = np.polynomial.legendre.leggauss(int(self.line_rule[5:]))
         gx, gw = 0.5 * (gx + 1), 0.5 * gw
@@ -532,6 +534,86 @@ class CoarseGrainer:
         res = grid_sum(k, coords, np.ascontiguousarray(xk[keep]), lo[keep], hi[keep], W,
                        group[seg[keep]], G, workers=self.workers, widx=seg[keep], wscale=A[keep])
         return res[lin] + out
+
+    def _split_profile(self, coords, start, B, W, group, G):
+        """The 'split' rule on a depth profile (one kept axis; ~25 % faster there than the general
+        _split_segments, same result to rounding of the quadrature): contact line
+        integrals sum_s W_s int_0^1 psi(u_j - z_s(t)) A_s(t) dt (Weinhart et al. 2012 eq. 26; A:
+        the window factors of the averaged coordinates), exact in the cut-off.
+
+        Main term: 2-4 Gauss-Legendre nodes per segment (_node_counts) as point sources, each
+        cut on its own (separable.grid_sum).  That is exact in the cut wherever a segment lies
+        wholly inside or outside a point's reach; for the (segment, point) pairs whose reach
+        boundary u_j -+ c cuts the segment, the main term's share is replaced by nodes on the
+        exact sub-interval inside the reach (pairs found by sorted search, added by bincount;
+        segments are shorter than c here)."""
+        k = self.kernel
+        a = self.axes[0]
+        c, w2 = k.reach, k.width ** 2
+        u = coords[0]
+        K = start.shape[0]
+        nu = u.size
+        if K == 0:
+            return np.zeros((nu, G, W.shape[1]))
+        factor, inside, ins_axis = self._window_factor_fn(start, B)
+
+        # nodes per segment from its length on the scale of the integrand (the kept axis; all
+        # axes where the window factors vary): GL2 error ~7e-4 (L/w)^4, GL3 ~7.5e-6 (L/w)^6 of
+        # the kernel's peak, both <= 1e-7 below these lengths; GL4 beyond
+        Ls = np.where(inside, np.abs(B[:, a]), np.abs(B).max(1)) / k.width
+        nodes = _node_counts(Ls)
+        seg, tq, wq = _segment_nodes(nodes)
+        wq = wq * factor(seg, tq)
+        zq = start[seg, a] + tq * B[seg, a]
+        keep = wq != 0
+        res = grid_sum(k, coords, np.ascontiguousarray(zq[keep, None]), (zq[keep] - c)[:, None],
+                       (zq[keep] + c)[:, None], W, group[seg[keep]], G, workers=self.workers,
+                       widx=seg[keep], wscale=wq[keep])
+        # pairs whose reach boundary cuts the segment
+        e0 = start[:, a]
+        Bz = B[:, a]
+        emin, emax = np.minimum(e0, e0 + Bz), np.maximum(e0, e0 + Bz)
+        js, ps = [], []
+        for sgn in (1.0, -1.0):                       # boundary u - c (sgn +1) or u + c (sgn -1)
+            j0 = np.searchsorted(u, emin + sgn * c, "right")
+            j1 = np.searchsorted(u, emax + sgn * c, "left")
+            own, off = _expand(np.maximum(j1 - j0, 0))
+            js.append(j0[own] + off)
+            ps.append(own)
+        j, p = np.concatenate(js), np.concatenate(ps)
+        if j.size == 0:
+            return res
+        d = u[j] - e0[p]
+        t1, t2 = (d - c) / Bz[p], (d + c) / Bz[p]
+        s0 = np.clip(np.minimum(t1, t2), 0.0, 1.0)
+        ln = np.clip(np.maximum(t1, t2), 0.0, 1.0) - s0
+        N1 = k.norm1d
+        corr = np.zeros(j.size)
+        for n, (gx, gw) in ((2, _G2), (3, (_G3_X, _G3_W)), (4, (_G4_X, _G4_W))):
+            sel = np.flatnonzero(nodes[p] == n)      # exact part: the sub-interval in reach,
+            if sel.size == 0:                        # with the segment's own node count
+                continue
+            ps, ds, ss, ls = p[sel], d[sel], s0[sel], ln[sel]
+            for xq, wq_ in zip(gx, gw):
+                t = ss + ls * xq
+                e = ds - t * Bz[ps]
+                corr[sel] += wq_ * ls * N1 * np.exp(-0.5 * e * e / w2) * factor(ps, t)
+        # minus the main term's share: the nodes of segment p seen by u_j (main nodes are
+        # grouped by segment: first node of p at first[p], nodes[p] of them)
+        first = np.zeros(K + 1, np.int64)
+        order = np.argsort(seg, kind="stable")
+        first[1:] = np.cumsum(np.bincount(seg, minlength=K))
+        for q in range(4):
+            has = nodes[p] > q
+            pq, jq = p[has], np.flatnonzero(has)
+            nid = order[first[pq] + q]
+            e = u[j[jq]] - zq[nid]
+            corr[jq] -= wq[nid] * N1 * np.exp(-0.5 * e * e / w2) * (np.abs(e) <= c)
+        idx = j * G + group[p]
+        F = W.shape[1]
+        cw = corr[:, None] * W[p]
+        add = np.stack([np.bincount(idx, weights=cw[:, f], minlength=nu * G) for f in range(F)], axis=1)
+        return res + add.reshape(nu, G, F)
 
     def _split_segments(self, coords, start, B, W, group, G):
         """The 'split' rule on rectilinear points (any number of kept axes): contact line
