@@ -17,6 +17,9 @@ from dataclasses import dataclass, field, fields
 from typing import Optional
 
 
+SURFACES = ("facets", "boxes")   # how the plate (and walls) are built, see screenlib/scene.py
+
+
 class ConfigError(ValueError):
     """An invalid configuration; the message names the key, the value and the allowed range."""
 
@@ -33,6 +36,7 @@ class ScreenConfig:
     back_wall: bool = True
     wall_height_m: float = 0.04
     expect_screening: bool = True  # then the small diameter must be below the aperture
+    surface: str = "boxes"         # boxes: Box bodies; facets: triangles (diagonal artefact), docs/scene.md
 
 
 @dataclass
@@ -290,6 +294,7 @@ def validate(cfg: RunConfig):
           ">= one aperture plus two bars")
     _need(0 <= s.inclination_deg < 90, "screen.inclination_deg", s.inclination_deg, "0 <= x < 90")
     _need(s.wall_height_m > 0, "screen.wall_height_m", s.wall_height_m, "> 0")
+    _need(s.surface in SURFACES, "screen.surface", s.surface, "one of " + ", ".join(SURFACES))
     for k in ("particle_shear_modulus_pa", "screen_shear_modulus_pa",
               "particle_density_kg_m3", "screen_density_kg_m3"):
         _need(getattr(m, k) > 0, "material." + k, getattr(m, k), "> 0")

@@ -8,7 +8,10 @@ axis-aligned periodic cell); see ``gravity_vector``.
 A perforated plate is a grid of square holes (side ``aperture``) separated by bars (width
 ``bar``).  The solid part is cut into rectangles and each rectangle into two triangles, so
 the triangle area equals the plate area minus the holes exactly, and no triangle covers a
-hole (``check_plate`` verifies both).
+hole (``check_plate`` verifies both).  For a plate of YADE ``Box`` bodies the solid part is
+instead cut into as few rectangles as possible (full-length bar rows plus the pieces between
+holes, ``plate_box_rects``; ``check_boxes`` verifies the same exactness), which removes the
+triangles' diagonals: fewer internal edges where a sphere touches two bodies at once.
 """
 from __future__ import annotations
 
@@ -125,6 +128,165 @@ def check_plate(tris, holes, length, width, rtol=1e-9):
         inside = (c[:, 0] > h[0]) & (c[:, 0] < h[2]) & (c[:, 1] > h[1]) & (c[:, 1] < h[3])
         assert not inside.any(), h
     return True
+
+
+# ---------------------------------------------------------------- the plate as boxes
+def _cut_points(x0, x1, candidates, cap):
+    """Boundaries x0 = c_0 < c_1 < ... < c_m = x1 with every piece <= cap, the inner ones
+    taken from `candidates` where possible (greedy: the farthest reachable candidate, so the
+    fewest pieces); where the farthest candidate in reach would leave a piece shorter than
+    cap / 2 (or there is none) the cut is made at cap instead."""
+    cuts = [x0]
+    cand = sorted(c for c in candidates if x0 + 1e-12 < c < x1 - 1e-12)
+    s = x0
+    while x1 - s > cap * (1 + 1e-12):
+        reach = [c for c in cand if s + 0.5 * cap <= c <= s + cap * (1 + 1e-12)]
+        s = reach[-1] if reach else s + cap
+        cuts.append(s)
+    cuts.append(x1)
+    return cuts
+
+
+def plate_box_rects(length, width, aperture, bar, periodic_x=False, periodic_y=False,
+                    max_x=math.inf, max_y=math.inf):
+    """The solid part of the plate as few, large, disjoint rectangles (x0, y0, x1, y1), for a
+    plate of Box bodies: one bar row along x per bar interval across the width (full length),
+    plus one short piece between each pair of holes along x (bar x aperture).  The rows are
+    cut (at mid-hole positions, where the cut seam touches holes only) so that no piece is
+    longer than max_x along x or max_y along y: YADE aborts on a body wider than half a
+    periodic cell.  Along a periodic x the rows form rings: the pieces tile the period exactly
+    and one of them may reach past x = length (it wraps; positions are modulo the period)."""
+    bx, hx = hole_layout(length, aperture, bar, periodic_x)
+    by, hy = hole_layout(width, aperture, bar, periodic_y)
+    mids = [0.5 * (h0 + h1) for h0, h1 in hx]
+    if periodic_x:       # a ring: start at the first mid-hole, end there one period later
+        xs = _cut_points(mids[0], mids[0] + length, mids + [m + length for m in mids], max_x)
+    else:
+        xs = _cut_points(0.0, length, mids, max_x)
+    rects = []
+    for y0, y1 in by:                                  # bar rows along x
+        ys = _cut_points(y0, y1, [], max_y)
+        for xa, xb in zip(xs[:-1], xs[1:]):
+            for ya, yb in zip(ys[:-1], ys[1:]):
+                rects.append((xa, ya, xb, yb))
+    for y0, y1 in hy:                                  # pieces between the holes of a hole row
+        ys = _cut_points(y0, y1, [], max_y)
+        for x0, x1 in bx:
+            xp = _cut_points(x0, x1, [], max_x)
+            for xa, xb in zip(xp[:-1], xp[1:]):
+                for ya, yb in zip(ys[:-1], ys[1:]):
+                    rects.append((xa, ya, xb, yb))
+    return np.array(rects, float).reshape(-1, 4)
+
+
+def plate_boxes(length, width, aperture, bar, thickness, periodic_x=False, periodic_y=False,
+                max_x=math.inf, max_y=math.inf):
+    """Boxes (centres (n, 3), half-extents (n, 3)) of the solid plate with their top face at
+    z = 0 and `thickness` below it (see plate_box_rects for the layout)."""
+    r = plate_box_rects(length, width, aperture, bar, periodic_x, periodic_y, max_x, max_y)
+    c = np.c_[0.5 * (r[:, 0] + r[:, 2]), 0.5 * (r[:, 1] + r[:, 3]), np.full(len(r), -0.5 * thickness)]
+    h = np.c_[0.5 * (r[:, 2] - r[:, 0]), 0.5 * (r[:, 3] - r[:, 1]), np.full(len(r), 0.5 * thickness)]
+    return c, h
+
+
+def _unwrap_rects(rects, period_x):
+    """Rectangles with any part beyond [0, period_x) along x moved back by a period (split in
+    two where a rectangle crosses x = period_x); period_x <= 0: unchanged."""
+    r = np.asarray(rects, float).reshape(-1, 4)
+    if period_x <= 0:
+        return r
+    out = []
+    for x0, y0, x1, y1 in r:
+        k = math.floor(x0 / period_x + 1e-12)
+        x0, x1 = x0 - k * period_x, x1 - k * period_x
+        if x1 > period_x + 1e-12:
+            out += [(x0, y0, period_x, y1), (0.0, y0, x1 - period_x, y1)]
+        else:
+            out.append((x0, y0, x1, y1))
+    return np.array(out, float)
+
+
+def _overlap_areas(a, b, block=256):
+    """Total overlap area of each rectangle of a with all rectangles of b (blocked; only the
+    rectangles of b whose x range meets the block's are compared)."""
+    a, b = np.asarray(a, float).reshape(-1, 4), np.asarray(b, float).reshape(-1, 4)
+    total = np.zeros(len(a))
+    order = np.argsort(a[:, 0], kind="stable")
+    for i in range(0, len(a), block):
+        idx = order[i:i + block]
+        A = a[idx]
+        B = b[(b[:, 0] < A[:, 2].max()) & (b[:, 2] > A[:, 0].min())]
+        dx = np.minimum(A[:, None, 2], B[None, :, 2]) - np.maximum(A[:, None, 0], B[None, :, 0])
+        dy = np.minimum(A[:, None, 3], B[None, :, 3]) - np.maximum(A[:, None, 1], B[None, :, 1])
+        total[idx] = np.sum(np.clip(dx, 0, None) * np.clip(dy, 0, None), axis=1)
+    return total
+
+
+def check_boxes(rects, holes, length, width, periodic_x=False, max_x=math.inf, max_y=math.inf,
+                rtol=1e-9):
+    """Raise AssertionError unless the rectangles (plate_box_rects) cover exactly the plate
+    minus the holes: total area exact, inside the plate (modulo a periodic x), pairwise
+    disjoint, none over a hole, and each within the size caps."""
+    r = np.asarray(rects, float)
+    ext = r[:, 2:4] - r[:, 0:2]
+    assert np.all(ext > 0), "empty rectangle"
+    assert ext[:, 0].max() <= max_x * (1 + 1e-9) and ext[:, 1].max() <= max_y * (1 + 1e-9), "size cap"
+    expect = length * width - sum((h[2] - h[0]) * (h[3] - h[1]) for h in holes)
+    area = float(np.sum(ext[:, 0] * ext[:, 1]))
+    assert abs(area - expect) <= rtol * length * width, (area, expect)
+    u = _unwrap_rects(r, length if periodic_x else 0.0)
+    tol = 1e-12 * max(length, width)
+    assert u[:, 0].min() >= -tol and u[:, 2].max() <= length + tol, "outside the plate along x"
+    assert u[:, 1].min() >= -tol and u[:, 3].max() <= width + tol, "outside the plate along y"
+    self_overlap = _overlap_areas(u, u) - (u[:, 2] - u[:, 0]) * (u[:, 3] - u[:, 1])
+    assert np.all(self_overlap <= rtol * length * width), "overlapping rectangles"
+    hole_overlap = _overlap_areas(u, np.asarray(holes, float).reshape(-1, 4))
+    assert np.all(hole_overlap <= rtol * length * width), "a rectangle covers a hole"
+    return True
+
+
+def seam_length(rects, period_x=0.0, period_y=0.0, block=512):
+    """Total length of the edges shared by two coplanar rectangles (the seams where a sphere
+    can touch two bodies at once), periodic images included."""
+    u = _unwrap_rects(rects, period_x)
+    total = 0.0
+    tol = 1e-9 * max(1.0, float(np.abs(u).max()))
+    for ax, per in ((0, period_x), (1, period_y)):       # shared edges normal to x, then to y
+        lo, hi, olo, ohi = ax, ax + 2, 1 - ax, 3 - ax
+        order = np.argsort(u[:, 0], kind="stable")
+        for i in range(0, len(u), block):
+            A = u[order[i:i + block]]
+            B = u
+            if period_x <= 0:     # only rectangles whose x range meets the block's can touch
+                B = u[(u[:, 0] <= A[:, 2].max() + tol) & (u[:, 2] >= A[:, 0].min() - tol)]
+            touch = np.abs(A[:, hi][:, None] - B[:, lo][None, :]) < tol
+            if per > 0:
+                touch |= np.abs(A[:, hi][:, None] - per - B[:, lo][None, :]) < tol
+            ov = (np.minimum(A[:, ohi][:, None], B[:, ohi][None, :])
+                  - np.maximum(A[:, olo][:, None], B[:, olo][None, :]))
+            total += float(np.sum(np.where(touch, np.clip(ov, 0, None), 0.0)))
+    return total
+
+
+def facet_edge_length(length, width, aperture, bar, periodic_x=False, periodic_y=False):
+    """Internal edge length of the facet plate: the rectangles' seams plus one diagonal each."""
+    r = plate_rectangles(length, width, aperture, bar, periodic_x, periodic_y)
+    diag = float(np.sum(np.hypot(r[:, 2] - r[:, 0], r[:, 3] - r[:, 1])))
+    return diag + seam_length(r, length if periodic_x else 0.0, width if periodic_y else 0.0)
+
+
+def box_wall(lo, hi, max_piece=(math.inf, math.inf, math.inf)):
+    """An axis-aligned wall slab [lo, hi] as boxes (centres, half-extents), cut into pieces no
+    longer than max_piece[k] along axis k (YADE aborts on bodies wider than half a cell)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    cuts = [_cut_points(lo[k], hi[k], [], max_piece[k]) for k in range(3)]
+    c, h = [], []
+    for xa, xb in zip(cuts[0][:-1], cuts[0][1:]):
+        for ya, yb in zip(cuts[1][:-1], cuts[1][1:]):
+            for za, zb in zip(cuts[2][:-1], cuts[2][1:]):
+                c.append((0.5 * (xa + xb), 0.5 * (ya + yb), 0.5 * (za + zb)))
+                h.append((0.5 * (xb - xa), 0.5 * (yb - ya), 0.5 * (zb - za)))
+    return np.array(c, float).reshape(-1, 3), np.array(h, float).reshape(-1, 3)
 
 
 # ---------------------------------------------------------------- walls

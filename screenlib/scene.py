@@ -1,4 +1,4 @@
-"""The YADE scene of a vibrating perforated facet screen, built from a RunConfig.
+"""The YADE scene of a vibrating perforated screen, built from a RunConfig.
 
 Frame (global = plate frame): the plate lies flat in the xy plane at z = oz, x runs down the
 slope from the feed end (x = ox) to the discharge end (x = ox + L), y across the width, and
@@ -10,9 +10,13 @@ Scene kinds:
 * strip: periodic across the width (a few large diameters); optionally periodic along the
   flow too (scene.periodic_flow), then the particles that pass are re-fed at the top.
 
-Engines: collider (masks: facets 6, spheres 3, avoidSelfInteractionMask 4; explicit
+Screen surface (screen.surface): "facets" (triangles, two per rectangle of the plate) or
+"boxes" (Box bodies: full-length bar rows plus the pieces between holes, walls as slabs), see
+docs/scene.md and docs/facet-artefact.md.
+
+Engines: collider (masks: screen 6, spheres 3, avoidSelfInteractionMask 4; explicit
 verletDist), Hertz-Mindlin with per-pair MatchMakers for restitution and friction, the screen
-motion (HarmonicMotionEngine on the facets, or a static screen with g(t) in the plate frame),
+motion (HarmonicMotionEngine on the screen bodies, or a static screen with g(t) in the plate frame),
 NewtonIntegrator, and two PyRunners: `tick` (feed, removal + passage log, run guard, progress)
 every guard.check_every_steps, and `export` (one frame through schema.RunWriter).
 
@@ -38,7 +42,8 @@ from . import timestep as ts
 
 HOOKS = None           # the active Session (PyRunner commands call through it)
 SMALL, LARGE = 0, 1
-FACET_MASK, SPHERE_MASK, AVOID_SELF_MASK = 6, 3, 4
+SCREEN_MASK, SPHERE_MASK, AVOID_SELF_MASK = 6, 3, 4
+FACET_MASK = SCREEN_MASK   # the old name (the screen was facets only); drivers and benchmarks use it
 TICK_CMD = "import screenlib.scene as _s; _s.HOOKS.tick()"
 EXPORT_CMD = "import screenlib.scene as _s; _s.HOOKS.export()"
 GRAVITY_CMD = "import screenlib.scene as _s; _s.HOOKS.gravity()"
@@ -151,6 +156,36 @@ def screen_triangles(cfg, lay: Layout):
         parts.append(geo.back_wall(lay.plate_width, s.wall_height_m, piece))
     tris = np.concatenate(parts) + np.array([lay.ox, 0.0, lay.oz])
     return tris, len(plate)
+
+
+def screen_boxes(cfg, lay: Layout):
+    """All Box bodies of the screen (screen.surface = "boxes") in the global frame: centres
+    (n, 3), half-extents (n, 3), and the number of plate boxes (they come first).
+
+    The plate: geometry.plate_box_rects (full-length bar rows plus the pieces between holes),
+    top face at z = oz, one bar width thick below it.  The walls: slabs of the same thickness
+    outside the domain, their inner face where the facet walls are.  In a periodic cell (every
+    YADE axis is periodic there) each box is capped at 0.4 of the cell along every axis: a
+    body wider than half the cell aborts YADE (exit 134)."""
+    s = cfg.screen
+    t = s.bar_m
+    # contact: YADE pkg/dem/Ig2_Box_Sphere_ScGeom.cpp (closest point of the box to the sphere
+    # centre); size limit: InsertionSortCollider refuses bodies over half a periodic cell
+    cap = tuple(0.4 * c for c in lay.cell) if lay.kind != "full" else (math.inf,) * 3
+    c, h = geo.plate_boxes(lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m, t,
+                           lay.periodic_x, lay.periodic_y, cap[0], cap[1])
+    cs, hs = [c], [h]
+    L, W, H = lay.plate_length, lay.plate_width, s.wall_height_m
+    walls = []
+    if lay.side_walls:
+        walls += [((0.0, -t, 0.0), (L, 0.0, H)), ((0.0, W, 0.0), (L, W + t, H))]
+    if lay.back_wall:
+        walls.append(((-t, 0.0, 0.0), (0.0, W, H)))
+    for lo, hi in walls:
+        wc, wh = geo.box_wall(lo, hi, cap)
+        cs.append(wc)
+        hs.append(wh)
+    return np.concatenate(cs) + np.array([lay.ox, 0.0, lay.oz]), np.concatenate(hs), len(c)
 
 
 def species_table(cfg):
@@ -516,7 +551,7 @@ class Session:
         i1, i2 = _lookup(ids, c[:, 0]), _lookup(ids, c[:, 1])
         cp, fvec = c[:, 2:5], c[:, 5:8]
         shift2 = c[:, 8:11] @ H.T                 # image of id2: pos2 + hSize * cellDist
-        wall = (i1 < 0) | (i2 < 0)                # a facet on one side (facets are id1 in YADE)
+        wall = (i1 < 0) | (i2 < 0)                # a screen body (facet or box: id1 in YADE) on one side
         both = ~wall
         out = schema.empty_contacts(m)
         # sphere-sphere: force on id1 is -(Fn + Fs); the point lies at id1's (unwrapped) image
@@ -531,7 +566,8 @@ class Session:
         out["branch2"] = np.where(both[:, None], b2, 0.0)
         s1 = shift[np.maximum(i1, 0)]
         out["point"] = np.where(both[:, None], cp + s1 + disp, 0.0)
-        # facet-sphere: the particle is id2 in YADE; report it as id1, force on it = +(Fn + Fs)
+        # screen-sphere: the particle is id2 in YADE (Ig2_Facet_Sphere / Ig2_Box_Sphere swap the
+        # order, normal from the screen body to the sphere); report it as id1, force on it = +(Fn + Fs)
         fw = wall & (i2 >= 0)
         out["id1"][fw] = c[fw, 1].astype(np.int64)
         out["branch1"][fw] = b2[fw]
@@ -642,7 +678,7 @@ def _fsync(path):
 
 
 def _lookup(ids, keys):
-    """Row index of each key in the sorted-or-not id array, -1 where absent (facets)."""
+    """Row index of each key in the sorted-or-not id array, -1 where absent (screen bodies)."""
     order = np.argsort(ids, kind="stable")
     sid = ids[order]
     k = keys.astype(np.int64)
@@ -676,10 +712,14 @@ def materials(cfg, yade):
 
 def contact_engines(cfg, yade, ip2, verlet):
     W = yade.wrapper
-    collider = W.InsertionSortCollider([W.Bo1_Sphere_Aabb(), W.Bo1_Facet_Aabb()], verletDist=verlet,
-                                       label="collider")
+    # both screen surfaces' functors, whichever the scene holds (a functor is dispatched only for
+    # its shape pair); YADE orders a Box-Sphere or Facet-Sphere interaction with the screen body
+    # as id1 (their goReverse swaps the order: pkg/dem/Ig2_{Box,Facet}_Sphere_ScGeom.cpp)
+    collider = W.InsertionSortCollider([W.Bo1_Sphere_Aabb(), W.Bo1_Facet_Aabb(), W.Bo1_Box_Aabb()],
+                                       verletDist=verlet, label="collider")
     collider.avoidSelfInteractionMask = AVOID_SELF_MASK
-    loop = W.InteractionLoop([W.Ig2_Sphere_Sphere_ScGeom(), W.Ig2_Facet_Sphere_ScGeom()], [ip2],
+    loop = W.InteractionLoop([W.Ig2_Sphere_Sphere_ScGeom(), W.Ig2_Facet_Sphere_ScGeom(),
+                              W.Ig2_Box_Sphere_ScGeom()], [ip2],
                              [W.Law2_ScGeom_MindlinPhys_Mindlin(includeMoment=True, label="law")],
                              label="iloop")
     return collider, loop
@@ -703,11 +743,16 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
         O.bodies.enableRedirection = False      # erase() in a periodic cell hangs the collider otherwise
     mp, ms, ip2 = materials(cfg, yade)
     sess.mat_p, sess.mat_s = mp, ms
-    tris, n_plate = screen_triangles(cfg, lay)
-    facets = [utils.facet([tuple(map(float, v)) for v in t], fixed=True, material=ms, mask=FACET_MASK,
-                          color=(0.6, 0.6, 0.6)) for t in tris]
-    fids = list(O.bodies.append(facets))
-    sess.facet_ids = fids
+    if cfg.screen.surface == "boxes":
+        centres, halves, n_plate = screen_boxes(cfg, lay)
+        bodies = [utils.box(tuple(map(float, c)), tuple(map(float, h)), fixed=True, material=ms,
+                            mask=SCREEN_MASK, color=(0.6, 0.6, 0.6)) for c, h in zip(centres, halves)]
+    else:
+        tris, n_plate = screen_triangles(cfg, lay)
+        bodies = [utils.facet([tuple(map(float, v)) for v in t], fixed=True, material=ms,
+                              mask=SCREEN_MASK, color=(0.6, 0.6, 0.6)) for t in tris]
+    fids = list(O.bodies.append(bodies))
+    sess.screen_ids = fids
     sess.n_plate = n_plate
     ref = O.bodies[fids[0]].state.pos
     sess.state.screen_ref_id = fids[0]
@@ -725,7 +770,7 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
             O.bodies[i].state.vel = v0
     newton = W.NewtonIntegrator(damping=0.0, gravity=tuple(map(float, sess.g0)), label="newton")
     if v.method == "frame":
-        newton.mask = SPHERE_MASK & 1          # static facets are skipped
+        newton.mask = SPHERE_MASK & 1          # the static screen (mask 6) is skipped
     sess.newton = newton
     engines.append(newton)
     if v.method == "frame" and v.amplitude_m > 0:
@@ -764,9 +809,10 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
             gravity=sess.g0, screen_origin=(lay.ox, 0.0, lay.oz), screen_axes=np.eye(3),
             species=sess.species, cell=lay.cell_physical, mode=mode)
     sess.writer = writer
-    sess.log("scene %s: plate %.4g x %.4g m, %d facets (%d plate), feed %.0f /s, dt = %.4g s "
+    sess.log("scene %s: plate %.4g x %.4g m, %d %s (%d plate), feed %.0f /s, dt = %.4g s "
              "(%.2f x PWave %.4g s; limit %.2f x for e = %g)%s, vibration %s f = %g Hz a = %g m (%s)" % (
-                 lay.kind, lay.plate_length, lay.plate_width, len(fids), n_plate, lay.rate, dt,
+                 lay.kind, lay.plate_length, lay.plate_width, len(fids), cfg.screen.surface, n_plate,
+                 lay.rate, dt,
                  dt / est["pwave_dt"], est["pwave_dt"], est["limit_factor"], est["restitution_min"],
                  " FORCED above the limit" if est.get("forced") else "", v.direction, v.frequency_hz,
                  v.amplitude_m, v.method))
@@ -783,6 +829,9 @@ def config_difference(old, new):
     """None if two configurations (dicts) may continue one run (only time.duration_s and
     time.threads may differ), else the differing keys in words."""
     old, new = json.loads(json.dumps(old)), json.loads(json.dumps(new))
+    # runs made before screen.surface existed were built of facets
+    if isinstance(old.get("screen"), dict):
+        old["screen"].setdefault("surface", "facets")
     for d in (old, new):
         d["time"] = {k: v for k, v in d.get("time", {}).items() if k not in ("duration_s", "threads")}
     if old == new:

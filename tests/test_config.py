@@ -25,7 +25,7 @@ def test_defaults_are_thesis_base_case():
 
 def test_toml_round_trip(tmp_path):
     c = C.from_flat({"frequency_hz": 8.0, "amplitude_m": 2e-3, "kind": "full", "name": "x y",
-                     "side_walls": False, "seed": 7})
+                     "side_walls": False, "seed": 7, "surface": "boxes"})
     p = tmp_path / "c.toml"
     p.write_text(C.dump_toml(c))
     d = C.load(p)
@@ -64,6 +64,8 @@ def test_overrides_on_load(tmp_path):
     ({"width_m": 1e-3}, "screen.width_m"),
     ({"inclination_deg": 90.0}, "screen.inclination_deg"),
     ({"wall_height_m": 0.0}, "screen.wall_height_m"),
+    ({"surface": "triangles"}, "screen.surface"),
+    ({"surface": ""}, "screen.surface"),
     ({"particle_shear_modulus_pa": 0.0}, "material.particle_shear_modulus_pa"),
     ({"screen_density_kg_m3": -1.0}, "material.screen_density_kg_m3"),
     ({"particle_poisson": 0.5}, "material.particle_poisson"),
@@ -109,6 +111,21 @@ def test_invalid_value_names_key_value_range(row, key):
     msg = str(ei.value)
     assert key in msg
     assert "allowed" in msg or "expected" in msg
+
+
+def test_screen_surface_field():
+    assert C.SURFACES == ("facets", "boxes")
+    assert C.RunConfig().screen.surface in C.SURFACES
+    assert C.LEAVES["surface"] == "screen"                      # a unique leaf name
+    for v in C.SURFACES:
+        assert C.from_flat({"surface": v}).screen.surface == v
+        assert C.from_dict({"screen": {"surface": v}}).screen.surface == v
+    with pytest.raises(C.ConfigError) as ei:
+        C.from_flat({"screen.surface": "Boxes"})
+    msg = str(ei.value)
+    assert "screen.surface" in msg and "'Boxes'" in msg and "facets" in msg and "boxes" in msg
+    with pytest.raises(C.ConfigError, match="screen.surface"):
+        C.from_dict({"screen": {"surface": 1}})
 
 
 def test_small_may_exceed_aperture_without_screening():

@@ -125,3 +125,89 @@ def test_place_spheres_no_overlap_periodic():
     d = np.linalg.norm(g.min_image(pos[:, None] - pos[None], period), axis=2)
     np.fill_diagonal(d, np.inf)
     assert np.all(d >= (rr[:, None] + rr[None]) * (1 - 1e-9))
+
+
+# ---------------------------------------------------------------- the plate as boxes
+@pytest.mark.parametrize("L,W,a,b,px,py,mx,my", [
+    (0.450, 0.308, 3.5e-3, 1e-3, False, False, math.inf, math.inf),   # thesis screen, one box per row
+    (0.100, 0.0225, 3.5e-3, 1e-3, False, True, 0.06, 0.009),          # open strip: rows cut once
+    (0.045, 0.0225, 3.5e-3, 1e-3, True, True, 0.018, 0.009),          # fully periodic: rows are rings
+    (0.0315, 0.0225, 3.5e-3, 1e-3, True, True, 0.004, 0.009),         # cap below one pitch
+    (0.0301, 0.0177, 2.0e-3, 0.7e-3, False, False, 0.01, 0.004),
+])
+def test_plate_boxes_exact(L, W, a, b, px, py, mx, my):
+    rects = g.plate_box_rects(L, W, a, b, px, py, mx, my)
+    holes = g.hole_rectangles(L, W, a, b, px, py)
+    assert g.check_boxes(rects, holes, L, W, px, mx, my)
+    ext = rects[:, 2:] - rects[:, :2]
+    assert ext[:, 0].max() <= mx * (1 + 1e-9) and ext[:, 1].max() <= my * (1 + 1e-9)
+    # far fewer bodies and internal edges than the triangles
+    tris = g.perforated_plate(L, W, a, b, px, py)
+    seams = g.seam_length(rects, L if px else 0.0, W if py else 0.0)
+    edges = g.facet_edge_length(L, W, a, b, px, py)
+    assert 0 < seams
+    if mx >= a + b:              # (a cap below one pitch cuts the rows into many short pieces)
+        assert len(rects) < 0.45 * len(tris)
+        assert seams < 0.3 * edges
+    # boxes: top face at z = 0, given thickness, same footprint as the rectangles
+    c, h = g.plate_boxes(L, W, a, b, 0.8e-3, px, py, mx, my)
+    assert np.allclose(c[:, 2] + h[:, 2], 0.0) and np.allclose(h[:, 2], 0.4e-3)
+    assert np.allclose(np.c_[c[:, :2] - h[:, :2], c[:, :2] + h[:, :2]], rects)
+
+
+def test_plate_boxes_thesis_layout():
+    """Full-length bar rows plus one piece between each pair of holes: 2 mm of seam per pitch
+    cell (the two ends of the piece) instead of 11.25 mm of triangle edges."""
+    L, W, a, b = 0.450, 0.308, 3.5e-3, 1e-3
+    rects = g.plate_box_rects(L, W, a, b)
+    by, hy = g.hole_layout(W, a, b)
+    bx, hx = g.hole_layout(L, a, b)
+    assert len(rects) == len(by) + len(bx) * len(hy)
+    rows = rects[np.isclose(rects[:, 2] - rects[:, 0], L)]
+    assert len(rows) == len(by)
+    n_cells = len(hx) * len(hy)
+    assert g.seam_length(rects) / n_cells == pytest.approx(2 * b, rel=0.05)
+
+
+def test_periodic_rows_wrap_and_tile_the_ring():
+    a, b = 3.5e-3, 1e-3
+    L, W = 10 * (a + b), 5 * (a + b)
+    rects = g.plate_box_rects(L, W, a, b, True, True, 0.4 * L, 0.4 * W)
+    rows = rects[np.isclose(rects[:, 3] - rects[:, 1], b) & (rects[:, 2] - rects[:, 0] > 2 * b)]
+    for y0 in np.unique(rows[:, 1]):
+        r = rows[rows[:, 1] == y0]
+        assert (r[:, 2] - r[:, 0]).sum() == pytest.approx(L)         # the ring is covered once
+        assert r[:, 2].max() > L                                     # one piece wraps past x = L
+        assert len(r) >= 3                                           # each < half the period
+        mids = {round(x, 9) for x in (r[:, 0] % L)}                  # cuts at mid-hole positions
+        _, hx = g.hole_layout(L, a, b, periodic=True)
+        assert mids <= {round(0.5 * (h0 + h1), 9) for h0, h1 in hx}
+
+
+def test_check_boxes_catches_errors():
+    L, W, a, b = 0.0225, 0.0225, 3.5e-3, 1e-3
+    rects = g.plate_box_rects(L, W, a, b)
+    holes = g.hole_rectangles(L, W, a, b)
+    assert g.check_boxes(rects, holes, L, W)
+    with pytest.raises(AssertionError):                  # a piece missing
+        g.check_boxes(rects[1:], holes, L, W)
+    over = rects.copy()                                  # one piece moved over a hole
+    h = holes[3]
+    k = int(np.argmin(over[:, 2] - over[:, 0]))
+    wx, wy = over[k, 2] - over[k, 0], over[k, 3] - over[k, 1]
+    over[k] = (h[0], h[1], h[0] + wx, h[1] + wy)
+    with pytest.raises(AssertionError):
+        g.check_boxes(over, holes, L, W)
+    with pytest.raises(AssertionError):                  # two overlapping halves of a row
+        cut = rects.copy()
+        cut[0, 2] = 0.6 * L
+        g.check_boxes(np.vstack([cut, (0.4 * L, cut[0, 1], L, cut[0, 3])]), holes, L, W)
+    with pytest.raises(AssertionError):                  # the size cap
+        g.check_boxes(rects, holes, L, W, max_x=0.01)
+
+
+def test_box_wall_pieces():
+    c, h = g.box_wall((-1e-3, 0, 0), (0, 0.0225, 0.04), (math.inf, 0.009, 0.05))
+    assert len(c) == 3 and np.all(2 * h[:, 1] <= 0.009 + 1e-12)
+    assert np.sum(8 * h.prod(axis=1)) == pytest.approx(1e-3 * 0.0225 * 0.04)
+    assert np.allclose(c[:, 0] + h[:, 0], 0.0)                       # inner face at x = 0

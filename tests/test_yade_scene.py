@@ -48,6 +48,18 @@ def frames(path):
     return out, passage, attrs
 
 
+def assert_large_above_plate(fr, x0, x1, oz=0.03):
+    """Every large bead over the plate (x0 + r < x < x1 - r) has its centre above the plate's
+    top face (strip: z = oz, moved by the screen displacement) by more than half its radius
+    (a bead resting in a hole: 0.71 r): none sank into or fell through a bar."""
+    for x in fr:
+        P = x["particles"]
+        r = P["radius"]
+        big = (P["species"] == 1) & (P["pos"][:, 0] > x0 + r) & (P["pos"][:, 0] < x1 - r)
+        z = P["pos"][big, 2] - oz - x["screen"]["displacement"][2]
+        assert big.sum() > 0 and np.all(z > 0.5 * r[big]), (x["time"], z.min())
+
+
 # ---------------------------------------------------------------- restitution
 @pytest.fixture(scope="module")
 def restitution():
@@ -67,6 +79,64 @@ def test_facet_edge_artefact_is_visible(restitution):
     # an impact on the diagonal shared by two facets makes two contacts and less rebound
     assert restitution["wall_diagonal_contacts"] == 2
     assert restitution["wall_diagonal"] < 0.8 * restitution["wall_bar"]
+    f = restitution["surfaces"]["facets"]
+    assert f["diagonal"]["e"] == restitution["wall_diagonal"] and f["bar"]["e"] == restitution["wall_bar"]
+
+
+def test_boxes_remove_the_diagonal_artefact(restitution):
+    # screen.surface = "boxes": one contact and the target restitution on the bar and on the
+    # point that is the facets' shared diagonal (inside one bar-row box)
+    bx = restitution["surfaces"]["boxes"]
+    for point in ("bar", "diagonal"):
+        assert bx[point]["contacts"] == 1, point
+        assert bx[point]["e"] == pytest.approx(0.2, rel=0.10), point
+
+
+def test_boxes_residual_seam_artefact(restitution):
+    # documented residual: where two boxes meet (the piece between two holes and a bar row)
+    # the sphere still gets two contacts; 0.3 mm away it is gone
+    bx = restitution["surfaces"]["boxes"]
+    assert bx["seam"]["contacts"] == 2
+    assert bx["seam"]["e"] < 0.8 * bx["bar"]["e"]
+    assert restitution["boxes_seam_offset_mm"]["0.3"] == pytest.approx(bx["bar"]["e"], rel=0.02)
+
+
+# ---------------------------------------------------------------- screen contacts in the export
+@pytest.fixture(scope="module")
+def resting(tmp_path_factory):
+    return driver("resting_sphere.py", str(tmp_path_factory.mktemp("resting")), timeout=150)
+
+
+@pytest.mark.parametrize("surface", ["facets", "boxes"])
+@pytest.mark.parametrize("point", ["bar", "seam"])
+def test_screen_contacts_balance_the_weight(resting, surface, point):
+    r = resting[surface][point]
+    assert r["speed"] < 1e-6                                         # at rest
+    assert r["n_contacts"] == (1 if point == "bar" else 2)
+    # exported force on the particle from the screen (id2 = -1) balances m g
+    assert np.allclose(np.array(r["force_sum"]) + np.array(r["weight"]), 0.0,
+                       atol=1e-6 * np.linalg.norm(r["weight"]))
+    # YADE puts the screen body first (Facet/Box, Sphere); the export reports the particle as id1
+    assert r["raw_order"] == [["Box" if surface == "boxes" else "Facet", "Sphere"]]
+    assert np.allclose(r["branch_norm_over_r"], 1.0, atol=1e-3)
+    assert r["point_minus_pos_minus_branch"] < 1e-12
+
+
+def test_box_and_facet_contact_parameters_differ(resting):
+    # not only the double contact: YADE's Ig2_Facet_Sphere_ScGeom sets refR1 = 2 r, refR2 = r,
+    # Ig2_Box_Sphere_ScGeom refR1 = refR2 = r, so Ip2_FrictMat_FrictMat_MindlinPhys derives
+    # R = refR1 refR2 / (refR1 + refR2) = 2r/3 vs r/2 (kno ~ sqrt(R): boxes 0.866 x facets) and
+    # the rolling limit maxBendPl = eta (refR1 + refR2) / 2 = 1.5 eta r vs eta r (docs/scene.md)
+    f, b = resting["facets"]["bar"], resting["boxes"]["bar"]
+    r, eta = f["radius"], f["eta"]
+    assert np.allclose(f["refR"], [[2 * r, r]]) and np.allclose(b["refR"], [[r, r]])
+    assert b["kno"][0] / f["kno"][0] == pytest.approx(math.sqrt(0.5 / (2 / 3)), rel=1e-6)
+    assert f["maxBendPl"][0] == pytest.approx(1.5 * eta * r, rel=1e-9)
+    assert b["maxBendPl"][0] == pytest.approx(eta * r, rel=1e-9)
+
+
+def test_boxes_make_fewer_screen_bodies(resting):
+    assert resting["boxes"]["bar"]["screen_bodies"] < 0.4 * resting["facets"]["bar"]["screen_bodies"]
 
 
 # ---------------------------------------------------------------- vibration
@@ -136,6 +206,78 @@ def test_strip_mass_conservation_exact(strip_run):
     assert fr[-1]["fed"].sum() > fr[0]["fed"].sum()              # the feed ran
 
 
+# ---------------------------------------------------------------- the same strip on boxes
+@pytest.fixture(scope="module")
+def box_strip_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("box_strip")
+    p = run_screen(SMALL, out, "duration_s=0.2", "surface=boxes", timeout=150)
+    return p, out / "small_strip.h5"
+
+
+def test_box_strip_runs_and_validates(box_strip_run):
+    p, path = box_strip_run
+    assert p.returncode == 0, p.stderr[-3000:]
+    summary = schema.validate(path)
+    assert summary["status"] == "finished" and summary["n_frames"] >= 10
+    _, _, attrs = frames(path)
+    assert json.loads(attrs["config"])["screen"]["surface"] == "boxes"
+
+
+def test_box_strip_mass_conservation_exact(box_strip_run):
+    p, path = box_strip_run
+    fr, passage, _ = frames(path)
+    for x in fr:
+        gone = passage["time"] <= x["time"]
+        for s in (0, 1):
+            present = int(np.sum(x["particles"]["species"] == s))
+            left = int(np.sum(gone & (passage["species"] == s)))
+            assert x["fed"][s] == present + left, (x["time"], s)
+    assert fr[-1]["fed"].sum() > fr[0]["fed"].sum()
+
+
+def test_box_strip_small_pass_large_never(box_strip_run):
+    p, path = box_strip_run
+    fr, passage, _ = frames(path)
+    through = passage["kind"] == schema.PASSAGE_THROUGH
+    assert np.sum(through & (passage["species"] == 0)) > 5
+    assert np.sum(through & (passage["species"] == 1)) == 0
+    assert np.all(passage["radius"][through] < 3.5e-3 / 2)
+    # no large bead sinks into the boxes: its centre stays above the moving plate's top face
+    # (oz = 0.03 + displacement) by more than half a radius (0.71 r when resting in a hole)
+    assert_large_above_plate(fr, 0.02, 0.02 + 0.09)                 # ox = 4 d_large, L = 90 mm
+
+
+def test_box_strip_screen_moves_as_a_sine(box_strip_run):
+    # the screen reference body is a box; its displacement is a sin(2 pi f t) along the vertical
+    p, path = box_strip_run
+    fr, _, _ = frames(path)
+    t = np.array([x["time"] for x in fr])
+    d = np.array([x["screen"]["displacement"] for x in fr])
+    up = np.array([-math.sin(math.radians(25)), 0, math.cos(math.radians(25))])
+    assert np.allclose(d, 1e-3 * np.sin(2 * math.pi * 4.0 * t)[:, None] * up, atol=1e-6)
+
+
+def test_box_periodic_flow_frame_method_and_resume(tmp_path):
+    # rows are rings cut below half the cell along x (periodic flow), the screen static in
+    # the frame method (newton.mask skips it), checkpoint and resume of a Box scene
+    sets = ["surface=boxes", "periodic_flow=true", "strip_length_m=0.045", "method=frame",
+            "rate_per_s=0", "checkpoint_every_frames=2"]      # the initial bed, passed ones re-fed
+    p = run_screen(SMALL, tmp_path, "duration_s=0.1", *sets, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    p = run_screen(SMALL, tmp_path, "duration_s=0.14", *sets, timeout=120, extra=["--resume"])
+    assert p.returncode == 0, p.stderr[-2000:]
+    s = schema.validate(tmp_path / "small_strip.h5")
+    assert s["status"] == "finished"
+    fr, passage, attrs = frames(tmp_path / "small_strip.h5")
+    t = np.array([x["time"] for x in fr])
+    assert np.allclose(np.diff(t), 0.02, atol=1e-4) and t[-1] == pytest.approx(0.14, abs=1e-4)
+    assert attrs["cell"][0] == pytest.approx(0.045)
+    for x in fr:
+        gone = passage["time"] <= x["time"]
+        assert x["fed"].sum() == len(x["particles"]["id"]) + gone.sum()
+    assert_large_above_plate(fr, -1.0, 1.0)                         # all over the (periodic) plate
+
+
 def test_strip_frames_and_counts(strip_run):
     p, path = strip_run
     fr, passage, attrs = frames(path)
@@ -203,6 +345,17 @@ def test_refuses_to_overwrite(tmp_path):
 
 
 # ---------------------------------------------------------------- resume
+def test_resume_check_treats_runs_before_surface_as_facets():
+    from screenlib import config as C
+    from screenlib.scene import config_difference
+    new = json.loads(C.from_flat({"surface": "facets"}).to_json())
+    old = json.loads(json.dumps(new))
+    del old["screen"]["surface"]                     # a checkpoint written before the field
+    assert config_difference(old, new) is None
+    new["screen"]["surface"] = "boxes"
+    assert config_difference(old, new) == "screen.surface"
+
+
 def test_resume_from_checkpoint(tmp_path):
     p = run_screen(SMALL, tmp_path, "duration_s=0.1", "checkpoint_every_frames=2", timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]

@@ -1,10 +1,17 @@
 """Measured restitution with the project's materials and contact engines (real YADE).
 
 Usage: restitution.py [DT_SAFETY (default 0.5)] -> prints one JSON line:
-  {"wall_bar": e, "wall_diagonal": e, "wall_diagonal_contacts": n, "pp": e, "dt": ...}
-A 3 mm sphere hits the perforated plate at 1 m/s (no gravity) on a bar, away from the shared
-edges of the facets, and on the diagonal shared by two facets (the facet-edge artefact); two
-3 mm spheres collide head-on at 1 m/s relative speed."""
+  {"wall_bar": e, "wall_bar_contacts": n, "wall_diagonal": e, "wall_diagonal_contacts": n,
+   "wall_offset_mm": {...}, "pp": e, "dt_safety": ...,                    (facets, as before)
+   "surfaces": {"facets" | "boxes": {"bar" | "diagonal" | "seam": {"e": e, "contacts": n}}},
+   "boxes_seam_offset_mm": {...}}
+A 3 mm sphere hits the perforated plate at 1 m/s (no gravity), built either of facets
+(geometry.perforated_plate) or of boxes (geometry.plate_boxes), at three points of one interior
+pitch cell: on a bar away from every internal edge ("bar"), on the diagonal shared by the two
+triangles of the bar-row rectangle ("diagonal", inside one row box for boxes), and on the
+seam where the piece between two holes meets the bar row ("seam": a shared edge for both
+surfaces).  "contacts" is the largest number of simultaneous contacts with a force.  Two 3 mm
+spheres also collide head-on at 1 m/s relative speed ("pp")."""
 import json
 import sys
 
@@ -46,13 +53,18 @@ def run_contact(get_vn, max_steps=200000):
     return vin, get_vn(), nmax
 
 
-def wall(xy, v=1.0):
+def wall(xy, v=1.0, surface="facets"):
     mp, ms = setup()
     a, b = cfg.screen.aperture_m, cfg.screen.bar_m
     L = 5 * (a + b) + b
-    tris = geo.perforated_plate(L, L, a, b)
-    O.bodies.append([utils.facet([tuple(map(float, p)) for p in t], fixed=True, material=ms,
-                                 mask=scene.FACET_MASK) for t in tris])
+    if surface == "boxes":       # top face at z = 0, one bar thick, as scene.screen_boxes
+        cen, half = geo.plate_boxes(L, L, a, b, b)
+        O.bodies.append([utils.box(tuple(map(float, c)), tuple(map(float, h)), fixed=True,
+                                   material=ms, mask=scene.SCREEN_MASK) for c, h in zip(cen, half)])
+    else:
+        tris = geo.perforated_plate(L, L, a, b)
+        O.bodies.append([utils.facet([tuple(map(float, p)) for p in t], fixed=True, material=ms,
+                                     mask=scene.SCREEN_MASK) for t in tris])
     s = O.bodies.append(utils.sphere((xy[0], xy[1], R + 1e-5), R, material=mp, mask=scene.SPHERE_MASK))
     O.bodies[s].state.vel = (0, 0, -v)
     O.dt = cfg.time.dt_safety * utils.PWaveTimeStep()
@@ -84,6 +96,20 @@ for d in (0.1e-3, 0.2e-3, 0.3e-3, 0.4e-3):       # distance from the diagonal, p
     xy = np.array([x0 + p / 2, y0 + b / 2]) - d * n
     offs["%.1f" % (d * 1e3)] = wall(xy)[0]
 res["wall_offset_mm"] = offs
+# both surfaces at the same three points
+points = {"bar": (x0 + 3.6e-3, y0 + 0.3e-3),            # on the bar row, away from every edge
+          "diagonal": (x0 + p / 2, y0 + b / 2),         # the facets' rectangle diagonal
+          "seam": (x0 + b / 2, y0 + b)}                 # piece between holes meets the bar row
+res["surfaces"] = {}
+for surface in ("facets", "boxes"):
+    res["surfaces"][surface] = {}
+    for name, xy in points.items():
+        e, n = wall(xy, surface=surface)
+        res["surfaces"][surface][name] = {"e": e, "contacts": n}
+offs = {}
+for d in (0.1e-3, 0.2e-3, 0.3e-3, 0.4e-3):       # boxes: distance from the seam, into the bar row
+    offs["%.1f" % (d * 1e3)] = wall((x0 + b / 2, y0 + b - d), surface="boxes")[0]
+res["boxes_seam_offset_mm"] = offs
 res["pp"] = pp()
 print("RESULT " + json.dumps(res), flush=True)
 sys.exit(0)
