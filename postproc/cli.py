@@ -27,6 +27,15 @@ def _common(p):
     p.add_argument("--width", type=float, default=5e-3, help="CG kernel width w [m] (default 5 mm)")
     p.add_argument("--cutoff", type=float, default=3.0, help="kernel cut-off in units of w")
     p.add_argument("--spacing", type=float, default=1e-3, help="grid spacing [m]")
+    _cg_rules(p)
+
+
+def _cg_rules(p):
+    p.add_argument("--kinetic-reference", choices=("view", "local3d"), default="view",
+                   help="velocity the kinetic fluctuations are taken about: the view's own field "
+                        "(default) or the 3D kernel's at each particle (docs/coarse-graining.md)")
+    p.add_argument("--line-rule", choices=("auto", "split", "gauss2", "gauss4", "exact"), default="auto",
+                   help="contact line integral: auto = split (exact) for profiles, gauss2 for planes/grids")
 
 
 def _window(run, a):
@@ -66,7 +75,8 @@ def cmd_profile(a):
         idx = _window(run, a)
         lo, hi = _extent(run, idx, a)
         z = np.arange(0.0, hi[2] + 2 * a.width, a.spacing)
-        view = DepthProfile(z, config=CGConfig(width=a.width, cutoff=a.cutoff, progress=True))
+        view = DepthProfile(z, config=CGConfig(width=a.width, cutoff=a.cutoff, progress=True,
+                                               kinetic_reference=a.kinetic_reference, line_rule=a.line_rule))
         view.compute_series((run.frame(int(i)) for i in idx), keep_series=False)
     os.makedirs(a.out, exist_ok=True)
     paths = write_view(os.path.join(a.out, "profile.vtr"), view)
@@ -85,7 +95,8 @@ def cmd_fields(a, kind):
         lo, hi = _extent(run, idx, a)
         ax = [np.arange(lo[k], hi[k] + 0.5 * a.spacing, a.spacing) for k in range(3)]
         ax[2] = np.arange(0.0, hi[2] + 2 * a.width, a.spacing)
-        cfg = CGConfig(width=a.width, cutoff=a.cutoff)
+        cfg = CGConfig(width=a.width, cutoff=a.cutoff, kinetic_reference=a.kinetic_reference,
+                       line_rule=a.line_rule)
         view = PlaneXZ(ax[0], ax[2], config=cfg) if kind == "plane" else Grid3D(ax[0], ax[1], ax[2], config=cfg)
         entries = []
         from tqdm.auto import tqdm
@@ -142,7 +153,8 @@ def cmd_study(a):
     xw = tuple(a.x_window) if a.x_window else None
     probe = ProbeConfig(t_start_s=-1.0 if a.t0 is None else a.t0, t_end_s=-1.0 if a.t1 is None else a.t1,
                         stride=a.stride, x_window_m=xw, width_m=a.width, cutoff=a.cutoff,
-                        n_x_windows=a.x_windows)
+                        n_x_windows=a.x_windows, kinetic_reference=a.kinetic_reference,
+                        line_rule=a.line_rule)
     st = Study(probe).compute(a.runs)
     path = st.write_report(a.out)
     for p, why in st.failed:
@@ -189,6 +201,7 @@ def _study_args(s):
     s.add_argument("--x-windows", type=int, default=1, help="probe open (non-periodic) strips in N windows along x")
     s.add_argument("--x-window", type=float, nargs=2, default=None, metavar=("X0", "X1"),
                    help="probe window along the flow [m] (default: the whole strip)")
+    _cg_rules(s)
     s.set_defaults(func=lambda a: _guard(cmd_study, a))
 
 

@@ -44,6 +44,8 @@ class ProbeConfig:
                                      # screen's half-empty kernels bias phi there, docs/coarse-graining.md)
     bed_method: str = "threshold"    # bed depth definition (postproc.scaling.bed_depth)
     fit_partition: bool = True       # fit k_t of the chapter-4 model to tau(z)
+    kinetic_reference: str = "view"  # CG: fluctuations about the profile's velocity (or "local3d")
+    line_rule: str = "auto"          # CG: contact line integral ("auto": exact split rule)
 
 
 def _cfg_get(cfg, *path, default=None):
@@ -84,7 +86,8 @@ class RunAnalysis:
                 zmax = (float(np.max(pz)) if pz.size else 0.0) + 2 * float(np.max(species["radius"]))
             z = np.arange(0.0, max(zmax, 4 * pr.dz_m), pr.dz_m)
             view = DepthProfile(z, x_window=pr.x_window_m, config=CGConfig(
-                width=pr.width_m, cutoff=pr.cutoff, progress=progress))
+                width=pr.width_m, cutoff=pr.cutoff, progress=progress,
+                kinetic_reference=pr.kinetic_reference, line_rule=pr.line_rule))
             view.compute_series((run.frame(i) for i in idx), keep_series=False)
             self.times = view.times
             passage = run.passage
