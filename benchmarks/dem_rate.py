@@ -15,6 +15,7 @@ import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SURFACE = "boxes"   # the default screen surface (facets: docs/facet-artefact.md)
 SIZES = [  # (strip length [m], initial particles)
     (0.09, 300), (0.18, 800), (0.45, 2000)]
 
@@ -28,7 +29,7 @@ def child(threads, sizes, settle_s, steps):
     O = yade.wrapper.Omega()
     rows = []
     for length, n in sizes:
-        cfg = C.from_flat({"kind": "strip", "strip_length_m": length, "initial_particles": n,
+        cfg = C.from_flat({"kind": "strip", "surface": SURFACE, "strip_length_m": length, "initial_particles": n,
                            "rate_per_s": 0.0, "duration_s": 10.0, "dt_safety": 0.5, "threads": threads,
                            "progress_every_s": 1e9})
         tmp = tempfile.mkdtemp(prefix="sf_bench_")
@@ -55,6 +56,14 @@ def child(threads, sizes, settle_s, steps):
                 res["frames"] = sess.state.frames - f0
                 res["hook_s_per_frame"] = (sess.hook_time - h0) / max(1, res["frames"])
                 res["hook_fraction"] = (sess.hook_time - h0) / wall
+        # the export alone: the same cadence without the per-frame checkpoint (O.save)
+        k_saved = sess.cfg.export.checkpoint_every_frames
+        sess.cfg.export.checkpoint_every_frames = 0
+        exp.dead = False
+        h0, f0 = sess.hook_time, sess.state.frames
+        O.run(steps, True)
+        res["export_s_per_frame"] = (sess.hook_time - h0) / max(1, sess.state.frames - f0)
+        sess.cfg.export.checkpoint_every_frames = k_saved
         res["contacts"] = O.interactions.countReal()
         res["steps_per_frame"] = cfg.export.every_s / O.dt
         sess.writer.close()
@@ -91,27 +100,33 @@ def main():
         "Written by `benchmarks/dem_rate.py` on %s (%s, %d CPUs), %s." % (
             platform.node() or "this machine", platform.processor() or platform.machine(),
             os.cpu_count() or 0, time.strftime("%Y-%m-%d")),
-        "Strip 22.5 mm wide (periodic across), settled initial bed, no feed, vibration 4 Hz / 1 mm, "
+        "Strip 22.5 mm wide (periodic across), screen.surface = %s, settled initial bed, no feed, vibration 4 Hz / 1 mm, "
         "dt = 0.5 x PWave, %d steps measured per case.  The export hook (particles + contacts with "
         "branch vectors, one HDF5 frame) runs at its default cadence (every 0.01 s of simulated "
         "time, i.e. every ~%d steps); its share is hook time per frame / (that + the steps between two "
         "frames), from the measured times.  The 'with hook' column is the rate "
         "over the same number of steps with the hook at that cadence; the difference between the "
         "two rate columns is mostly noise on a shared machine." % (
-            steps, round(0.01 / (0.5 * 1.004e-5))), "",
+            SURFACE, steps, round(0.01 / (0.5 * 1.004e-5))), "",
         "| threads | strip length [m] | particles | contacts | particle-steps/s without hook | "
-        "with hook | hook per frame [ms] | hook share of wall time |",
-        "|---|---|---|---|---|---|---|---|"]
+        "with hook | hook per frame [ms] | hook share of wall time | export alone per frame [ms] | "
+        "export alone share (no checkpoint) |",
+        "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         step_s = r["particles"] / r["rate_without"]
-        share = r["hook_s_per_frame"] / (r["hook_s_per_frame"] + r["steps_per_frame"] * step_s)
-        lines.append("| %d | %.2f | %d | %d | %.3g | %.3g | %.1f | %.2f %% |" % (
+        between = r["steps_per_frame"] * step_s
+        share = r["hook_s_per_frame"] / (r["hook_s_per_frame"] + between)
+        share_e = r["export_s_per_frame"] / (r["export_s_per_frame"] + between)
+        lines.append("| %d | %.2f | %d | %d | %.3g | %.3g | %.1f | %.2f %% | %.1f | %.2f %% |" % (
             r["threads"], r["length_m"], r["particles"], r["contacts"], r["rate_without"],
-            r["rate_with"], 1e3 * r["hook_s_per_frame"], 100 * share))
+            r["rate_with"], 1e3 * r["hook_s_per_frame"], 100 * share, 1e3 * r["export_s_per_frame"],
+            100 * share_e))
     lines += ["", "Goal: the hook costs at most 5 % of the wall time at its default cadence.", ""]
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
+    old = open(a.out).read() if os.path.exists(a.out) else ""
+    notes = old[old.index("## Notes"):] if "## Notes" in old else "## Notes\n(written by hand after the run)\n"
     with open(a.out, "w") as fh:
-        fh.write("\n".join(lines))
+        fh.write("\n".join(lines) + "\n" + notes)
     print("\n".join(lines))
     return 0
 
