@@ -667,6 +667,17 @@ class Session:
                 "ok": sum(st.fed) == present + sum(st.passed) + sum(st.discharged)}
 
 
+def _quiet_redirection_warning(yade):
+    """With enableRedirection = False (needed: see above) YADE 2023.02a logs "updateRealBodies
+    returns because enableRedirection is false - please report bug" on every run; it is the
+    intended state here, so BodyContainer logs errors only (real errors still show)."""
+    try:
+        from yade import log
+        log.setLevel("BodyContainer", log.ERROR)
+    except Exception:          # older / newer YADE without the log module: keep the warning
+        pass
+
+
 def _fsync(path):
     """Push a file's data to the disk before it is renamed into place (power loss safety)."""
     import os
@@ -741,6 +752,7 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
         O.periodic = True
         O.cell.setBox(*lay.cell)
         O.bodies.enableRedirection = False      # erase() in a periodic cell hangs the collider otherwise
+        _quiet_redirection_warning(yade)
     mp, ms, ip2 = materials(cfg, yade)
     sess.mat_p, sess.mat_s = mp, ms
     if cfg.screen.surface == "boxes":
@@ -885,6 +897,7 @@ def resume(cfg, out_path, yade, quiet=False):
     O.load(scene_file)
     if O.periodic:
         O.bodies.enableRedirection = False
+        _quiet_redirection_warning(yade)
     # The checkpoint was saved by the export PyRunner, the last engine, in the middle of step
     # `iteration`: every engine of that step had run, only iter/time were not advanced yet.
     # Finish that step without running any engine, else it would be integrated twice.
