@@ -102,7 +102,7 @@ def main():
     z = np.linspace(0, box[2], 100)
     win = dict(x_window=(0, box[0]), y_window=(0, box[1]))
     res["profile"], prof = best(lambda: DepthProfile(z, **win).compute((P, C)))
-    res["profile_1w"], _ = best(lambda: DepthProfile(z, workers=1, **win).compute((P, C)))
+    res["profile_1w"], _ = best(lambda: DepthProfile(z, workers=2, **win).compute((P, C)))
     res["profile_l3"], prof_l3 = best(lambda: DepthProfile(z, kinetic_reference="local3d", **win).compute((P, C)))
     t = time.perf_counter()
     prof_ref = DepthProfile(z, engine="pairs", **win).compute((P, C))
@@ -112,7 +112,7 @@ def main():
     res["profile_g4_err"] = rel(prof_g4.fields.contact_stress, prof_ref.fields.contact_stress)
     bulk = prof.fields.density > 0.5 * prof.fields.density.max()
     res["T_ratio"] = float(np.median(prof.fields.temperature[bulk] / prof_l3.fields.temperature[bulk]))
-    print("depth profile (100 points, all fields): %.3f s (1 worker %.3f s; kinetic about the 3D velocity %.3f s; "
+    print("depth profile (100 points, all fields): %.3f s (2 workers %.3f s; kinetic about the 3D velocity %.3f s; "
           "reference pair engine %.2f s, gauss4 %.3f s); max rel. difference %s; T(view) / T(local3d) = %.3f"
           % (res["profile"], res["profile_1w"], res["profile_l3"], res["profile_ref"], res["profile_g4"],
              res["profile_err"], res["T_ratio"]))
@@ -125,7 +125,7 @@ def main():
     X, Y, Z = np.meshgrid(x, y, zz, indexing="ij")
     pts = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
     res["grid"], cg = best(lambda: CoarseGrainer(5e-3, 3.0).compute(P, C, pts), 2)
-    res["grid_1w"], _ = best(lambda: CoarseGrainer(5e-3, 3.0, workers=1).compute(P, C, pts), 2)
+    res["grid_1w"], _ = best(lambda: CoarseGrainer(5e-3, 3.0, workers=2).compute(P, C, pts), 2)
     res["grid_g4"], cg4 = best(lambda: CoarseGrainer(5e-3, 3.0, line_rule="gauss4").compute(P, C, pts), 1)
     res["grid_split"], cgs = best(lambda: CoarseGrainer(5e-3, 3.0, line_rule="split").compute(P, C, pts), 2)
     t = time.perf_counter()
@@ -135,7 +135,7 @@ def main():
     cgp_ref = CoarseGrainer(5e-3, 3.0, engine="pairs").compute(P, None, pts)
     res["grid_particles_ref"] = time.perf_counter() - t
     res["grid_particles_err"] = fields_err(cgp.fields, cgp_ref.fields)
-    print("grid %dx%dx%d: %.2f s (1 worker %.2f s, gauss4 %.2f s); particles only %.2f s (reference pair engine %.1f s, "
+    print("grid %dx%dx%d: %.2f s (2 workers %.2f s, gauss4 %.2f s); particles only %.2f s (reference pair engine %.1f s, "
           "max rel. difference %s)" % (nx, ny, nz, res["grid"], res["grid_1w"], res["grid_g4"], res["grid_particles"],
                                        res["grid_particles_ref"], res["grid_particles_err"]))
     res["grid_shape"] = (nx, ny, nz)
@@ -236,16 +236,16 @@ def retime(P, C, box):
     pts = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
     rows = [("read the frame from HDF5 (the floor)", t_read, "0.2 (ASCII)", "")]
     t_p, _ = best(lambda: DepthProfile(z, **win).compute((P, C)), 5)
-    rows.append(("100-point depth profile, all fields (defaults)", t_p, "0.37",
+    rows.append(("100-point depth profile, all fields (defaults: 1 worker)", t_p, "0.37",
                  "within 3x of the read: %.1fx" % (t_p / t_read)))
-    t_p1, _ = best(lambda: DepthProfile(z, workers=1, **win).compute((P, C)), 5)
-    rows.append(("same, 1 worker", t_p1, "", ""))
+    t_p1, _ = best(lambda: DepthProfile(z, workers=2, **win).compute((P, C)), 5)
+    rows.append(("same, 2 workers", t_p1, "", ""))
     t_pl, _ = best(lambda: DepthProfile(z, kinetic_reference="local3d", **win).compute((P, C)), 3)
     rows.append(("same, kinetic about the local 3D velocity", t_pl, "", ""))
     t_g, _ = best(lambda: CoarseGrainer(5e-3, 3.0).compute(P, C, pts), 3)
-    rows.append(("50x25x40 grid, all fields (defaults: 2 workers, gauss2)", t_g, "9.4", "<= 2 s"))
-    t_g1, _ = best(lambda: CoarseGrainer(5e-3, 3.0, workers=1).compute(P, C, pts), 3)
-    rows.append(("same, 1 worker", t_g1, "", ""))
+    rows.append(("50x25x40 grid, all fields (defaults: 1 worker, gauss2)", t_g, "9.4", "<= 2 s"))
+    t_g1, _ = best(lambda: CoarseGrainer(5e-3, 3.0, workers=2).compute(P, C, pts), 3)
+    rows.append(("same, 2 workers", t_g1, "", ""))
     t_gs, _ = best(lambda: CoarseGrainer(5e-3, 3.0, line_rule="split").compute(P, C, pts), 3)
     rows.append(("same, line rule `split` (exact cut-off)", t_gs, "", ""))
     load1 = os.getloadavg()[0]
@@ -339,15 +339,15 @@ def write_doc(res):
              "| task | ours [s] | MercuryCG anchor [s] | goal | max rel. difference vs reference (particle fields / contact stress) |",
              "|---|---|---|---|---|",
              "| read the frame from HDF5 (floor) | %.2f | 0.2 (ASCII) | | |" % res["read"],
-             "| 100-point depth profile, all fields (default: kinetic about the profile's velocity, line rule `split`, 2 workers) | %.3f | 0.37 | within 3x of the read | %s |"
+             "| 100-point depth profile, all fields (default: kinetic about the profile's velocity, line rule `split`, 1 worker) | %.3f | 0.37 | within 3x of the read | %s |"
              % (res["profile"], res["profile_err"]),
-             "| same profile, 1 worker | %.3f | | | |" % res["profile_1w"],
+             "| same profile, 2 workers | %.3f | | | |" % res["profile_1w"],
              "| same profile, kinetic about the 3D velocity at each particle (`kinetic_reference=\"local3d\"`, the definition before) | %.3f | | | T(view) / T(local3d) = %.3f in the bulk |" % (res["profile_l3"], res["T_ratio"]),
              "| same profile, line rule `gauss4` | %.3f | | | contact stress %.1e |" % (res["profile_g4"], res["profile_g4_err"]),
              "| same profile, reference pair engine (`engine=\"pairs\"`) | %.2f | | | (reference) |" % res["profile_ref"],
-             "| %dx%dx%d grid, all fields (default: 2 workers, line rule `gauss2`) | %.2f | 9.4 | <= 2 | %.1e / %.1e (vs direct) |"
+             "| %dx%dx%d grid, all fields (default: 1 worker, line rule `gauss2`) | %.2f | 9.4 | <= 2 | %.1e / %.1e (vs direct) |"
              % (nx, ny, nz, res["grid"], res["direct_err_rho_mom"], res["direct_err_sig"]),
-             "| same grid, 1 worker | %.2f | | | |" % res["grid_1w"],
+             "| same grid, 2 workers | %.2f | | | |" % res["grid_1w"],
              "| same grid, line rule `gauss4` | %.2f | | | contact stress %.1e (vs direct) |" % (res["grid_g4"], res["direct_err_sig_g4"]),
              "| same grid, line rule `split` (exact in the cut-off) | %.2f | | | contact stress %.1e (vs direct) |" % (res["grid_split"], res["direct_err_sig_split"]),
              "| same grid, particle fields only | %.2f | 1.6 | | %s |" % (res["grid_particles"], res["grid_particles_err"].split(" / ")[0]),

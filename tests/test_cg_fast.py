@@ -148,3 +148,26 @@ def test_plane_split_rule_is_exact_in_the_cut(frame, cell):
     g2 = PlaneXZ(x, z, width=3e-3, line_rule="gauss2").compute(fr).fields.contact_stress
     assert rel(split, ref) <= (1e-6 if cell is not None else 1e-5)
     assert rel(split, ref) < 0.1 * rel(g2, ref)
+
+
+def test_workers_from_environment_and_threads_agree(frame, monkeypatch):
+    """SCREENFLOW_CG_WORKERS sets the default thread count (a bad value is named); one and two
+    threads give the same fields to rounding (profile: contacts on their own thread; grid:
+    the band split)."""
+    from postproc.cg.engine import default_workers
+    monkeypatch.setenv("SCREENFLOW_CG_WORKERS", "2")
+    assert default_workers() == 2
+    monkeypatch.setenv("SCREENFLOW_CG_WORKERS", "two")
+    with pytest.raises(ValueError, match="SCREENFLOW_CG_WORKERS"):
+        default_workers()
+    monkeypatch.delenv("SCREENFLOW_CG_WORKERS")
+    assert default_workers() == 1
+    P, C = frame
+    z = np.linspace(0.0, 0.025, 21)
+    a = DepthProfile(z, width=3e-3, workers=1).compute((P, C)).fields
+    b = DepthProfile(z, width=3e-3, workers=2).compute((P, C)).fields
+    assert_same(b, a, 1e-12)
+    pts, _ = grid((0.0, 0.0, 0.0), (0.03, 0.02, 0.025), 2.5e-3)
+    a = CoarseGrainer(3e-3, 3.0, workers=1).compute(P, C, pts).fields
+    b = CoarseGrainer(3e-3, 3.0, workers=2).compute(P, C, pts).fields
+    assert_same(b, a, 1e-12)

@@ -101,7 +101,21 @@ class CellList:
 
 
 def default_workers():
-    return max(1, min(2, os.cpu_count() or 1))
+    """Threads for the kernel sums unless the caller sets `workers`: one, or SCREENFLOW_CG_WORKERS.
+    On the project's 2-vCPU machines a second worker was slower in 5 of 6 paired timings of the
+    50 x 25 x 40 grid (1 worker 1.32-1.76 s, 2 workers 1.61-2.04 s; equal on profiles): the
+    contractions are memory-bound (docs/cg-performance.md).  Machines with more cores and memory
+    bandwidth may gain from SCREENFLOW_CG_WORKERS=2 or workers=N."""
+    v = os.environ.get("SCREENFLOW_CG_WORKERS", "").strip()
+    if not v:
+        return 1
+    try:
+        n = int(v)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError("SCREENFLOW_CG_WORKERS must be a positive integer, got %r" % v)
+    return n
 
 
 def _chunks(counts, chunk_pairs):

@@ -272,7 +272,8 @@ class CoarseGrainer:
     windows: {axis: (lo, hi)} for every coordinate not kept, averaged over exactly;
     gradients: compute density / momentum gradients (-> velocity gradient, shear rate);
     stress_divergence: also div sigma (3D only), the extra cost of the contact-stress gradient;
-    workers: threads (default: 2 or the number of cores); chunk_pairs: memory bound per chunk.
+    workers: threads (default 1 or SCREENFLOW_CG_WORKERS, engine.default_workers); chunk_pairs:
+    memory bound per chunk.
     engine: "auto" (separable BLAS contraction when the points form a rectilinear grid, dense
     kernel blocks for the velocity at the particles; docs/cg-performance.md) or "pairs" (the
     per-pair neighbour-search engine everywhere: the reference);
