@@ -131,3 +131,37 @@ def test_bad_kinetic_reference_names_the_argument():
     with pytest.raises(ValueError, match="kinetic_reference"):
         DepthProfile(np.linspace(0, 1e-2, 3), kinetic_reference="grid").compute(
             (dict(pos=np.zeros((1, 3)), mass=np.ones(1), radius=np.ones(1) * 1e-3), None))
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(1, 300), st.integers(3, 80), st.floats(0.05, 1.5), st.floats(1.0, 5.0),
+       st.integers(0, 2 ** 31))
+def test_uniform_grid_transform_equals_dense(K, n, h_over_w, cutoff, seed):
+    """separable._grid1_uniform (grid-aligned fast Gauss transform) against the dense cut sum
+    and its analytic derivative, sources inside and around the grid, two groups."""
+    from postproc.cg.separable import _grid1_uniform
+    rng = np.random.default_rng(seed)
+    w = 1e-3
+    k = GaussianKernel(w, cutoff)
+    h = h_over_w * w
+    u = np.arange(n) * h
+    x = rng.uniform(-k.reach - 2 * h, u[-1] + k.reach + 2 * h, K)
+    if seed % 4 == 0:
+        # next to a grid point's cut (1e-9 w off it: an exact tie |u - x| = c is decided by rounding)
+        x[: K // 2] = (u[rng.integers(0, n, K // 2)] + k.reach * rng.choice([-1, 1], K // 2)
+                       + 1e-9 * w * rng.choice([-1, 1], K // 2))
+    W = rng.normal(size=(K, 3))
+    g = rng.integers(0, 2, K)
+    out = _grid1_uniform(k, 0.0, h, n, x, W, g, 2, [0, 2])
+    if out is None:                        # grid too coarse for the series: the caller goes dense
+        assert h_over_w * (cutoff + h_over_w) > 0.3
+        return
+    d = u[:, None] - x[None]
+    E = g1(k, d)
+    for gi in range(2):
+        sel = g == gi
+        ref = E[:, sel] @ W[sel]
+        dref = (-d / w ** 2 * E)[:, sel] @ W[sel][:, [0, 2]]
+        scale = max(np.abs(W).sum() * k.norm1d, 1e-300)
+        assert np.abs(out[:, gi, :3] - ref).max() <= 1e-11 * scale
+        assert np.abs(out[:, gi, 3:] - dref).max() <= 1e-11 * scale / w

@@ -253,10 +253,27 @@ def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=
 
 def _grid1(k, u, x, lo, hi, jlo, jhi, weights, F, group, G, gc, chunk=2048):
     """1D grid: sources sorted by (group, single-point support, first index), chunks of sources
-    against the rows they reach, (rows x chunk) @ (chunk x F)."""
+    against the rows they reach, (rows x chunk) @ (chunk x F).  On a uniform grid the sources
+    whose support is their own reach x -+ c take the grid-aligned fast Gauss transform
+    (_grid1_uniform) instead."""
     n = u.size
     ng = len(gc)
     out = np.zeros((n, G, F + ng))
+    h = (u[-1] - u[0]) / (n - 1) if n > 2 else 0.0
+    if n > 2 and h > 0 and np.abs(np.diff(u) - h).max() <= 1e-9 * h:
+        c = k.reach
+        own = (np.abs(lo - (x - c)) <= 1e-12 * c) & (np.abs(hi - (x + c)) <= 1e-12 * c)
+        if own.sum() > 4 * n:
+            sel = np.flatnonzero(own)
+            done = _grid1_uniform(k, u[0], h, n, x[sel], weights(sel), group[sel], G, gc)
+            if done is not None:
+                out += done
+                rest = np.flatnonzero(~own)
+                if rest.size == 0:
+                    return out
+                x, lo, hi, jlo, jhi, group = x[rest], lo[rest], hi[rest], jlo[rest], jhi[rest], group[rest]
+                wfun = weights
+                weights = lambda idx: wfun(rest[idx])       # noqa: E731
     single = (jhi - jlo) == 1
     srt = np.lexsort((jlo, single, group))
     key = (group * 2 + single)[srt]
@@ -272,6 +289,86 @@ def _grid1(k, u, x, lo, hi, jlo, jhi, weights, F, group, G, gc, chunk=2048):
             out[r0:r1, g, :F] += E @ Wb
             if ng:
                 out[r0:r1, g, F:] += Ed @ Wb[:, gc]
+    return out
+
+
+def _grid1_uniform(k, u0, h, n, x, Wt, group, G, gc, tol=1e-16, max_terms=24):
+    """sum_s Wt_s g(u_j - x_s) on the uniform grid u_j = u0 + j h (and d/du for the columns gc),
+    each source cut at its own reach |u_j - x_s| <= c: a grid-aligned fast Gauss transform
+    (Greengard & Strain 1991).  With m_s the nearest grid index, delta_s = x_s - u_{m_s} and
+    a_s = delta_s / w:  g(u_j - x_s) = N exp(-(n h)^2 / 2w^2) exp(-a^2/2) sum_p (n h / w)^p a^p / p!
+    (n = j - m_s), so the sum is a short convolution of per-cell moments H_p = sum Wt exp(-a^2/2)
+    a^p / p! with taps K_p(n).  Taps wholly inside every source's reach use the series; the one
+    or two boundary taps on each side, where the cut depends on delta, get exact per-cell sums
+    of their own.  All per-cell sums are small BLAS products.  Exact to ~1e-15; None if h is too
+    coarse for the series."""
+    w, c = k.width, k.reach
+    K, F = Wt.shape
+    ng = len(gc)
+    r = (c + h) / w * (0.5 * h / w)
+    terms, rem = 1, 1.0
+    while rem * math.exp(r) > tol or terms < 4:
+        rem *= r / terms
+        terms += 1
+        if terms > max_terms:
+            return None
+    P = terms + (1 if ng else 0)                       # one more moment for the gradient
+    n_in = int(math.floor((c - 0.5 * h) / h + 1e-12))  # |n| <= n_in: always within reach
+    n_out = int(math.ceil((c + 0.5 * h) / h))          # |n| > n_out: never
+    bt = [nn for nn in range(-n_out, n_out + 1) if abs(nn) > n_in]
+    m = np.rint((x - u0) / h).astype(np.int64)
+    keep = (m >= -n_out) & (m <= n - 1 + n_out)        # cells some tap of which reaches the grid
+    m, x, group, Wt = m[keep], x[keep], group[keep], Wt[keep]
+    delta = x - (u0 + m * h)
+    a = delta / w
+    nb = n + 2 * n_out
+    cell = group * nb + (m + n_out)
+    order = np.argsort(cell, kind="stable")
+    cs = cell[order]
+    out = np.zeros((n, G, F + ng))
+    if cs.size == 0:
+        return out
+    starts = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
+    ends = np.r_[starts[1:], cs.size]
+    N1 = k.norm1d
+    nrow = P + len(bt) * (2 if ng else 1)
+    V = np.empty((nrow, cs.size))
+    ao, do = a[order], delta[order]
+    V[0] = np.exp(-0.5 * ao * ao)
+    for p_ in range(1, P):
+        np.multiply(V[p_ - 1], ao, out=V[p_])
+        V[p_] *= 1.0 / p_
+    for i, nn in enumerate(bt):                        # boundary taps, exact: value (and d/du)
+        d = nn * h - do
+        e = N1 * np.exp(-0.5 * d * d / w ** 2) * (np.abs(d) <= c)
+        V[P + i] = e
+        if ng:
+            V[P + len(bt) + i] = -d / w ** 2 * e
+    Wo = Wt[order]
+    H = np.zeros((G * nb, nrow, F))
+    for a0, a1, cl in zip(starts, ends, cs[starts]):
+        H[cl] = V[:, a0:a1] @ Wo[a0:a1]
+    H = H.reshape(G, nb, nrow, F)
+    taps = np.arange(-n_in, n_in + 1)
+    t = taps * h / w
+    Kp = N1 * np.exp(-0.5 * t * t)[None, :] * (t[None, :] ** np.arange(P)[:, None])   # (P, taps)
+    j = np.arange(n)
+    pw1 = np.arange(1, terms + 1)
+    for ti, nn in enumerate(taps):
+        bb = j - nn + n_out                            # cell of m = j - nn (always on the padded range)
+        Hs = H[:, bb]                                  # (G, n, nrow, F)
+        out[:, :, :F] += np.einsum("p,gjpf->jgf", Kp[:terms, ti], Hs[:, :, :terms])
+        if ng:
+            # d/du g = -(u - x)/w^2 g = -(n h - delta)/w^2 g:  n h K_p H_p - w (p+1) K_p H_{p+1}
+            Hg = Hs[..., gc]
+            a1 = np.einsum("p,gjpf->jgf", Kp[:terms, ti], Hg[:, :, :terms]) * (nn * h)
+            a2 = np.einsum("p,gjpf->jgf", Kp[:terms, ti] * pw1, Hg[:, :, 1:terms + 1]) * w
+            out[:, :, F:] -= (a1 - a2) / w ** 2
+    for i, nn in enumerate(bt):
+        bb = j - nn + n_out
+        out[:, :, :F] += np.transpose(H[:, bb, P + i], (1, 0, 2))
+        if ng:
+            out[:, :, F:] += np.transpose(H[:, bb, P + len(bt) + i][..., gc], (1, 0, 2))
     return out
 
 
