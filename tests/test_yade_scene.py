@@ -173,9 +173,28 @@ def test_screen_displacement_is_a_sine(tmp_path):
 # ---------------------------------------------------------------- a short strip run
 @pytest.fixture(scope="module")
 def strip_run(tmp_path_factory):
+    # facets here (boxes, the default, have their own run below): both surfaces run for real
     out = tmp_path_factory.mktemp("strip")
-    p = run_screen(SMALL, out, "duration_s=0.2", timeout=150)
+    p = run_screen(SMALL, out, "duration_s=0.2", "surface=facets", timeout=150)
     return p, out / "small_strip.h5"
+
+
+def assert_small_pass_large_never(passage):
+    through = passage["kind"] == schema.PASSAGE_THROUGH
+    assert np.sum(through & (passage["species"] == 0)) > 5
+    assert np.sum(through & (passage["species"] == 1)) == 0
+    assert np.all(passage["radius"][through] < 3.5e-3 / 2)
+
+
+def assert_mass_balance_exact(fr, passage):
+    """fed = present + passed for each species on every frame, and the feed ran."""
+    for x in fr:
+        gone = passage["time"] <= x["time"]
+        for s in (0, 1):
+            present = int(np.sum(x["particles"]["species"] == s))
+            left = int(np.sum(gone & (passage["species"] == s)))
+            assert x["fed"][s] == present + left, (x["time"], s)
+    assert fr[-1]["fed"].sum() > fr[0]["fed"].sum()
 
 
 def test_strip_runs_and_validates(strip_run):
@@ -188,22 +207,13 @@ def test_strip_runs_and_validates(strip_run):
 def test_strip_small_pass_large_never(strip_run):
     p, path = strip_run
     fr, passage, _ = frames(path)
-    through = passage["kind"] == schema.PASSAGE_THROUGH
-    assert np.sum(through & (passage["species"] == 0)) > 5
-    assert np.sum(through & (passage["species"] == 1)) == 0
-    assert np.all(passage["radius"][through] < 3.5e-3 / 2)
+    assert_small_pass_large_never(passage)
 
 
 def test_strip_mass_conservation_exact(strip_run):
     p, path = strip_run
     fr, passage, _ = frames(path)
-    for x in fr:
-        gone = passage["time"] <= x["time"]
-        for s in (0, 1):
-            present = int(np.sum(x["particles"]["species"] == s))
-            left = int(np.sum(gone & (passage["species"] == s)))
-            assert x["fed"][s] == present + left, (x["time"], s)
-    assert fr[-1]["fed"].sum() > fr[0]["fed"].sum()              # the feed ran
+    assert_mass_balance_exact(fr, passage)
 
 
 # ---------------------------------------------------------------- the same strip on boxes
@@ -226,22 +236,13 @@ def test_box_strip_runs_and_validates(box_strip_run):
 def test_box_strip_mass_conservation_exact(box_strip_run):
     p, path = box_strip_run
     fr, passage, _ = frames(path)
-    for x in fr:
-        gone = passage["time"] <= x["time"]
-        for s in (0, 1):
-            present = int(np.sum(x["particles"]["species"] == s))
-            left = int(np.sum(gone & (passage["species"] == s)))
-            assert x["fed"][s] == present + left, (x["time"], s)
-    assert fr[-1]["fed"].sum() > fr[0]["fed"].sum()
+    assert_mass_balance_exact(fr, passage)
 
 
 def test_box_strip_small_pass_large_never(box_strip_run):
     p, path = box_strip_run
     fr, passage, _ = frames(path)
-    through = passage["kind"] == schema.PASSAGE_THROUGH
-    assert np.sum(through & (passage["species"] == 0)) > 5
-    assert np.sum(through & (passage["species"] == 1)) == 0
-    assert np.all(passage["radius"][through] < 3.5e-3 / 2)
+    assert_small_pass_large_never(passage)
     # no large bead sinks into the boxes: its centre stays above the moving plate's top face
     # (oz = 0.03 + displacement) by more than half a radius (0.71 r when resting in a hole)
     assert_large_above_plate(fr, 0.02, 0.02 + 0.09)                 # ox = 4 d_large, L = 90 mm
