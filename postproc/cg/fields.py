@@ -57,6 +57,19 @@ def _node_counts(L):
     return np.where(L <= _SPLIT_LIMITS[0], 2, np.where(L <= _SPLIT_LIMITS[1], 3, 4))
 
 
+def _cut_pairs(u, emin, emax, c):
+    """(grid index j, segment p) of every pair where a reach boundary u_j - c or u_j + c lies
+    strictly inside the segment's extent [emin_p, emax_p] along that axis (u sorted)."""
+    js, ps = [], []
+    for sgn in (1.0, -1.0):
+        j0 = np.searchsorted(u, emin + sgn * c, "right")
+        j1 = np.searchsorted(u, emax + sgn * c, "left")
+        own, off = _expand(np.maximum(j1 - j0, 0))
+        js.append(j0[own] + off)
+        ps.append(own)
+    return np.concatenate(js), np.concatenate(ps)
+
+
 def _segment_nodes(nodes):
     """(segment index, t in [0, 1], weight) of the Gauss-Legendre nodes of every segment."""
     segs, tqs, wqs = [], [], []
@@ -574,14 +587,7 @@ class CoarseGrainer:
         e0 = start[:, a]
         Bz = B[:, a]
         emin, emax = np.minimum(e0, e0 + Bz), np.maximum(e0, e0 + Bz)
-        js, ps = [], []
-        for sgn in (1.0, -1.0):                       # boundary u - c (sgn +1) or u + c (sgn -1)
-            j0 = np.searchsorted(u, emin + sgn * c, "right")
-            j1 = np.searchsorted(u, emax + sgn * c, "left")
-            own, off = _expand(np.maximum(j1 - j0, 0))
-            js.append(j0[own] + off)
-            ps.append(own)
-        j, p = np.concatenate(js), np.concatenate(ps)
+        j, p = _cut_pairs(u, emin, emax, c)
         if j.size == 0:
             return res
         d = u[j] - e0[p]
@@ -672,14 +678,7 @@ class CoarseGrainer:
         single = {}
         for kk in range(D):
             u = coords[kk]
-            js, ps = [], []
-            for sgn in (1.0, -1.0):
-                j0 = np.searchsorted(u, emin[:, kk] + sgn * c, "right")
-                j1 = np.searchsorted(u, emax[:, kk] + sgn * c, "left")
-                own, off = _expand(np.maximum(j1 - j0, 0))
-                js.append(j0[own] + off)
-                ps.append(own)
-            j, p = np.concatenate(js), np.concatenate(ps)
+            j, p = _cut_pairs(u, emin[:, kk], emax[:, kk], c)
             Bk = B[p, ax[kk]]
             d = u[j] - e0[p, kk]
             t1, t2 = (d - c) / Bk, (d + c) / Bk
@@ -811,10 +810,10 @@ class CoarseGrainer:
             return cs
 
         fut = None
-        pool = None
         if len(self.axes) == 1 and self.workers > 1 and i1.size:
             pool = ThreadPoolExecutor(1)
             fut = pool.submit(contact_part)
+            pool.shutdown(wait=False)        # the thread ends with its task, whatever happens here
         # (1) CG velocity at every particle's own position (the view's kernel or the 3D one), mixture
         #     and constituent
         pidx, pshift = _images(pos, pos, cell, reach, corg)
@@ -877,7 +876,6 @@ class CoarseGrainer:
                 div_kin_p = np.einsum("mgjij->mgi", dkp)
         if fut is not None:
             cs = fut.result()
-            pool.shutdown()
         else:
             cs = contact_part()
         csig = cs[:, :, :9].reshape(M, G, 3, 3)
