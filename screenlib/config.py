@@ -79,6 +79,7 @@ class VibrationConfig:
     direction: str = "vertical"             # vertical | normal | throw
     throw_angle_deg: float = 45.0           # from the plate, for direction = "throw"
     method: str = "moving"                  # moving: move the facets; frame: plate frame, g(t)
+    frame_phase_step_rad: float = 0.01      # frame: g(t) updated every k steps, k*omega*dt <= this
 
 
 @dataclass
@@ -98,6 +99,7 @@ class TimeConfig:
     dt_safety: float = 0.5                  # 0.7 biases e_pp to 0.090 (target 0.1); see docs/stability.md
     force_dt: bool = False                  # accept a dt above the stability limit
     threads: int = 1
+    verlet_fraction: float = 0.25           # collider verletDist / d_small (docs/dem-performance.md)
 
 
 @dataclass
@@ -109,6 +111,7 @@ class ExportConfig:
     vtk: bool = False                       # also write particle .vtu + .pvd for ParaView
     checkpoint_every_frames: int = 1        # O.save every K frames (resume recomputes < K periods); 0: never
     progress_every_s: float = 10.0          # wall-clock seconds between progress lines
+    perf_log: bool = True                   # <file>.perf.jsonl: wall time, beads, engine times per frame
     file_name: str = "run.h5"
 
 
@@ -326,6 +329,8 @@ def validate(cfg: RunConfig):
           "one of vertical, normal, throw")
     _need(0 < v.throw_angle_deg < 180, "vibration.throw_angle_deg", v.throw_angle_deg, "0 < x < 180")
     _need(v.method in ("moving", "frame"), "vibration.method", v.method, "one of moving, frame")
+    _need(0 < v.frame_phase_step_rad <= 0.1, "vibration.frame_phase_step_rad",
+          v.frame_phase_step_rad, "0 < x <= 0.1")
     _need(sc.kind in ("full", "strip"), "scene.kind", sc.kind, "one of full, strip")
     pitch = s.aperture_m + s.bar_m
     if sc.kind == "strip":
@@ -337,6 +342,7 @@ def validate(cfg: RunConfig):
     _need(t.dt_s >= 0, "time.dt_s", t.dt_s, ">= 0 (0 = automatic)")
     _need(0 < t.dt_safety <= 4, "time.dt_safety", t.dt_safety, "0 < x <= 4")
     _need(1 <= t.threads <= 256, "time.threads", t.threads, "1..256")
+    _need(0 < t.verlet_fraction <= 2, "time.verlet_fraction", t.verlet_fraction, "0 < x <= 2")
     _need(e.every_s >= 0 and e.every_steps >= 0 and (e.every_s > 0 or e.every_steps > 0),
           "export.every_s", e.every_s, "> 0 (or export.every_steps > 0)")
     _need(e.checkpoint_every_frames >= 0, "export.checkpoint_every_frames",

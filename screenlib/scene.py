@@ -55,6 +55,27 @@ class GuardStop(RuntimeError):
     """The run guard stopped the run (message names dt and the time)."""
 
 
+def gravity_period(omega, dt, phase_step):
+    """Steps between two g(t) updates of method = "frame": the largest k >= 1 with
+    k omega dt <= phase_step (1 when the screen does not vibrate is not needed: then g is
+    constant and the runner is not installed)."""
+    if omega <= 0 or dt <= 0:
+        return 1
+    return max(1, int(phase_step / (omega * dt)))
+
+
+def frame_gravity(g0, amplitude, omega, direction, t0, span):
+    """Mean of g(t) = g0 + a w^2 sin(w t) d over [t0, t0 + span] (the screen frame's gravity,
+    eq. 5.3 differentiated twice; span = 0: the instantaneous value)."""
+    g0 = np.asarray(g0, float)
+    d = np.asarray(direction, float)
+    if span <= 0 or omega * span < 1e-9:
+        s = math.sin(omega * t0)
+    else:
+        s = (math.cos(omega * t0) - math.cos(omega * (t0 + span))) / (omega * span)
+    return g0 + amplitude * omega ** 2 * s * d
+
+
 # ---------------------------------------------------------------- layout (pure)
 @dataclass
 class Layout:
@@ -212,6 +233,7 @@ class RunState:
     screen_ref_id: int = 0
     screen_ref_pos0: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
     guard_message: str = ""
+    wall_s: float = 0.0          # wall-clock seconds spent in run() so far, all segments
 
     def to_json(self):
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
@@ -247,6 +269,10 @@ class Session:
         self.vib_dir = geo.vibration_direction(v.direction, cfg.screen.inclination_deg, v.throw_angle_deg)
         self.omega = 2 * math.pi * v.frequency_hz
         self.v0 = cfg.feed.feed_velocity_m_s * g0 / np.linalg.norm(g0)
+        self.gravity_period = gravity_period(self.omega, dt, v.frame_phase_step_rad)
+        self.perf_last = {}
+        self.wall_mark = time.time()
+        self.sphere_ids = None        # set of live sphere ids (see _live_spheres)
 
     # ---- helpers
     def log(self, msg):
@@ -268,26 +294,31 @@ class Session:
         d = np.array([p[0], p[1], p[2]]) - np.array(self.state.screen_ref_pos0)
         return d, np.array([vel[0], vel[1], vel[2]])
 
+    def _live_spheres(self):
+        """Ids of the spheres in the scene, tracked as they are added and erased (one scan of
+        O.bodies after a build or resume): the gathers below then skip the thousands of
+        screen bodies (measured on the full screen: 40 % of a gather's time)."""
+        if self.sphere_ids is None:
+            Sphere = self.yade.wrapper.Sphere
+            self.sphere_ids = {b.id for b in self.O.bodies if b.shape.__class__ is Sphere}
+        return sorted(self.sphere_ids)
+
     def _spheres(self, full=False):
-        """Gather the spheres' data into numpy arrays (one Python loop over O.bodies)."""
-        O = self.O
-        Sphere = self.yade.wrapper.Sphere
+        """Gather the spheres' data into numpy arrays (one Python loop over the live spheres)."""
+        B = self.O.bodies
         rows = []
         ap = rows.append
+        live = [b for b in (B[i] for i in self._live_spheres()) if b is not None]
         if full:
-            for b in O.bodies:
+            for b in live:
                 sh = b.shape
-                if sh.__class__ is not Sphere:
-                    continue
                 st = b.state
                 p, v, w = st.pos, st.vel, st.angVel
                 ap((b.id, sh.radius, st.mass, p[0], p[1], p[2], v[0], v[1], v[2], w[0], w[1], w[2]))
             a = np.array(rows, float).reshape(-1, 12)
         else:
-            for b in O.bodies:
+            for b in live:
                 sh = b.shape
-                if sh.__class__ is not Sphere:
-                    continue
                 st = b.state
                 p, v = st.pos, st.vel
                 ap((b.id, sh.radius, p[0], p[1], p[2], v[0], v[1], v[2]))
@@ -326,9 +357,15 @@ class Session:
         self.hook_time += time.perf_counter() - t0
 
     def gravity(self):
+        """method = "frame": g(t) = g0 + a w^2 sin(w t) d (the inertial force of the screen's
+        translation, eq. 5.3 differentiated twice), held for the next `gravity_period` steps
+        at its exact mean over the times those steps sample (t_i + dt/2 .. t_i + (k + 1/2) dt:
+        this runner follows NewtonIntegrator, so steps i+1 .. i+k use it).  With the mean, a
+        free particle's velocity is exact at every update; within a block the error is
+        O((k w dt)^2) of a w^2 (k w dt <= vibration.frame_phase_step_rad = 0.01)."""
         O = self.O
-        v = self.cfg.vibration
-        g = self.g0 + v.amplitude_m * self.omega ** 2 * math.sin(self.omega * O.time) * self.vib_dir
+        g = frame_gravity(self.g0, self.cfg.vibration.amplitude_m, self.omega, self.vib_dir,
+                          O.time + 0.5 * self.dt, self.gravity_period * self.dt)
         self.newton.gravity = (float(g[0]), float(g[1]), float(g[2]))
 
     def speed_check(self):
@@ -386,6 +423,7 @@ class Session:
                 kind = np.where(through[idx], schema.PASSAGE_THROUGH, schema.PASSAGE_DISCHARGE)
                 for k, i in enumerate(idx):
                     O.bodies.erase(int(ids[i]))
+                    self.sphere_ids.discard(int(ids[i]))
                     if kind[k] == schema.PASSAGE_THROUGH:
                         st.passed[sp[k]] += 1
                         if lay.periodic_x:
@@ -463,6 +501,11 @@ class Session:
             want.append(s)
         want += [SMALL] * st.refeed[SMALL] + [LARGE] * st.refeed[LARGE]
         lo, hi = np.array(lay.feed_lo), np.array(lay.feed_hi)
+        v_new = self.v0
+        if cfg.vibration.method == "frame":
+            # the feed box is fixed in the lab, the coordinates move with the screen
+            disp, svel = self.screen_motion()
+            lo, hi, v_new = lo - disp, hi - disp, self.v0 - svel
         if lay.periodic_x and len(pos):
             top = float(np.percentile(pos[:, 2] + rad, 90))
             shift = max(0.0, top + fd.d_large_m - lo[2])
@@ -481,7 +524,7 @@ class Session:
         new_pos, ok = geo.place_spheres(self.rng, radii, lo, hi, pos[near] if len(pos) else None,
                                         rad[near] if len(pos) else None, period=period)
         st.rng_state = self.rng.bit_generator.state
-        ids = self._add_spheres([want[k] for k in np.flatnonzero(ok)], new_pos, self.v0)
+        ids = self._add_spheres([want[k] for k in np.flatnonzero(ok)], new_pos, v_new)
         # bookkeeping: rate particles first, then re-feeds; unplaced ones stay due
         n_ok_rate = int(np.sum(ok[:n_rate]))
         st.feed_acc -= n_ok_rate
@@ -502,7 +545,12 @@ class Session:
             bodies.append(b)
             self.state.fed[s] += 1
             self.state.fed_volume[s] += r ** 3
-        return O.bodies.append(bodies) if bodies else []
+        if not bodies:
+            return []
+        ids = O.bodies.append(bodies)
+        if self.sphere_ids is not None:
+            self.sphere_ids.update(int(i) for i in ids)
+        return ids
 
     # ---- export
     def _flush_passage(self):
@@ -594,9 +642,58 @@ class Session:
         self.writer.write_frame(O.time, O.iter, particles, contacts, screen=screen, fed=st.fed)
         st.frames += 1
         st.last_frame_time = O.time
+        self._perf_row(len(particles["id"]), len(contacts["id1"]))
         k = self.cfg.export.checkpoint_every_frames
         if k > 0 and st.frames % k == 0 and not final and O.iter > 0:
             self.checkpoint()
+
+    # ---- performance log (<file>.perf.jsonl, one JSON row per frame)
+    def perf_path(self):
+        import os
+        return os.path.splitext(self.out_path)[0] + ".perf.jsonl"
+
+    def _perf_row(self, beads, contacts):
+        """Append this frame's timings: cumulative wall time of the run (all resumed segments),
+        iteration, beads, force-carrying contacts, interactions (real + potential), and, with
+        O.timingEnabled, each engine's wall time since the previous row [s]."""
+        if not self.cfg.export.perf_log:
+            return
+        O = self.O
+        now = time.time()
+        self.state.wall_s += now - self.wall_mark
+        self.wall_mark = now
+        row = {"t": O.time, "iter": O.iter, "wall_s": round(self.state.wall_s, 4), "beads": beads,
+               "contacts": contacts, "interactions": len(O.interactions),
+               "threads": self.cfg.time.threads, "hook_s": round(self.hook_time, 4),
+               "tick_s": round(self.tick_time, 4)}
+        if O.timingEnabled:
+            eng = {}
+            for e in O.engines:
+                key = getattr(e, "label", "") or e.__class__.__name__
+                ns = int(e.execTime)
+                eng[key] = round((ns - self.perf_last.get(key, 0)) / 1e9, 5)
+                self.perf_last[key] = ns
+            row["engines_s"] = eng
+        with open(self.perf_path(), "a") as fh:
+            fh.write(json.dumps(row) + "\n")
+
+    def _perf_truncate(self, t_max):
+        """Resume: drop the rows written after the checkpoint (they are recomputed)."""
+        import os
+        path = self.perf_path()
+        if not os.path.exists(path):
+            return
+        keep = []
+        with open(path) as fh:
+            for ln in fh:
+                try:
+                    if json.loads(ln)["t"] <= t_max + 1e-12:
+                        keep.append(ln if ln.endswith("\n") else ln + "\n")
+                except (ValueError, KeyError, TypeError):
+                    break          # a torn last line (killed while writing)
+        with open(path + ".tmp", "w") as fh:
+            fh.writelines(keep)
+        os.replace(path + ".tmp", path)
 
     # ---- checkpoints (resume)
     def checkpoint_paths(self):
@@ -641,8 +738,14 @@ class Session:
         O = self.O
         T = self.cfg.time.duration_s if duration is None else duration
         self.t_wall0 = time.time()
+        self.wall_mark = self.t_wall0
         self.iter0 = O.iter
         self.last_progress = time.time()
+        if self.cfg.export.perf_log:
+            O.timingEnabled = True        # per-engine wall times for the perf log (cheap)
+            self.perf_last = {}
+            for e in O.engines:
+                e.execTime = 0
         nsteps = int(math.ceil((T - O.time) / self.dt - 1e-9))
         if O.iter == 0 and self.state.frames == 0:
             self.export()                    # the initial state (t = 0)
@@ -769,7 +872,7 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
     ref = O.bodies[fids[0]].state.pos
     sess.state.screen_ref_id = fids[0]
     sess.state.screen_ref_pos0 = [ref[0], ref[1], ref[2]]
-    collider, loop = contact_engines(cfg, yade, ip2, verlet=0.25 * cfg.feed.d_small_m)
+    collider, loop = contact_engines(cfg, yade, ip2, verlet=cfg.time.verlet_fraction * cfg.feed.d_small_m)
     v = cfg.vibration
     engines = [W.ForceResetter(), collider, loop]
     if v.method == "moving" and v.amplitude_m > 0:
@@ -786,7 +889,8 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
     sess.newton = newton
     engines.append(newton)
     if v.method == "frame" and v.amplitude_m > 0:
-        engines.append(W.PyRunner(iterPeriod=1, command=GRAVITY_CMD, label="sf_gravity"))
+        engines.append(W.PyRunner(iterPeriod=sess.gravity_period, initRun=True, command=GRAVITY_CMD,
+                                  label="sf_gravity"))
     engines.append(W.PyRunner(iterPeriod=cfg.guard.check_every_steps, command=TICK_CMD, label="sf_tick"))
     if cfg.guard.check_every_steps > SPEED_CHECK_STEPS:
         engines.append(W.PyRunner(iterPeriod=SPEED_CHECK_STEPS, command=SPEED_CMD, label="sf_speed"))
@@ -810,7 +914,10 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
         radii = np.array([sess.species[s]["radius"] for s in want])
         period = (lay.cell_physical[0], lay.cell_physical[1], 0.0)
         pos, ok = geo.place_spheres(sess.rng, radii, lay.bed_lo, lay.bed_hi, period=period)
-        sess._add_spheres([want[k] for k in np.flatnonzero(ok)], pos, (0.0, 0.0, 0.0))
+        v_rest = np.zeros(3)
+        if v.method == "frame":      # at rest in the lab: moving with -screen velocity in its frame
+            v_rest = -geo.screen_motion(0.0, v.amplitude_m, v.frequency_hz, sess.vib_dir)[1]
+        sess._add_spheres([want[k] for k in np.flatnonzero(ok)], pos, v_rest)
         sess.state.placement_failures += int(len(ok) - ok.sum())
     sess.state.rng_state = sess.rng.bit_generator.state
     yade_pw = utils.PWaveTimeStep() if cfg.feed.initial_particles > 0 else est["pwave_dt"]
@@ -821,6 +928,10 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
             gravity=sess.g0, screen_origin=(lay.ox, 0.0, lay.oz), screen_axes=np.eye(3),
             species=sess.species, cell=lay.cell_physical, mode=mode)
     sess.writer = writer
+    if mode == "w":
+        import os
+        if os.path.exists(sess.perf_path()):
+            os.remove(sess.perf_path())       # a new run: no rows of an earlier one
     sess.log("scene %s: plate %.4g x %.4g m, %d %s (%d plate), feed %.0f /s, dt = %.4g s "
              "(%.2f x PWave %.4g s; limit %.2f x for e = %g)%s, vibration %s f = %g Hz a = %g m (%s)" % (
                  lay.kind, lay.plate_length, lay.plate_width, len(fids), cfg.screen.surface, n_plate,
@@ -887,6 +998,7 @@ def resume(cfg, out_path, yade, quiet=False):
                           "run again without --resume" % (out_path, str(e).splitlines()[0])) from None
     w.truncate_frames(ck["time"])
     w.truncate_passage(ck["time"])
+    sess._perf_truncate(ck["time"])
     times = sorted(float(g.attrs["time"]) for g in w.f["frames"].values())
     if not times or abs(times[-1] - ck["time"]) > 1e-9:
         w.close()

@@ -277,6 +277,10 @@ def test_box_periodic_flow_frame_method_and_resume(tmp_path):
         gone = passage["time"] <= x["time"]
         assert x["fed"].sum() == len(x["particles"]["id"]) + gone.sum()
     assert_large_above_plate(fr, -1.0, 1.0)                         # all over the (periodic) plate
+    # the perf log was cut back to the checkpoint on resume: one row per frame, none twice
+    rows = [json.loads(ln) for ln in open(tmp_path / "small_strip.perf.jsonl")]
+    assert [r["t"] for r in rows] == pytest.approx(list(t))
+    assert np.all(np.diff([r["wall_s"] for r in rows]) >= 0)
 
 
 def test_strip_frames_and_counts(strip_run):
@@ -378,3 +382,47 @@ def test_resume_from_checkpoint(tmp_path):
     # a changed configuration is refused
     p = run_screen(SMALL, tmp_path, "duration_s=0.2", "frequency_hz=6", timeout=60, extra=["--resume"])
     assert p.returncode == 2 and "frequency_hz" in p.stderr
+
+
+def test_frame_method_matches_the_moving_screen(tmp_path):
+    # d'Alembert: the screen kept still with -a(t) added to gravity is the moving screen seen
+    # from its own frame; exported (lab-frame) trajectories of beads resting on, dropped onto
+    # and bouncing on a 12 Hz / 2 mm deck (Gamma 1.16: thrown) agree until contact chaos
+    # separates them.  The bead travel over 0.1 s is ~ 10 mm; a frame error (missing screen
+    # velocity in the feed or the export, a phase lag in g(t)) would show at the mm level.
+    r = driver("frame_vs_moving.py", str(tmp_path), "12", "2e-3", timeout=180)
+    a, b = r["moving"]["frames"], r["frame"]["frames"]
+    assert r["frame"]["gravity_period"] > 1                     # g(t) held over blocks of steps
+    assert len(a) == len(b) > 20
+    dv = []
+    for fa, fb in zip(a, b):
+        if fa["t"] > 0.1:
+            break
+        pa, pb = np.array(fa["pos"]), np.array(fb["pos"])
+        assert pa.shape == pb.shape == (3, 3)
+        assert np.abs(pa - pb).max() < 2e-5, (fa["t"], np.abs(pa - pb).max())
+        dv.append(np.abs(np.array(fa["vel"]) - np.array(fb["vel"])).max(axis=1))
+        # the same screen motion, to the moving screen's own error: HarmonicMotionEngine sets
+        # the velocity and Newton integrates it, a lag of ~ a w dt = 7.5e-7 m here
+        assert np.allclose(fa["disp"], fb["disp"], atol=1.5e-6)
+    # velocities: a frame that falls inside an impact (contact time ~ 1e-4 s) sees a
+    # microsecond shift of the impact as mm/s; elsewhere they agree to < 0.2 mm/s
+    dv = np.concatenate(dv)
+    assert np.median(dv) < 2e-4 and dv.max() < 2e-2, (np.median(dv), dv.max())
+    moved = np.abs(np.array(a[20]["pos"]) - np.array(a[0]["pos"])).max()
+    assert moved > 1e-3                                          # the beads did travel
+
+
+def test_perf_log_one_row_per_frame(box_strip_run):
+    # every run writes <file>.perf.jsonl: one row per frame with the run's cumulative wall
+    # time, iteration, beads and per-engine times (benchmarks/full_screen_rate.py reads it)
+    p, path = box_strip_run
+    assert p.returncode == 0, p.stderr[-3000:]
+    rows = [json.loads(ln) for ln in open(str(path)[:-3] + ".perf.jsonl")]
+    fr, _, _ = frames(path)
+    assert [r["t"] for r in rows] == pytest.approx([x["time"] for x in fr])
+    assert [r["beads"] for r in rows] == [len(x["particles"]["id"]) for x in fr]
+    w = np.array([r["wall_s"] for r in rows])
+    assert np.all(np.diff(w) >= 0) and w[-1] > 0
+    eng = rows[-1]["engines_s"]
+    assert {"iloop", "newton", "collider", "sf_tick"} <= set(eng) and eng["iloop"] > 0
