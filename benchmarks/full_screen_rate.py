@@ -32,15 +32,16 @@ DOC = os.path.join(ROOT, "docs", "full-screen-rate.md")
 # (label, overrides): the base case as examples/full_screen.toml sets it, then each lever alone
 # and the combination examples/full_screen_fast.toml uses
 VARIANTS = [
-    ("base: moving, dt 0.5, verlet 0.25, tick 200", {}),
+    ("base: moving, dt 0.5, verlet 0.25, tick 200, speed check 10", {}),
     ("frame", {"method": "frame"}),
     ("dt 0.7", {"dt_safety": 0.7}),
-    ("tick 1000", {"check_every_steps": 1000}),
+    ("tick 2000, speed check 50", {"check_every_steps": 2000, "speed_check_steps": 50}),
     ("verlet 0.1", {"verlet_fraction": 0.1}),
     ("verlet 0.5", {"verlet_fraction": 0.5}),
-    ("fast: frame, dt 0.7, tick 1000", {"method": "frame", "dt_safety": 0.7, "check_every_steps": 1000}),
-    ("fast + verlet 0.5", {"method": "frame", "dt_safety": 0.7, "check_every_steps": 1000,
-                           "verlet_fraction": 0.5}),
+    ("fast: frame, dt 0.7, tick 2000, speed check 50",
+     {"method": "frame", "dt_safety": 0.7, "check_every_steps": 2000, "speed_check_steps": 50}),
+    ("fast + verlet 0.1", {"method": "frame", "dt_safety": 0.7, "check_every_steps": 2000,
+                           "speed_check_steps": 50, "verlet_fraction": 0.1}),
 ]
 
 
@@ -62,7 +63,7 @@ def load_bed(run_path, t_want):
 def interaction_census(O, sphere_cls, n_plate_ids):
     real = pot = ss_real = ss_pot = sw_real = sw_pot = 0
     long_pot = 0
-    for i in O.interactions:           # all, real and potential
+    for i in O.interactions.all(False):           # all, real and potential
         b1, b2 = O.bodies[i.id1], O.bodies[i.id2]
         both = b1.shape.__class__ is sphere_cls and b2.shape.__class__ is sphere_cls
         is_real = i.isReal
@@ -189,8 +190,8 @@ def render_levers(meta, results):
                  meta["load_end"], results[0]["t_bed"], results[0]["beads"], meta["warm"], meta["steps"],
                  meta["repeats"]), "",
              "| threads | variant | dt [us] | ms/step | cost [s/sim s] | x base | iloop | newton | collider | "
-             "screen motion | python hooks | interactions real / potential (screen potential) | gather [ms] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "screen motion | tick | speed check | interactions real / potential (screen potential) | gather [ms] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for res in results:
         by = {}
         for r in res["variants"]:
@@ -204,10 +205,11 @@ def render_levers(meta, results):
             mot = e.get("vib", 0.0) + e.get("sf_gravity", 0.0)
             c = r0["census"]
             cost = _median([r["cost_per_sim_s"] for r in rs])
-            lines.append("| %d | %s | %.2f | %.3f | %.0f | %.2f | %.3f | %.3f | %.3f | %.3f | %.3f | %d / %d (%d) | %.1f |" % (
+            lines.append("| %d | %s | %.2f | %.3f | %.0f | %.2f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %d / %d (%d) | %.1f |" % (
                 res["threads"], label, 1e6 * rs[0]["dt"], 1e3 * _median([r["wall_per_step"] for r in rs]),
                 cost, base / cost, 1e3 * e.get("iloop", 0), 1e3 * e.get("newton", 0),
-                1e3 * e.get("collider", 0), 1e3 * mot, 1e3 * py, c["real"], c["potential"],
+                1e3 * e.get("collider", 0), 1e3 * mot, 1e3 * e.get("sf_tick", 0), 1e3 * e.get("sf_speed", 0),
+                c["real"], c["potential"],
                 c["screen_potential"], 1e3 * r0["gather_s"]))
         r0 = [r for r in res["variants"] if "checkpoint_s" in r][0]
         lines.append("")
@@ -217,8 +219,8 @@ def render_levers(meta, results):
                          r0["census"]["long_bar_potential"]))
         lines.append("")
     lines.append("Engine columns: ms per step (O.timingEnabled).  'screen motion' = HarmonicMotionEngine "
-                 "(moving) or the g(t) PyRunner (frame); 'python hooks' = all sf_* PyRunners (tick, speed "
-                 "check, export, gravity).")
+                 "(moving) or the g(t) PyRunner (frame); 'tick' = feed, removal, guard and progress "
+                 "(every guard.check_every_steps); 'speed check' = the kinetic-energy guard every 10 steps.")
     return "\n".join(lines) + "\n"
 
 
@@ -233,12 +235,44 @@ def read_perf(path):
     return rows
 
 
+def read_progress_log(path, dt):
+    """Rows like the perf log's from the progress lines of a run's console log (runs made
+    before the perf log existed): each line gives t and the steps/s since its segment began
+    (a start or a resume), so the wall time at each line is (iterations since the segment's
+    start) / rate, accumulated over segments.  No engine times."""
+    import re
+    pat = re.compile(r"t = ([0-9.eE+-]+) / \S+ s\s+particles (\d+).*?([0-9.]+) steps/s")
+    rows, seg_t0, seg_wall0, last_wall, t_prev = [], None, 0.0, 0.0, -1.0
+    with open(path) as fh:
+        for ln in fh:
+            if ln.startswith("resumed ") or ln.startswith("scene "):
+                m = re.search(r"at t = ([0-9.eE+-]+) s", ln)
+                seg_t0 = float(m.group(1)) if m else 0.0
+                rows = [r for r in rows if r["t"] <= seg_t0 + 1e-12]
+                seg_wall0 = rows[-1]["wall_s"] if rows else 0.0
+                continue
+            m = pat.search(ln)
+            if not m or seg_t0 is None:
+                continue
+            t, n, rate = float(m.group(1)), int(m.group(2)), float(m.group(3))
+            if rate <= 0 or t <= t_prev - 1e-12 and rows and t <= rows[-1]["t"]:
+                continue
+            wall = seg_wall0 + (t - seg_t0) / dt / rate
+            rows.append({"t": t, "iter": int(round(t / dt)), "wall_s": wall, "beads": n, "threads": None})
+            t_prev = t
+    return rows
+
+
 def along(a):
     import numpy as np
     series = []
     for spec in a.perf:
-        label, path = spec.split("=", 1) if "=" in spec else (os.path.basename(spec), spec)
-        rows = read_perf(path)
+        label, path = spec.rsplit("=", 1) if "=" in spec else (os.path.basename(spec), spec)
+        if path.startswith("log:"):       # log:DT:PATH, a console log of progress lines
+            _, dt, path = path.split(":", 2)
+            rows = read_progress_log(path, float(dt))
+        else:
+            rows = read_perf(path)
         if len(rows) < 3:
             print("%s: fewer than 3 rows" % path, file=sys.stderr)
             return 2

@@ -121,6 +121,7 @@ class GuardConfig:
     max_speed_m_s: float = 20.0
     max_kinetic_energy_per_mass_j_kg: float = 50.0
     check_every_steps: int = 200
+    speed_check_steps: int = 10             # the cheap kinetic-energy check between ticks
 
 
 @dataclass
@@ -354,6 +355,7 @@ def validate(cfg: RunConfig):
     _need(g.max_kinetic_energy_per_mass_j_kg > 0, "guard.max_kinetic_energy_per_mass_j_kg",
           g.max_kinetic_energy_per_mass_j_kg, "> 0")
     _need(g.check_every_steps >= 1, "guard.check_every_steps", g.check_every_steps, ">= 1")
+    _need(g.speed_check_steps >= 1, "guard.speed_check_steps", g.speed_check_steps, ">= 1")
     return cfg
 
 

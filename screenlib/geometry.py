@@ -392,8 +392,15 @@ def place_spheres(rng, radii, lo, hi, others_pos=None, others_r=None, period=(0,
             continue
         c = a + rng.random((tries, 3)) * (b - a)
         if len(orr):
-            d = np.linalg.norm(min_image(c[:, None, :] - op[None, :, :], period), axis=2)
-            good = np.all(d > (orr[None, :] + r) * 1.0001, axis=1)
+            # only the others that can touch a candidate (within r + r_other of the box),
+            # squared distances (no sqrt), minimum image only along periodic axes
+            reach = r + (orr.max() if len(orr) else 0.0)
+            near = np.all((op > a - reach) & (op < b + reach), axis=1) if not any(period) else slice(None)
+            dd = c[:, None, :] - op[None, near, :]
+            if any(period):
+                dd = min_image(dd, period)
+            d2 = np.einsum("ijk,ijk->ij", dd, dd)
+            good = np.all(d2 > ((orr[None, near] + r) * 1.0001) ** 2, axis=1)
         else:
             good = np.ones(tries, bool)
         idx = np.flatnonzero(good)

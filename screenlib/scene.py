@@ -48,7 +48,6 @@ TICK_CMD = "import screenlib.scene as _s; _s.HOOKS.tick()"
 EXPORT_CMD = "import screenlib.scene as _s; _s.HOOKS.export()"
 GRAVITY_CMD = "import screenlib.scene as _s; _s.HOOKS.gravity()"
 SPEED_CMD = "import screenlib.scene as _s; _s.HOOKS.speed_check()"
-SPEED_CHECK_STEPS = 10   # cheap check of NewtonIntegrator.maxVelocitySq between full guard ticks
 
 
 class GuardStop(RuntimeError):
@@ -369,7 +368,7 @@ class Session:
         self.newton.gravity = (float(g[0]), float(g[1]), float(g[2]))
 
     def speed_check(self):
-        """Cheap guard between ticks (every SPEED_CHECK_STEPS steps): the kinetic energy per
+        """Cheap guard between ticks (every guard.speed_check_steps steps): the kinetic energy per
         mass from YADE's C++ utils.kineticEnergy().  An explosion grows by orders of magnitude
         within a few tens of steps and then slows every step down (measured: with the full
         tick every 200 steps a forced 4x PWave run crawled for minutes; checking every 10
@@ -892,8 +891,9 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
         engines.append(W.PyRunner(iterPeriod=sess.gravity_period, initRun=True, command=GRAVITY_CMD,
                                   label="sf_gravity"))
     engines.append(W.PyRunner(iterPeriod=cfg.guard.check_every_steps, command=TICK_CMD, label="sf_tick"))
-    if cfg.guard.check_every_steps > SPEED_CHECK_STEPS:
-        engines.append(W.PyRunner(iterPeriod=SPEED_CHECK_STEPS, command=SPEED_CMD, label="sf_speed"))
+    if cfg.guard.check_every_steps > cfg.guard.speed_check_steps:
+        engines.append(W.PyRunner(iterPeriod=cfg.guard.speed_check_steps, command=SPEED_CMD,
+                                  label="sf_speed"))
     e = cfg.export
     if e.every_steps > 0:
         engines.append(W.PyRunner(iterPeriod=e.every_steps, command=EXPORT_CMD, label="sf_export"))

@@ -127,6 +127,25 @@ def test_place_spheres_no_overlap_periodic():
     assert np.all(d >= (rr[:, None] + rr[None]) * (1 - 1e-9))
 
 
+def test_place_spheres_no_overlap_with_a_bed_below():
+    # the feeder's case: a box over a bed whose top reaches into it; the pre-filter of the
+    # others by the box must never let a new sphere overlap one of them
+    rng = np.random.default_rng(5)
+    bed_r = np.where(rng.random(600) < 0.8, 1.5e-3, 2.5e-3)
+    bed = rng.random((600, 3)) * (0.06, 0.05, 0.012)
+    r = np.where(rng.random(60) < 0.8, 1.5e-3, 2.5e-3)
+    lo, hi = (0.0, 0.0, 0.008), (0.03, 0.05, 0.02)
+    pos, ok = g.place_spheres(rng, r, lo, hi, bed, bed_r)
+    assert ok.sum() > 30
+    rr = r[ok]
+    d = np.linalg.norm(pos[:, None] - bed[None], axis=2)
+    assert np.all(d >= (rr[:, None] + bed_r[None]) * (1 - 1e-9))
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    assert np.all(d >= (rr[:, None] + rr[None]) * (1 - 1e-9))
+    assert np.all(pos >= np.array(lo) + rr[:, None] - 1e-12) and np.all(pos <= np.array(hi) - rr[:, None] + 1e-12)
+
+
 # ---------------------------------------------------------------- the plate as boxes
 @pytest.mark.parametrize("L,W,a,b,px,py,mx,my", [
     (0.450, 0.308, 3.5e-3, 1e-3, False, False, math.inf, math.inf),   # thesis screen, one box per row
