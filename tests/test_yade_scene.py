@@ -426,3 +426,34 @@ def test_perf_log_one_row_per_frame(box_strip_run):
     assert np.all(np.diff(w) >= 0) and w[-1] > 0
     eng = rows[-1]["engines_s"]
     assert {"iloop", "newton", "collider", "sf_tick"} <= set(eng) and eng["iloop"] > 0
+
+
+def test_full_screen_short_run(tmp_path):
+    # the thesis's own scene as users run it (examples/full_screen.toml, the speed levers on):
+    # 6872 boxes, feed at 7000 beads/s across the 308 mm width, 0.05 s; exact mass balance per
+    # frame, lab-frame export (the frame method adds the screen motion back), the perf log
+    full = os.path.join(ROOT, "examples", "full_screen.toml")
+    p = run_screen(full, tmp_path, "duration_s=0.05", "every_s=0.01", timeout=240)
+    assert p.returncode == 0, p.stderr[-3000:]
+    path = tmp_path / "full_screen.h5"
+    assert schema.validate(path)["status"] == "finished"
+    fr, passage, attrs = frames(path)
+    cfg = json.loads(attrs["config"])
+    assert cfg["scene"]["kind"] == "full" and cfg["vibration"]["method"] == "frame"
+    last = fr[-1]
+    n = len(last["particles"]["id"])
+    # 7000/s for 0.05 s, less what the last tick had not yet placed (a tick every 2000 steps)
+    assert 250 <= last["fed"].sum() <= 351
+    for x in fr:
+        gone = passage["time"] <= x["time"]
+        assert x["fed"].sum() == len(x["particles"]["id"]) + gone.sum()
+    P = last["particles"]
+    assert np.all((P["pos"][:, 1] > 0) & (P["pos"][:, 1] < 0.308))       # fed across the width
+    assert np.ptp(P["pos"][:, 1]) > 0.25
+    # lab frame: the file's screen displacement is the prescribed a sin(w t) vertical stroke
+    t = np.array([x["time"] for x in fr])
+    d = np.array([x["screen"]["displacement"] for x in fr])
+    up = np.array([-math.sin(math.radians(25)), 0, math.cos(math.radians(25))])
+    assert np.allclose(d, 1e-3 * np.sin(2 * math.pi * 4.0 * t)[:, None] * up, atol=1e-9)
+    rows = [json.loads(ln) for ln in open(tmp_path / "full_screen.perf.jsonl")]
+    assert len(rows) == len(fr) and rows[-1]["beads"] == n
