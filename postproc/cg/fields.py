@@ -24,10 +24,12 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, make_dataclass
 
 import numpy as np
 
+from ..compute import Compute, computed_property
+from .config import DEFAULTS as _D, ENGINES, KINETIC_REFERENCES, LINE_RULES
 from .engine import CellList, _expand, default_workers, kernel_sum
 from .kernel import GaussianKernel
 from .separable import block_sum, gauss_sum_1d, grid_sum, rectilinear, single_threaded_blas
@@ -41,9 +43,6 @@ _G4_X, _G4_W = np.polynomial.legendre.leggauss(4)
 _G4_X, _G4_W = 0.5 * (_G4_X + 1), 0.5 * _G4_W
 _G2 = tuple(0.5 * v for v in np.polynomial.legendre.leggauss(2))
 _G2 = (_G2[0] + 0.5, _G2[1])
-LINE_RULES = ("auto", "exact", "split", "gauss2", "gauss3", "gauss4", "gauss6", "gauss8")
-ENGINES = ("auto", "pairs")
-KINETIC_REFERENCES = ("view", "local3d")
 _SPLIT_LIMITS = (0.11, 0.49)   # L/w below which 2, 3 Gauss-Legendre nodes integrate a segment to 1e-7
 # 3-point Gauss-Legendre nodes on [0, 1]: the main term of the 'split' profile rule
 _G3_X, _G3_W = np.polynomial.legendre.leggauss(3)
@@ -90,6 +89,23 @@ def _sym_to_full(a):
     return out
 
 
+def _outer_over(p, rho):
+    """p p / rho (..., 3, 3), 0 where rho = 0 (the rho u u of eq. 5.7)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = p[..., :, None] * p[..., None, :] / rho[..., None, None]
+    return np.where(rho[..., None, None] > 0, out, 0.0)
+
+
+def _div_outer_over(p, rho, dp, drho):
+    """sum_j d/dx_j (p_i p_j / rho) = (dp_i/dx_j u_j + u_i dp_j/dx_j - u_i u_j drho/dx_j), 3D;
+    p (..., 3), rho (...), dp (..., 3, 3) [i, j], drho (..., 3); 0 where rho = 0."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = p / rho[..., None]
+        out = (np.einsum("...ij,...j->...i", dp, u) + u * np.einsum("...jj->...", dp)[..., None]
+               - u * np.einsum("...j,...j->...", u, drho)[..., None])
+    return np.where(rho[..., None] > 0, out, 0.0)
+
+
 def _as(name, a, shape, dtype=float):
     try:
         a = np.asarray(a, dtype)
@@ -102,77 +118,126 @@ def _as(name, a, shape, dtype=float):
     return a
 
 
-@dataclass
-class CGFields:
+# -- the fields: one declarative table ---------------------------------------------------------
+def _sym6(v):
+    """(N, 3) -> the 6 components (_SYM order) of v (x) v."""
+    return np.column_stack([v[:, i] * v[:, j] for i, j in _SYM])
+
+
+def _velocity(f):
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(f.density[:, None] > 0, f.momentum / f.density[:, None], np.nan)
+
+
+def _temperature(f):
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(f.density > 0, np.trace(f.kinetic_stress, axis1=1, axis2=2) / (3 * f.density), np.nan)
+
+
+def _velocity_gradient(f):
+    if f.momentum_gradient is None:
+        return None
+    u = f.velocity
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (f.momentum_gradient - u[:, :, None] * f.density_gradient[:, None, :]) / f.density[:, None, None]
+
+
+def _shear_rate(f):
+    if f.momentum_gradient is None or 2 not in f.axes:
+        return None
+    return f.velocity_gradient[:, 0, f.axes.index(2)]
+
+
+@dataclass(frozen=True)
+class Field:
+    """One CG field.  source: where its additive sum comes from ("particle": point sources with
+    per-particle weights `weight(mass, volume, velocity)`, "contact": the contact line integrals,
+    "wall": the wall contacts' forces, "divergence": div sigma (optional, 3D), "derived": a
+    function `derive(CGFields)` of the additive ones); rank 0/1/2; symmetric rank-2 fields are
+    summed as 6 components; gradient: the analytic gradient wrt the kept coordinates is summed
+    too (field `<name>_gradient`, shape + (D,)); fluctuation: the weight takes the velocity
+    fluctuation about the kinetic reference (separately for the mixture and each constituent)
+    instead of the velocity; output: listed by CGFields.as_dict (VTK / CSV output)."""
+    name: str
+    rank: int
+    source: str
+    gradient: bool = False
+    gradient_output: bool = False
+    symmetric: bool = False
+    fluctuation: bool = False
+    weight: object = None
+    derive: object = None
+    output: bool = True
+    doc: str = ""
+
+    @property
+    def ncomp(self):
+        return (1, 3, 6 if self.symmetric else 9)[self.rank]
+
+    @property
+    def additive(self):
+        return self.source != "derived"
+
+
+# Adding a field = one entry here (MercuryDPM CG's Fields axis).  Order = CGFields' positional order.
+FIELDS = (
+    Field("density", 0, "particle", gradient=True, gradient_output=True,
+          weight=lambda m, V, v: m[:, None], doc="rho = sum m_i psi_i (eq. 3.4) [kg/m^3]"),
+    Field("volume_fraction", 0, "particle", weight=lambda m, V, v: V[:, None],
+          doc="phi = sum V_i psi_i (eq. 3.8)"),
+    Field("momentum", 1, "particle", gradient=True, weight=lambda m, V, v: m[:, None] * v,
+          doc="p = sum m_i v_i psi_i (eq. 3.9) [kg/(m^2 s)]"),
+    Field("kinetic_stress", 2, "particle", symmetric=True, fluctuation=True,
+          weight=lambda m, V, v: m[:, None] * _sym6(v),
+          doc="sum m_i v'_i v'_i psi_i, v' about the kinetic reference (eq. 5.7 for 'point') [Pa]"),
+    Field("contact_stress", 2, "contact", doc="- sum F (x) b L over contact halves (Weinhart 2012 eq. 26) [Pa]"),
+    Field("boundary_force", 1, "wall", doc="t = sum F_w psi(r - c_w) (Weinhart 2012 eq. 30) [N/m^3]"),
+    Field("stress_divergence", 1, "divergence", doc="div sigma (stress_divergence=True, 3D) [N/m^3]"),
+    Field("velocity", 1, "derived", derive=_velocity, doc="u = p / rho (eq. 3.10); NaN where rho = 0 [m/s]"),
+    Field("stress", 2, "derived", derive=lambda f: f.kinetic_stress + f.contact_stress,
+          doc="kinetic + contact stress, compression-positive [Pa]"),
+    Field("temperature", 0, "derived", derive=_temperature,
+          doc="T = tr(kinetic stress) / (3 rho); NaN where rho = 0 [m^2/s^2]"),
+    Field("velocity_gradient", 2, "derived", derive=_velocity_gradient,
+          doc="du_a/dx_k (M, 3, D) from the analytic derivative of psi [1/s]"),
+    Field("shear_rate", 0, "derived", derive=_shear_rate,
+          doc="du_x/dz (M,) if z is kept [1/s]"),
+)
+FIELD = {f.name: f for f in FIELDS}
+PARTICLE_FIELDS = tuple(f for f in FIELDS if f.source == "particle")
+
+
+def _additive_names():
+    out = [f.name for f in FIELDS if f.additive and f.source != "divergence"]
+    out += [f.name + "_gradient" for f in FIELDS if f.gradient]
+    out += [f.name for f in FIELDS if f.source == "divergence"]
+    return tuple(out)
+
+
+ADDITIVE = _additive_names()
+
+
+class _FieldsBase:
     """Fields at M evaluation points.  Shapes: scalars (M,), vectors (M, 3), tensors (M, 3, 3);
-    gradients are with respect to the kept coordinates `axes` (last axis of length D)."""
-    axes: tuple
-    density: np.ndarray
-    volume_fraction: np.ndarray
-    momentum: np.ndarray
-    kinetic_stress: np.ndarray
-    contact_stress: np.ndarray
-    boundary_force: np.ndarray
-    density_gradient: np.ndarray = None
-    momentum_gradient: np.ndarray = None
-    stress_divergence: np.ndarray = None
-
-    @property
-    def velocity(self):
-        """u = momentum / density (eq. 3.10); NaN where density is 0."""
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(self.density[:, None] > 0, self.momentum / self.density[:, None], np.nan)
-
-    @property
-    def stress(self):
-        """Total (kinetic + contact) stress, compression-positive [Pa]."""
-        return self.kinetic_stress + self.contact_stress
-
-    @property
-    def temperature(self):
-        """Granular temperature T = tr(kinetic stress) / (3 rho) [m^2/s^2]; NaN where empty."""
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(self.density > 0, np.trace(self.kinetic_stress, axis1=1, axis2=2)
-                            / (3 * self.density), np.nan)
-
-    @property
-    def velocity_gradient(self):
-        """du_a/dx_k (M, 3, D) = (d p_a/dx_k - u_a d rho/dx_k) / rho, from the kernel's analytic
-        derivative; [:, 0, axes.index(2)] is the shear rate du_x/dz."""
-        if self.momentum_gradient is None:
-            return None
-        u = self.velocity
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return (self.momentum_gradient - u[:, :, None] * self.density_gradient[:, None, :]) \
-                / self.density[:, None, None]
-
-    @property
-    def shear_rate(self):
-        """du_x/dz (M,) if z is a kept coordinate, else None."""
-        if self.momentum_gradient is None or 2 not in self.axes:
-            return None
-        return self.velocity_gradient[:, 0, self.axes.index(2)]
+    gradients are with respect to the kept coordinates `axes` (last axis of length D).  The
+    attributes are the additive fields of FIELDS (and `<name>_gradient`); derived fields are
+    properties computed from them."""
 
     def as_dict(self):
-        """name -> array, every field, derived ones included (for output)."""
-        d = {"density": self.density, "volume_fraction": self.volume_fraction,
-             "momentum": self.momentum, "velocity": self.velocity,
-             "kinetic_stress": self.kinetic_stress, "contact_stress": self.contact_stress,
-             "stress": self.stress, "temperature": self.temperature,
-             "boundary_force": self.boundary_force}
-        if self.momentum_gradient is not None:
-            d["density_gradient"] = self.density_gradient
-            d["velocity_gradient"] = self.velocity_gradient
-            if self.shear_rate is not None:
-                d["shear_rate"] = self.shear_rate
-        if self.stress_divergence is not None:
-            d["stress_divergence"] = self.stress_divergence
+        """name -> array, every output field of FIELDS that is available (derived ones included;
+        a field's gradient right after it), for output."""
+        d = {}
+        for f in FIELDS:
+            for name, want in ((f.name, f.output), (f.name + "_gradient", f.gradient_output)):
+                v = getattr(self, name, None) if want else None
+                if v is not None:
+                    d[name] = v
         return d
 
     @staticmethod
     def additive():
-        return ("density", "volume_fraction", "momentum", "kinetic_stress", "contact_stress",
-                "boundary_force", "density_gradient", "momentum_gradient", "stress_divergence")
+        """Names of the additive fields (time averages average these), in positional order."""
+        return ADDITIVE
 
     def combine(self, others, weights):
         """Weighted sum of the additive fields of several CGFields (time averages)."""
@@ -181,6 +246,78 @@ class CGFields:
             vals = [getattr(o, name) for o in others]
             kw[name] = None if vals[0] is None else sum(w * v for w, v in zip(weights, vals))
         return CGFields(**kw)
+
+    def zeros_like(self):
+        """The same fields, all zero (a constituent absent from a frame)."""
+        return CGFields(self.axes, *(None if getattr(self, n) is None else np.zeros_like(getattr(self, n))
+                                     for n in self.additive()))
+
+
+def _make_fields_class():
+    req = [f.name for f in FIELDS if f.additive and f.source != "divergence"]
+    spec = [("axes", tuple)] + [(n, np.ndarray) for n in req]
+    spec += [(n, np.ndarray, None) for n in ADDITIVE if n not in req]
+    cls = make_dataclass("CGFields", spec, bases=(_FieldsBase,))
+    for f in FIELDS:
+        if f.source == "derived":
+            setattr(cls, f.name, property(f.derive, doc=f.doc))
+    cls.__module__ = __name__
+    cls.__doc__ = _FieldsBase.__doc__
+    return cls
+
+
+CGFields = _make_fields_class()
+
+
+class _Columns:
+    """Column layout of the per-particle weight matrix, derived from FIELDS: one block per
+    particle field (two for fluctuation fields: about the mixture's and the constituent's
+    reference), the gradient columns, and for stress_divergence the full 9-component kinetic
+    weights of both references."""
+
+    def __init__(self, want_div):
+        self.blocks = {}            # (name, ref) -> slice; ref "mix" / "par" / None
+        off = 0
+        for f in PARTICLE_FIELDS:
+            for ref in (("mix", "par") if f.fluctuation else (None,)):
+                self.blocks[(f.name, ref)] = slice(off, off + f.ncomp)
+                off += f.ncomp
+        self.grad = {}              # name -> positions in grad_cols
+        cols = []
+        for f in PARTICLE_FIELDS:
+            if f.gradient:
+                s = self.blocks[(f.name, None)]
+                self.grad[f.name] = slice(len(cols), len(cols) + f.ncomp)
+                cols += list(range(s.start, s.stop))
+        self.div = {}
+        if want_div:
+            for ref in ("mix", "par"):
+                self.div[ref] = slice(off, off + 9)
+                off += 9
+        self.n = off
+        self.grad_cols = cols + [c for ref in ("mix", "par") if ref in self.div
+                                 for c in range(self.div[ref].start, self.div[ref].stop)]
+
+    def weights(self, mass, vol, vel, fluct):
+        """(N, n) weights; fluct {"mix": v', "par": v'} the fluctuation velocities."""
+        cols = []
+        for (name, ref) in self.blocks:
+            f = FIELD[name]
+            cols.append(f.weight(mass, vol, fluct[ref] if ref else vel))
+        for ref in self.div:
+            v = fluct[ref]
+            cols.append(mass[:, None] * (v[:, :, None] * v[:, None, :]).reshape(-1, 9))
+        return np.column_stack(cols) if cols else np.zeros((mass.size, 0))
+
+    def value(self, res, name, ref=None):
+        """(M, G, shape) of a particle field from the summed columns."""
+        f = FIELD[name]
+        a = res[:, :, self.blocks[(name, ref)]]
+        if f.rank == 0:
+            return a[:, :, 0]
+        if f.rank == 2:
+            return _sym_to_full(a) if f.symmetric else a.reshape(a.shape[:2] + (3, 3))
+        return a
 
 
 # -- inputs ------------------------------------------------------------------------------
@@ -276,7 +413,7 @@ def _images(starts, ends, cell, reach, origin=np.zeros(3)):
 
 
 # -- the core -----------------------------------------------------------------------------
-class CoarseGrainer:
+class CoarseGrainer(Compute):
     """Gaussian coarse-graining of one frame at arbitrary points (freud style: configure, then
     compute(...) returns self; results as properties).
 
@@ -304,12 +441,20 @@ class CoarseGrainer:
     z_i) for a plane, the 3D field for a grid), so that the kinetic stress, the velocity and the
     density belong to one continuum description; "local3d" the full 3D kernel's velocity at the
     particle whatever the view (the definition before 2026-12; it also removes mean-flow
-    variations inside the window).  Identical on 3D grids.
+    variations inside the window).  Identical on 3D grids.  "point": about the CG velocity
+    u(r) at the evaluation point r (thesis eq. 5.7; Weinhart et al. 2012; MercuryCG):
+    kinetic stress = momentum flux sum m v v psi - rho u u at r, which keeps the CG momentum
+    balance d_t p + div(rho u u + sigma) = rho g + t exact; it includes the mean-flow variation
+    inside the kernel (rho (du/dz)^2 w^2 in a shear flow).  It needs no velocity at the
+    particles, so it is also the fastest.
     """
 
-    def __init__(self, width=5e-3, cutoff=3.0, axes=(0, 1, 2), windows=None, gradients=True,
-                 stress_divergence=False, workers=None, chunk_pairs=262_144, progress=False,
-                 engine="auto", line_rule="auto", kinetic_reference="view"):
+    _results = "_total"
+
+    def __init__(self, width=_D.width, cutoff=_D.cutoff, axes=(0, 1, 2), windows=None,
+                 gradients=_D.gradients, stress_divergence=_D.stress_divergence, workers=_D.workers,
+                 chunk_pairs=_D.chunk_pairs, progress=_D.progress, engine=_D.engine,
+                 line_rule=_D.line_rule, kinetic_reference=_D.kinetic_reference):
         self.kernel = GaussianKernel(float(width), float(cutoff))
         axes = tuple(int(a) for a in axes)
         if not axes or len(set(axes)) != len(axes) or any(a not in (0, 1, 2) for a in axes):
@@ -814,12 +959,14 @@ class CoarseGrainer:
             pool = ThreadPoolExecutor(1)
             fut = pool.submit(contact_part)
             pool.shutdown(wait=False)        # the thread ends with its task, whatever happens here
-        # (1) CG velocity at every particle's own position (the view's kernel or the 3D one), mixture
-        #     and constituent
+        # (1) the fluctuation velocities: about the CG velocity at every particle's own position
+        #     (the view's kernel or the 3D one; mixture and constituent), or none ("point": the
+        #     momentum flux is summed and rho u u at the point subtracted below)
+        point = self.kinetic_reference == "point"
         pidx, pshift = _images(pos, pos, cell, reach, corg)
         xp = pos[pidx] + pshift
         gp = species[pidx]
-        if N:
+        if N and not point:
             mv = np.column_stack([mass, mass[:, None] * vel])[pidx]
             if self.kinetic_reference == "view" and len(self.axes) < 3:
                 at = self._view_at_particles(pos, xp, mv, gp, G)
@@ -835,45 +982,44 @@ class CoarseGrainer:
                 mix = at.sum(1)
                 u_mix = mix[:, 1:] / mix[:, :1]
             u_own = u_part[np.arange(N), species]
-            vm = vel - np.nan_to_num(u_mix)
-            vp = vel - np.nan_to_num(u_own)
+            fluct = {"mix": vel - np.nan_to_num(u_mix), "par": vel - np.nan_to_num(u_own)}
         else:
-            vm = vp = np.zeros((0, 3))
-        kin_m = np.column_stack([mass * vm[:, i] * vm[:, j] for i, j in _SYM]) if N else np.zeros((0, 6))
-        kin_p = np.column_stack([mass * vp[:, i] * vp[:, j] for i, j in _SYM]) if N else np.zeros((0, 6))
-        # (2) particle fields: m, V, m v, kinetic (mixture fluctuation), kinetic (partial)
-        W = np.column_stack([mass, vol, mass[:, None] * vel, kin_m, kin_p])[pidx] if N \
-            else np.zeros((0, 17))
-        grad_cols = [0, 2, 3, 4] if self.gradients else None
-        if self.want_div:
-            # div of kinetic stress: d/dx_j of m v'_i v'_j: columns appended per (i, j)
-            full_m = np.column_stack([mass * vm[:, i] * vm[:, j] for i in range(3) for j in range(3)])
-            full_p = np.column_stack([mass * vp[:, i] * vp[:, j] for i in range(3) for j in range(3)])
-            W = np.column_stack([W, full_m[pidx], full_p[pidx]]) if N else np.zeros((0, 35))
-        if self.want_div:
-            grad_cols = (grad_cols or []) + list(range(17, 35))
+            fluct = {"mix": vel, "par": vel}
+        # (2) particle fields: the weight columns of FIELDS (_Columns), summed at the points
+        lay = _Columns(self.want_div)
+        W = lay.weights(mass, vol, vel, fluct)[pidx]
+        grad_cols = lay.grad_cols if (self.gradients or self.want_div) else None
         if rect is not None:
             res = self._grid_point_sources(rect, xp, W, gp, G, grad_cols=grad_cols)
         else:
             res = self._point_sources(cells(), xp, W, gp, G, grad_cols=grad_cols)
-        nW = W.shape[1]
         M = pts.shape[0]
-        self._raw = {}
-        rho, phi, mom = res[:, :, 0], res[:, :, 1], res[:, :, 2:5]
-        kin_mix = _sym_to_full(res[:, :, 5:11])
-        kin_par = _sym_to_full(res[:, :, 11:17])
+        val = {f.name: lay.value(res, f.name) for f in PARTICLE_FIELDS if not f.fluctuation}
+        kin_mix = lay.value(res, "kinetic_stress", "mix")
+        kin_par = lay.value(res, "kinetic_stress", "par")
+        grads = {}
         if grad_cols is not None:
-            g = res[:, :, nW:].reshape(M, G, D, len(grad_cols))
-            if self.gradients:
-                drho = g[:, :, :, 0]
-                dmom = np.transpose(g[:, :, :, 1:4], (0, 1, 3, 2))
+            g = res[:, :, lay.n:].reshape(M, G, D, len(grad_cols))
+            for name, sl in lay.grad.items():        # (M, G, shape..., D)
+                gg = np.moveaxis(g[:, :, :, sl], 2, -1)
+                grads[name] = gg[:, :, 0] if FIELD[name].rank == 0 else gg
             if self.want_div:
-                dk = g[:, :, :, -18:]
-                # sum_j d/dx_j (m v'_i v'_j)
-                dkm = dk[..., :9].reshape(M, G, 3, 3, 3)        # (M,G,deriv j, i, jj)
-                dkp = dk[..., 9:].reshape(M, G, 3, 3, 3)
-                div_kin_m = np.einsum("mgjij->mgi", dkm)
+                nd = len(grad_cols) - 18
+                dkm = g[:, :, :, nd:nd + 9].reshape(M, G, 3, 3, 3)     # (M, G, deriv j, i, jj)
+                dkp = g[:, :, :, nd + 9:].reshape(M, G, 3, 3, 3)
+                div_kin_m = np.einsum("mgjij->mgi", dkm)               # sum_j d/dx_j (m v'_i v'_j)
                 div_kin_p = np.einsum("mgjij->mgi", dkp)
+        rho, mom = val["density"], val["momentum"]
+        if point:
+            # eq. 5.7: K = sum m v v psi - rho u u = flux - p p / rho at the point, per constituent
+            # and for the mixture (its flux is the constituents' sum); div(p p / rho) likewise
+            kin_mix = kin_mix.sum(1, keepdims=True) - _outer_over(mom.sum(1, keepdims=True), rho.sum(1, keepdims=True))
+            kin_par = kin_par - _outer_over(mom, rho)
+            if self.want_div:
+                div_kin_m = div_kin_m.sum(1, keepdims=True) - _div_outer_over(
+                    mom.sum(1, keepdims=True), rho.sum(1, keepdims=True),
+                    grads["momentum"].sum(1, keepdims=True), grads["density"].sum(1, keepdims=True))
+                div_kin_p = div_kin_p - _div_outer_over(mom, rho, grads["momentum"], grads["density"])
         if fut is not None:
             cs = fut.result()
         else:
@@ -886,17 +1032,22 @@ class CoarseGrainer:
         bf = self._grid_point_sources(rect, *wargs) if rect is not None else \
             self._point_sources(cells(), *wargs, label="walls")
         # assemble: partial fields per constituent g, mixture = sum (kinetic about the mixture)
-        zeros = lambda *s: np.zeros((M,) + s)
-        self._partial = []
-        for gi in range(G):
-            self._partial.append(CGFields(
-                self.axes, rho[:, gi], phi[:, gi], mom[:, gi], kin_par[:, gi], csig[:, gi], bf[:, gi],
-                drho[:, gi] if self.gradients else None, dmom[:, gi] if self.gradients else None,
-                (div_kin_p[:, gi] + cs[:, gi, 9:12]) if self.want_div else None))
-        self._total = CGFields(
-            self.axes, rho.sum(1), phi.sum(1), mom.sum(1), kin_mix.sum(1), csig.sum(1), bf.sum(1),
-            drho.sum(1) if self.gradients else None, dmom.sum(1) if self.gradients else None,
-            (div_kin_m.sum(1) + cs[:, :, 9:12].sum(1)) if self.want_div else None)
+        per = dict(val, contact_stress=csig, boundary_force=bf)
+        if self.gradients:
+            per.update({n + "_gradient": v for n, v in grads.items()})
+        if self.want_div:
+            per["stress_divergence"] = div_kin_p + cs[:, :, 9:12]
+
+        def pick(gi):
+            kw = {n: v[:, gi] for n, v in per.items()}
+            kw["kinetic_stress"] = kin_par[:, gi]
+            return CGFields(self.axes, **kw)
+        self._partial = [pick(gi) for gi in range(G)]
+        tot = {n: v.sum(1) for n, v in per.items()}
+        tot["kinetic_stress"] = kin_mix.sum(1)
+        if self.want_div:
+            tot["stress_divergence"] = div_kin_m.sum(1) + cs[:, :, 9:12].sum(1)
+        self._total = CGFields(self.axes, **tot)
         return self
 
     def _cell_size(self, pts):
@@ -913,19 +1064,15 @@ class CoarseGrainer:
         return size
 
     # -- results ----------------------------------------------------------------------
-    @property
+    @computed_property
     def fields(self) -> CGFields:
         """Fields of the whole mixture."""
-        if self._total is None:
-            raise RuntimeError("call compute(...) first")
         return self._total
 
-    @property
+    @computed_property
     def partial(self) -> list:
         """Partial fields of each constituent (species index -> CGFields); they sum to the
         mixture's except the kinetic stress (fluctuations about each constituent's velocity)."""
-        if self._partial is None:
-            raise RuntimeError("call compute(...) first")
         return self._partial
 
     def select(self, species=None) -> CGFields:
@@ -936,26 +1083,16 @@ class CoarseGrainer:
             # a constituent absent from the frame: empty fields
             if species < 0:
                 raise ValueError("species: must be a non-negative index, got %d" % species)
-            f = self.fields
-            return CGFields(f.axes, *(np.zeros_like(getattr(f, n)) if getattr(f, n) is not None else None
-                                      for n in CGFields.additive()))
+            return self.fields.zeros_like()
         return self.partial[species]
 
-    density = property(lambda self: self.fields.density)
-    volume_fraction = property(lambda self: self.fields.volume_fraction)
-    momentum = property(lambda self: self.fields.momentum)
-    velocity = property(lambda self: self.fields.velocity)
-    kinetic_stress = property(lambda self: self.fields.kinetic_stress)
-    contact_stress = property(lambda self: self.fields.contact_stress)
-    stress = property(lambda self: self.fields.stress)
-    temperature = property(lambda self: self.fields.temperature)
-    velocity_gradient = property(lambda self: self.fields.velocity_gradient)
-    shear_rate = property(lambda self: self.fields.shear_rate)
-    boundary_force = property(lambda self: self.fields.boundary_force)
-    stress_divergence = property(lambda self: self.fields.stress_divergence)
+
+# the mixture's fields as properties of the CoarseGrainer (density, velocity, stress, ...)
+for _f in FIELDS:
+    setattr(CoarseGrainer, _f.name, property(lambda self, n=_f.name: getattr(self.fields, n), doc=_f.doc))
 
 
-def coarse_grain(particles, contacts, points, width=5e-3, cutoff=3.0, species=None, cell=None,
+def coarse_grain(particles, contacts, points, width=_D.width, cutoff=_D.cutoff, species=None, cell=None,
                  cell_origin=None, **options) -> CGFields:
     """Fields of one frame at points (M, 3): all particles (species=None) or one constituent's
     partial fields (species=index).  See CoarseGrainer for options and conventions."""

@@ -33,7 +33,8 @@ _BLAS_LOCK = threading.Lock()
 def _openblas():
     """(set, get) thread-count functions of the OpenBLAS that numpy loaded, or None."""
     try:
-        maps = open("/proc/self/maps").read()
+        with open("/proc/self/maps") as fh:
+            maps = fh.read()
     except OSError:
         return None
     for path in sorted(set(re.findall(r"(/\S*openblas\S*\.so\S*)", maps))):
@@ -143,6 +144,8 @@ def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=
     if not np.all(ok):
         x, lo, hi, group, jlo, jhi = x[ok], lo[ok], hi[ok], group[ok], jlo[ok], jhi[ok]
         widx, wscale = widx[ok], wscale[ok]
+    if x.shape[0] == 0:                  # no source reaches the grid (issue 14, bug 1)
+        return np.zeros((M, G, nout))
 
     def weights(idx):
         return W[widx[idx]] * wscale[idx, None]

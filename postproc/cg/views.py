@@ -15,29 +15,11 @@ mass-weighted <momentum> / <density>.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from ..compute import Compute, computed_property
+from .config import CGConfig
 from .fields import CGFields, CoarseGrainer
-
-
-@dataclass(frozen=True)
-class CGConfig:
-    """Kernel and execution settings shared by the views.  width: kernel standard deviation w
-    [m] (default 5 mm = the large diameter, as the thesis); cutoff: in units of w; engine and
-    line_rule, kinetic_reference: see CoarseGrainer ("auto": the exact separable fast paths,
-    docs/cg-performance.md; "view": kinetic fluctuations about the view's own velocity field)."""
-    width: float = 5e-3
-    cutoff: float = 3.0
-    gradients: bool = True
-    stress_divergence: bool = False
-    workers: int | None = None
-    chunk_pairs: int = 262_144
-    progress: bool = False
-    engine: str = "auto"
-    line_rule: str = "auto"
-    kinetic_reference: str = "view"
 
 
 def time_average(fields_list, weights=None) -> CGFields:
@@ -64,17 +46,13 @@ def _frame_parts(frame):
     raise ValueError("frame: expected a postproc.io.Frame or a (particles, contacts[, cell]) tuple")
 
 
-class _View:
+class _View(Compute):
     axes = (0, 1, 2)
+    _results = "_fields"
 
     def __init__(self, config: CGConfig | None = None, windows=None, **overrides):
         cfg = config or CGConfig()
-        if overrides:
-            bad = [k for k in overrides if k not in CGConfig.__dataclass_fields__]
-            if bad:
-                raise ValueError("%s: not a CGConfig setting (%s)" % (bad[0], ", ".join(CGConfig.__dataclass_fields__)))
-            cfg = CGConfig(**{**cfg.__dict__, **overrides})
-        self.config = cfg
+        self.config = cfg.replace(**overrides) if overrides else cfg
         self._windows = dict(windows or {})
         self._fields = None
         self._partial = None
@@ -101,11 +79,7 @@ class _View:
 
     def _one(self, frame):
         parts, cont, cell, corg, t = _frame_parts(frame)
-        c = self.config
-        cg = CoarseGrainer(c.width, c.cutoff, axes=self.axes, windows=self._windows_for(parts, cell, corg),
-                           gradients=c.gradients, stress_divergence=c.stress_divergence,
-                           workers=c.workers, chunk_pairs=c.chunk_pairs, progress=c.progress,
-                           engine=c.engine, line_rule=c.line_rule, kinetic_reference=c.kinetic_reference)
+        cg = CoarseGrainer(axes=self.axes, windows=self._windows_for(parts, cell, corg), **self.config.kwargs())
         cg.compute(parts, cont, self.points, cell=cell, cell_origin=corg)
         return t, cg.fields, cg.partial
 
@@ -134,26 +108,18 @@ class _View:
         for g in range(G):
             have = [s[2][g] for s in series if len(s[2]) > g]
             # a constituent absent in some frames contributes zeros there
-            zero = None
-            if len(have) < len(series):
-                f0 = series[0][1]
-                zero = CGFields(f0.axes, *(None if getattr(f0, n) is None else np.zeros_like(getattr(f0, n))
-                                           for n in CGFields.additive()))
+            zero = series[0][1].zeros_like() if len(have) < len(series) else None
             lst = [s[2][g] if len(s[2]) > g else zero for s in series]
             self._partial.append(time_average(lst))
         self.series = series if keep_series else []
         return self
 
-    @property
+    @computed_property
     def fields(self) -> CGFields:
-        if self._fields is None:
-            raise RuntimeError("call compute(...) or compute_series(...) first")
         return self._fields
 
-    @property
+    @computed_property
     def partial(self):
-        if self._partial is None:
-            raise RuntimeError("call compute(...) or compute_series(...) first")
         return self._partial
 
     def __getattr__(self, name):
