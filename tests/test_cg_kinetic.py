@@ -165,3 +165,96 @@ def test_uniform_grid_transform_equals_dense(K, n, h_over_w, cutoff, seed):
         scale = max(np.abs(W).sum() * k.norm1d, 1e-300)
         assert np.abs(out[:, gi, :3] - ref).max() <= 1e-11 * scale
         assert np.abs(out[:, gi, 3:] - dref).max() <= 1e-11 * scale / w
+
+
+# -- kinetic_reference="point" (thesis eq. 5.7; Weinhart et al. 2012; MercuryCG) -------------------
+def test_point_reference_is_the_momentum_flux_minus_rho_u_u(frame):
+    """K(r) = sum m v v psi(r - r_i) - p p / rho at r, for the mixture and each constituent
+    (fluctuations about that constituent's CG velocity at r), against a dense numpy sum."""
+    from postproc.cg import coarse_grain, CoarseGrainer
+    P, C = frame
+    k = GaussianKernel(3e-3, 3.0)
+    rng = np.random.default_rng(2)
+    pts = rng.uniform([0, 0, 0], [0.03, 0.02, 0.025], (40, 3))
+    cg = CoarseGrainer(3e-3, 3.0, kinetic_reference="point").compute(P, C, pts)
+    psi = k.psi(pts[:, None, :] - P["pos"][None])                       # (M, N)
+    m, v = P["mass"], P["vel"]
+    for sel, f in [(np.ones(len(m), bool), cg.fields)] + [(P["species"] == s, cg.partial[s]) for s in (0, 1)]:
+        ps = psi[:, sel]
+        rho = ps @ m[sel]
+        p = ps @ (m[sel, None] * v[sel])
+        flux = np.einsum("mi,i,ia,ib->mab", ps, m[sel], v[sel], v[sel])
+        K = flux - p[:, :, None] * p[:, None, :] / np.where(rho > 0, rho, 1)[:, None, None]
+        assert np.abs(f.kinetic_stress - K).max() <= 1e-10 * np.abs(flux).max()
+        assert np.allclose(f.kinetic_stress + np.einsum("ma,mb,m->mab", f.momentum, f.momentum,
+                                                        1 / np.where(f.density > 0, f.density, 1)),
+                           flux, rtol=0, atol=1e-10 * np.abs(flux).max())
+    # the scattered-point (pair engine) and the grid paths agree
+    x = np.linspace(0.0, 0.03, 5); y = np.linspace(0.0, 0.02, 4); z = np.linspace(0.0, 0.025, 6)
+    a = Grid3D(x, y, z, width=3e-3, kinetic_reference="point").compute((P, C)).fields.kinetic_stress
+    X = np.column_stack([q.ravel() for q in np.meshgrid(x, y, z, indexing="ij")])
+    b = coarse_grain(P, C, X, width=3e-3, kinetic_reference="point", engine="pairs").kinetic_stress
+    assert np.abs(a - b).max() <= 1e-10 * np.abs(b).max()
+
+
+def test_point_reference_in_uniform_shear_is_rho_gamma2_w2():
+    """Uniform shear v_x = gamma z without fluctuations on a periodic lattice: about the CG
+    velocity at the point r the kinetic stress is the mean shear inside the kernel,
+    K_xx = rho gamma^2 Var(kernel) = rho gamma^2 w^2 (1 - 2 a phi(a) / erf(a / sqrt 2)) for a
+    cut at a = c / w (the variance of the cut Gaussian), all other components 0; about the
+    profile's velocity at each particle ('view') it vanishes."""
+    from test_cg_synth import lattice
+    a_, n, gamma = 1e-3, (8, 8, 60), 20.0
+    P = lattice(n=n, a=a_, r=0.45 * a_)
+    P["vel"][:, 0] = gamma * P["pos"][:, 2]
+    cell = (n[0] * a_, n[1] * a_, 0.0)
+    w, cut = 2e-3, 4.0
+    z = np.linspace(0.025, 0.035, 6)                                    # the bulk, > c from the ends
+    f = DepthProfile(z, width=w, cutoff=cut, kinetic_reference="point").compute((P, None, cell)).fields
+    var = w ** 2 * (1 - 2 * cut * np.exp(-0.5 * cut ** 2) / np.sqrt(2 * np.pi) / erf(cut / np.sqrt(2)))
+    # the lattice samples the cut kernel (its jump at c): 1e-3 of the continuum value
+    assert np.allclose(f.kinetic_stress[:, 0, 0], f.density * gamma ** 2 * var, rtol=1e-3)
+    k = GaussianKernel(w, cut)
+    zi = np.unique(P["pos"][:, 2])
+    gz = g1(k, z[:, None] - zi[None])                                  # the layers' weights
+    zbar = (gz @ zi) / gz.sum(1)
+    exact = f.density * gamma ** 2 * ((gz * (zi[None] - zbar[:, None]) ** 2).sum(1) / gz.sum(1))
+    assert np.allclose(f.kinetic_stress[:, 0, 0], exact, rtol=1e-9)
+    rest = f.kinetic_stress.copy(); rest[:, 0, 0] = 0
+    assert np.abs(rest).max() <= 1e-9 * f.kinetic_stress[:, 0, 0].max()
+    view = DepthProfile(z, width=w, cutoff=cut).compute((P, None, cell)).fields
+    assert np.abs(view.kinetic_stress).max() <= 1e-6 * f.kinetic_stress[:, 0, 0].max()
+
+
+def test_point_reference_keeps_the_momentum_balance_exact():
+    """Free-streaming particles (no forces): d p / dt = - div(rho u u + K) exactly for the
+    eq. 5.7 kinetic stress (Weinhart et al. 2012 eq. 17-20), checked with a central time
+    difference of two frames against the analytic divergence (stress_divergence, gradients) on
+    a 3D grid; the fluctuations about each particle's own CG velocity ('view' = 'local3d' on a
+    grid) break it by orders of magnitude more."""
+    from test_cg_synth import grid
+    rng = np.random.default_rng(5)
+    n = 60
+    pos = rng.uniform(0.005, 0.025, (n, 3))
+    vel = rng.normal(0, 0.2, (n, 3)); vel[:, 0] += 30.0 * pos[:, 2]
+    P = dict(id=np.arange(n), species=rng.integers(0, 2, n), radius=np.full(n, 1e-3),
+             mass=np.full(n, 1e-5), pos=pos, vel=vel)
+    pts, _ = grid((0.008,) * 3, (0.022,) * 3, 2e-3)
+    pts = pts + np.array([np.sqrt(2), np.sqrt(3), np.sqrt(5)]) * 1e-5
+    dt = 1e-6
+    kw = dict(width=3e-3, cutoff=7.0, stress_divergence=True)          # 7w: the kernel's jump ~1e-11
+    from postproc.cg import coarse_grain
+    resid = {}
+    for ref in ("point", "view"):
+        f = coarse_grain(P, None, pts, kinetic_reference=ref, **kw)
+        fp = coarse_grain(dict(P, pos=pos + vel * dt), None, pts, kinetic_reference=ref, **kw)
+        fm = coarse_grain(dict(P, pos=pos - vel * dt), None, pts, kinetic_reference=ref, **kw)
+        dpdt = (fp.momentum - fm.momentum) / (2 * dt)
+        u = f.velocity
+        dp, drho = f.momentum_gradient, f.density_gradient                # [i, j] = d p_i / d x_j
+        div_puu = (np.einsum("mij,mj->mi", dp, u) + u * np.einsum("mjj->m", dp)[:, None]
+                   - u * np.einsum("mj,mj->m", u, drho)[:, None])
+        r = dpdt + div_puu + f.stress_divergence
+        resid[ref] = np.abs(r).max() / np.abs(dpdt).max()
+    assert resid["point"] <= 1e-6
+    assert resid["view"] >= 1e-2             # measured 0.17 of dp/dt; point: 3e-8 (the time step's dt^2)
