@@ -24,18 +24,31 @@ def _common(p):
     p.add_argument("--t0", type=float, default=None, help="start of the time window [s] (default: second half)")
     p.add_argument("--t1", type=float, default=None, help="end of the time window [s]")
     p.add_argument("--stride", type=int, default=1, help="every n-th frame")
-    p.add_argument("--width", type=float, default=5e-3, help="CG kernel width w [m] (default 5 mm)")
-    p.add_argument("--cutoff", type=float, default=3.0, help="kernel cut-off in units of w")
     p.add_argument("--spacing", type=float, default=1e-3, help="grid spacing [m]")
-    _cg_rules(p)
+    add_cg_options(p)
 
 
-def _cg_rules(p):
-    p.add_argument("--kinetic-reference", choices=("view", "local3d"), default="view",
-                   help="velocity the kinetic fluctuations are taken about: the view's own field "
-                        "(default) or the 3D kernel's at each particle (docs/coarse-graining.md)")
-    p.add_argument("--line-rule", choices=("auto", "split", "gauss2", "gauss4", "exact"), default="auto",
-                   help="contact line integral: auto = split (exact) for profiles, gauss2 for planes/grids")
+def add_cg_options(p, base=None):
+    """--width, --cutoff, --engine, --line-rule, --kinetic-reference ...: every CGConfig setting
+    marked for the CLI, with its default (from `base`, default CGConfig()) and its choices."""
+    from .cg.config import CGConfig
+    base = base or CGConfig()
+    for name, _, meta in CGConfig.cli_settings():
+        default = getattr(base, name)
+        kw = dict(default=default, help="%s (default %s)" % (meta["help"], default),
+                  metavar=None if meta.get("choices") else name.upper())
+        if meta.get("choices"):
+            kw["choices"] = meta["choices"]
+        elif isinstance(default, float):
+            kw["type"] = float
+        p.add_argument(meta.get("flag") or "--" + name.replace("_", "-"), dest="cg_" + name, **kw)
+
+
+def cg_config(a, base=None, **extra):
+    """The CGConfig of the parsed CG options (add_cg_options)."""
+    from .cg.config import CGConfig
+    base = base or CGConfig()
+    return base.replace(**{n: getattr(a, "cg_" + n) for n, _, _ in CGConfig.cli_settings()}, **extra)
 
 
 def _window(run, a):
@@ -68,15 +81,15 @@ def _extent(run, idx, a):
 
 
 def cmd_profile(a):
-    from .cg import CGConfig, DepthProfile
+    from .cg import DepthProfile
     from .io import open_run
     from .vtkio import write_view
     with open_run(a.run) as run:
         idx = _window(run, a)
         lo, hi = _extent(run, idx, a)
-        z = np.arange(0.0, hi[2] + 2 * a.width, a.spacing)
-        view = DepthProfile(z, config=CGConfig(width=a.width, cutoff=a.cutoff, progress=True,
-                                               kinetic_reference=a.kinetic_reference, line_rule=a.line_rule))
+        cfg = cg_config(a, progress=True)
+        z = np.arange(0.0, hi[2] + 2 * cfg.width, a.spacing)
+        view = DepthProfile(z, config=cfg)
         view.compute_series((run.frame(int(i)) for i in idx), keep_series=False)
     os.makedirs(a.out, exist_ok=True)
     paths = write_view(os.path.join(a.out, "profile.vtr"), view)
@@ -86,7 +99,7 @@ def cmd_profile(a):
 
 
 def cmd_fields(a, kind):
-    from .cg import CGConfig, Grid3D, PlaneXZ
+    from .cg import Grid3D, PlaneXZ
     from .io import open_run
     from .vtkio import view_fields, write_grid, write_pvd
     os.makedirs(a.out, exist_ok=True)
@@ -94,9 +107,8 @@ def cmd_fields(a, kind):
         idx = _window(run, a)
         lo, hi = _extent(run, idx, a)
         ax = [np.arange(lo[k], hi[k] + 0.5 * a.spacing, a.spacing) for k in range(3)]
-        ax[2] = np.arange(0.0, hi[2] + 2 * a.width, a.spacing)
-        cfg = CGConfig(width=a.width, cutoff=a.cutoff, kinetic_reference=a.kinetic_reference,
-                       line_rule=a.line_rule)
+        cfg = cg_config(a)
+        ax[2] = np.arange(0.0, hi[2] + 2 * cfg.width, a.spacing)
         view = PlaneXZ(ax[0], ax[2], config=cfg) if kind == "plane" else Grid3D(ax[0], ax[1], ax[2], config=cfg)
         entries = []
         from tqdm.auto import tqdm
@@ -152,9 +164,8 @@ def cmd_study(a):
     from .study import ProbeConfig, Study
     xw = tuple(a.x_window) if a.x_window else None
     probe = ProbeConfig(t_start_s=-1.0 if a.t0 is None else a.t0, t_end_s=-1.0 if a.t1 is None else a.t1,
-                        stride=a.stride, x_window_m=xw, width_m=a.width, cutoff=a.cutoff,
-                        n_x_windows=a.x_windows, kinetic_reference=a.kinetic_reference,
-                        line_rule=a.line_rule)
+                        stride=a.stride, x_window_m=xw, n_x_windows=a.x_windows,
+                        cg=cg_config(a, ProbeConfig().cg))
     st = Study(probe).compute(a.runs)
     path = st.write_report(a.out)
     for p, why in st.failed:
@@ -196,22 +207,21 @@ def _study_args(s):
     s.add_argument("--t0", type=float, default=None)
     s.add_argument("--t1", type=float, default=None)
     s.add_argument("--stride", type=int, default=1)
-    s.add_argument("--width", type=float, default=5e-3)
-    s.add_argument("--cutoff", type=float, default=4.0)
     s.add_argument("--x-windows", type=int, default=1, help="probe open (non-periodic) strips in N windows along x")
     s.add_argument("--x-window", type=float, nargs=2, default=None, metavar=("X0", "X1"),
                    help="probe window along the flow [m] (default: the whole strip)")
-    _cg_rules(s)
+    from .study import ProbeConfig
+    add_cg_options(s, ProbeConfig().cg)          # the study's CG settings (cut-off 4w)
     s.set_defaults(func=lambda a: _guard(cmd_study, a))
 
 
 def _guard(fn, a):
     """User errors (bad file, empty window, bad numbers) -> one line, exit 2."""
     from screenlib.schema import SchemaError
-    for k in ("width", "spacing", "cutoff"):
+    for k in ("cg_width", "spacing", "cg_cutoff"):
         v = getattr(a, k, None)
         if v is not None and not (np.isfinite(v) and v > 0):
-            return _err("--%s must be a positive number, got %r" % (k, v))
+            return _err("--%s must be a positive number, got %r" % (k.replace("cg_", ""), v))
     for p in ([a.run] if hasattr(a, "run") else a.runs):
         if not os.path.exists(p):
             return _err("%s does not exist" % p)

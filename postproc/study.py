@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import figures, partition, rheology, scaling, screening
+from .cg.config import CGConfig
 from .io import open_run
 
 G = 9.81
@@ -37,15 +38,20 @@ class ProbeConfig:
                                      # windows along the plate (h and <V> vary along the screen)
     dz_m: float = 0.5e-3             # profile spacing
     z_max_m: float = 0.0             # 0: up to the highest particle + one large diameter
-    width_m: float = 5e-3            # CG kernel width (thesis: the large diameter)
-    cutoff: float = 4.0              # in units of width (4: 0.2 % shear-rate bias, see cg docs)
     min_phi: float = 0.05            # rheology only where the bed is (phi above this)
     fit_min_phi: float = 0.2         # fits across runs: dense points only, and z > width_m (the
                                      # screen's half-empty kernels bias phi there, docs/coarse-graining.md)
     bed_method: str = "threshold"    # bed depth definition (postproc.scaling.bed_depth)
     fit_partition: bool = True       # fit k_t of the chapter-4 model to tau(z)
-    kinetic_reference: str = "view"  # CG: fluctuations about the profile's velocity (or "local3d")
-    line_rule: str = "auto"          # CG: contact line integral ("auto": exact split rule)
+    # the CG settings (postproc.cg.config): kernel width 5 mm (the large diameter), cut-off
+    # RHEOLOGY_CUTOFF = 4w (shear rates: 0.2 % bias, 4 % at the views' 3w), kinetic reference
+    # "view", line rule "auto" (the exact split rule on profiles); docs/coarse-graining.md
+    cg: CGConfig = field(default_factory=CGConfig.for_rheology)
+
+    @property
+    def width_m(self):
+        """The CG kernel width [m] (cg.width)."""
+        return self.cg.width
 
 
 def _cfg_get(cfg, *path, default=None):
@@ -64,7 +70,7 @@ class RunAnalysis:
         self.probe = probe or ProbeConfig()
 
     def compute(self, path, progress=False):
-        from .cg import CGConfig, DepthProfile
+        from .cg import DepthProfile
         pr = self.probe
         with open_run(path) as run:
             if run.n_frames == 0:
@@ -85,9 +91,7 @@ class RunAnalysis:
                 pz = np.asarray(last.particles["pos"])[:, 2]
                 zmax = (float(np.max(pz)) if pz.size else 0.0) + 2 * float(np.max(species["radius"]))
             z = np.arange(0.0, max(zmax, 4 * pr.dz_m), pr.dz_m)
-            view = DepthProfile(z, x_window=pr.x_window_m, config=CGConfig(
-                width=pr.width_m, cutoff=pr.cutoff, progress=progress,
-                kinetic_reference=pr.kinetic_reference, line_rule=pr.line_rule))
+            view = DepthProfile(z, x_window=pr.x_window_m, config=pr.cg.replace(progress=progress))
             view.compute_series((run.frame(i) for i in idx), keep_series=False)
             self.times = view.times
             passage = run.passage
