@@ -18,6 +18,8 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy import optimize, stats
 
+from .compute import Compute
+
 __all__ = [
     "FitResult",
     "fit_curve",
@@ -265,15 +267,11 @@ def fit_curve(
     )
 
 
-class _FitBase:
-    """freud-like base: configure at construction, ``compute`` returns self."""
+class _FitBase(Compute):
+    """freud-like base: configure at construction, ``compute`` returns self (the one
+    compute-first mechanism of postproc.compute; compute() sets ``_result``)."""
 
     _result: FitResult | None = None
-
-    def _require(self) -> FitResult:
-        if self._result is None:
-            raise RuntimeError(f"{type(self).__name__}: call compute(...) first")
-        return self._result
 
     @property
     def result(self) -> FitResult:
