@@ -8,10 +8,9 @@
 """
 from __future__ import annotations
 
+import math
 import os
 import sys
-
-import numpy as np
 
 
 def _err(msg):
@@ -65,6 +64,7 @@ def _window(run, a):
 
 def _extent(run, idx, a):
     """Screen-coordinate bounds of the particles over the window's first and last frames."""
+    import numpy as np
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
     for i in (idx[0], idx[-1]):
         fr = run.frame(int(i)).to_screen()
@@ -81,6 +81,7 @@ def _extent(run, idx, a):
 
 
 def cmd_profile(a):
+    import numpy as np
     from .cg import DepthProfile
     from .io import open_run
     from .vtkio import write_view
@@ -99,6 +100,7 @@ def cmd_profile(a):
 
 
 def cmd_fields(a, kind):
+    import numpy as np
     from .cg import Grid3D, PlaneXZ
     from .io import open_run
     from .vtkio import view_fields, write_grid, write_pvd
@@ -133,6 +135,7 @@ def cmd_particles(a):
     """Particles of every frame in the window as .vtp point clouds (radius, species, id, vel,
     angvel as point data) plus a .pvd series: open in ParaView, glyph with a sphere scaled by
     radius.  Global coordinates, as in the run file."""
+    import numpy as np
     import pyvista as pv
     from tqdm.auto import tqdm
     from .io import open_run
@@ -161,11 +164,12 @@ def cmd_particles(a):
 
 
 def cmd_study(a):
+    from .cg.config import CGConfig
     from .study import ProbeConfig, Study
     xw = tuple(a.x_window) if a.x_window else None
     probe = ProbeConfig(t_start_s=-1.0 if a.t0 is None else a.t0, t_end_s=-1.0 if a.t1 is None else a.t1,
                         stride=a.stride, x_window_m=xw, n_x_windows=a.x_windows,
-                        cg=cg_config(a, ProbeConfig().cg))
+                        cg=cg_config(a, CGConfig.for_rheology()))
     st = Study(probe).compute(a.runs)
     path = st.write_report(a.out)
     for p, why in st.failed:
@@ -210,8 +214,8 @@ def _study_args(s):
     s.add_argument("--x-windows", type=int, default=1, help="probe open (non-periodic) strips in N windows along x")
     s.add_argument("--x-window", type=float, nargs=2, default=None, metavar=("X0", "X1"),
                    help="probe window along the flow [m] (default: the whole strip)")
-    from .study import ProbeConfig
-    add_cg_options(s, ProbeConfig().cg)          # the study's CG settings (cut-off 4w)
+    from .cg.config import CGConfig
+    add_cg_options(s, CGConfig.for_rheology())   # the study's CG settings (= ProbeConfig().cg: 4w)
     s.set_defaults(func=lambda a: _guard(cmd_study, a))
 
 
@@ -220,7 +224,7 @@ def _guard(fn, a):
     from screenlib.schema import SchemaError
     for k in ("cg_width", "spacing", "cg_cutoff"):
         v = getattr(a, k, None)
-        if v is not None and not (np.isfinite(v) and v > 0):
+        if v is not None and not (math.isfinite(v) and v > 0):
             return _err("--%s must be a positive number, got %r" % (k.replace("cg_", ""), v))
     for p in ([a.run] if hasattr(a, "run") else a.runs):
         if not os.path.exists(p):
