@@ -207,3 +207,16 @@ def test_empty_source_sets_give_zeros_and_nan_velocity(view, case):
                 assert a is None or np.all(a == 0), name
     if case == "one bead":
         assert f.density.max() > 0 and np.all(np.isfinite(f.contact_stress))
+
+
+def test_views_record_what_they_were_computed_from():
+    P, C, cell = make_frame(30, 3)
+    z = np.linspace(0, 0.02, 5)
+    v = DepthProfile(z, width=3e-3, kinetic_reference="point")
+    with pytest.raises(RuntimeError, match="DepthProfile: call compute"):
+        v.provenance
+    with pytest.raises(RuntimeError, match="CoarseGrainer: call compute"):
+        CoarseGrainer().fields
+    pv = v.compute_series([(P, C), (P, C)]).provenance
+    assert pv["width_m"] == 3e-3 and pv["kinetic_reference"] == "point" and pv["line_rule"] == "split"
+    assert pv["n_frames"] == 2 and set(pv["windows"]) == {"x", "y"} and pv["axes"] == "z"

@@ -81,6 +81,7 @@ class _View(Compute):
         parts, cont, cell, corg, t = _frame_parts(frame)
         cg = CoarseGrainer(axes=self.axes, windows=self._windows_for(parts, cell, corg), **self.config.kwargs())
         cg.compute(parts, cont, self.points, cell=cell, cell_origin=corg)
+        self._last = {"windows": {"xyz"[a]: list(w) for a, w in cg.windows.items()}, "line_rule": cg.line_rule}
         return t, cg.fields, cg.partial
 
     def compute(self, frame):
@@ -121,6 +122,24 @@ class _View(Compute):
     @computed_property
     def partial(self):
         return self._partial
+
+    @computed_property
+    def provenance(self) -> dict:
+        """What the fields were computed from: the view, kept axes, the averaging windows (of the
+        last frame), the CG settings (line rule resolved), frame count and time span, code
+        version; for the output files' metadata (issue 14)."""
+        from importlib import metadata
+        try:
+            version = metadata.version("screenflow")
+        except metadata.PackageNotFoundError:
+            version = "unknown"
+        c = self.config
+        t = np.asarray(self.times, float)
+        return {"view": type(self).__name__, "axes": "".join("xyz"[a] for a in self.axes),
+                "width_m": c.width, "cutoff_w": c.cutoff, "engine": c.engine,
+                "kinetic_reference": c.kinetic_reference, **getattr(self, "_last", {}),
+                "n_frames": int(t.size), "t_first_s": float(t[0]) if t.size else float("nan"),
+                "t_last_s": float(t[-1]) if t.size else float("nan"), "code_version": version}
 
     def __getattr__(self, name):
         # density, volume_fraction, velocity, stress, shear_rate, ... of the mixture
