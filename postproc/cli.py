@@ -155,6 +155,9 @@ def cmd_study(a):
                         stride=a.stride, x_window_m=xw, width_m=a.width, cutoff=a.cutoff,
                         n_x_windows=a.x_windows, kinetic_reference=a.kinetic_reference,
                         line_rule=a.line_rule)
+    if a.positions:   # profiles at positions along the screen (postproc.positions)
+        from .positions import run_cli
+        return run_cli(a, probe)
     st = Study(probe).compute(a.runs)
     path = st.write_report(a.out)
     for p, why in st.failed:
@@ -202,7 +205,29 @@ def _study_args(s):
     s.add_argument("--x-window", type=float, nargs=2, default=None, metavar=("X0", "X1"),
                    help="probe window along the flow [m] (default: the whole strip)")
     _cg_rules(s)
+    _positions_args(s)
     s.set_defaults(func=lambda a: _guard(cmd_study, a))
+
+
+def _positions_args(s):
+    g = s.add_argument_group("positions along the screen (postproc.positions, thesis Fig. 3.2a; "
+                             "defaults: postproc.positions.PositionsConfig)")
+    g.add_argument("--positions", default=None, metavar="X,X,...",
+                   help="window centres along x [m], e.g. 0.05,0.15,0.25,0.35: position-resolved report")
+    g.add_argument("--x-length", type=float, default=None, help="window length along x [m]")
+    g.add_argument("--across", choices=("central", "full"), default=None,
+                   help="average across the central band or the whole width")
+    g.add_argument("--central-width", type=float, default=None, help="central band width [m]")
+    g.add_argument("--wall-band", type=float, default=None, help="near-wall band from y = 0 [m]")
+    g.add_argument("--wall-x", type=float, default=None,
+                   help="x of the near-wall profile [m] (default: the first position; < 0: none)")
+    g.add_argument("--t", type=float, default=None, help="the instant of the instantaneous profiles [s]")
+    g.add_argument("--dt", type=float, default=None, help="frames within +- dt of --t [s]")
+    g.add_argument("--blocks", type=int, default=None, help="time blocks of the steady window for the scatter")
+    g.add_argument("--dz", type=float, default=None, help="profile spacing [m]")
+    g.add_argument("--compare-strip", nargs="+", default=None, metavar="STRIP.h5",
+                   help="also compare these open-strip runs with the runs' centre at the same x "
+                        "(comparison.md, issue 11 section 4)")
 
 
 def _guard(fn, a):
@@ -212,7 +237,11 @@ def _guard(fn, a):
         v = getattr(a, k, None)
         if v is not None and not (np.isfinite(v) and v > 0):
             return _err("--%s must be a positive number, got %r" % (k, v))
-    for p in ([a.run] if hasattr(a, "run") else a.runs):
+    for k in ("x_length", "central_width", "wall_band", "dt", "dz"):
+        v = getattr(a, k, None)
+        if v is not None and not (np.isfinite(v) and v > 0):
+            return _err("--%s must be a positive number, got %r" % (k.replace("_", "-"), v))
+    for p in ([a.run] if hasattr(a, "run") else a.runs) + list(getattr(a, "compare_strip", None) or []):
         if not os.path.exists(p):
             return _err("%s does not exist" % p)
     try:

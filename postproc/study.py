@@ -102,6 +102,13 @@ class RunAnalysis:
                 self.screen_area = self.screen_length * float(_cfg_get(cfg, "screen", "width_m", default=0.308))
             self.screen_origin = np.asarray(run.screen_origin)
             self.screen_axes = np.asarray(run.screen_axes)
+        return self.analyse_view(path, z, view, species, cfg, passage, fed)
+
+    def analyse_view(self, path, z, view, species, cfg, passage=None, fed=None):
+        """The rheology, scaling, partition and screening of a computed DepthProfile `view` on
+        depths z (also used by postproc.positions for profiles at positions along the screen).
+        Needs self.times and self.status.  Returns self."""
+        pr = self.probe
         f = view.fields
         rad = np.asarray(species["radius"], float)
         phis = np.column_stack([p.volume_fraction for p in view.partial]) if view.partial else f.volume_fraction[:, None]

@@ -1,0 +1,879 @@
+"""Position-resolved analysis of a run open along the flow, as the thesis did (ch. 3-5).
+
+The thesis took its averages at positions along the deck (Fig. 3.2a) across the width (Fig. 3.5),
+at t = 1.5 s (Fig. 4.3) and at steady flow.  `PositionStudy(PositionsConfig(...)).compute(paths)`
+does that for one or more run files (the full screen, the open strip):
+
+- depth profiles at positions x along the screen, each a CG average over a window of length
+  `x_length_m` along x and, across, over the central `central_width_m` of the width (away from
+  the side walls; the whole cell if the run is periodic across), plus one profile in a band of
+  `wall_band_m` at the y = 0 side wall; each at one instant (frames within +-dt of `t_instant_s`)
+  and time-averaged over the steady part (t >= t0);
+- per profile: phi(z) and u(z) of the mixture and per constituent, I(z), mu(I), the regime layers
+  by phi and by I (thesis thresholds), the stress partition fit (postproc.partition), h, <V>,
+  the passage rate through the deck under the window (from /passage) and the segregation of the
+  two sizes; the profile rheology is postproc.study.RunAnalysis.analyse_view, the same as
+  `screenflow study`;
+- pooled over positions (and runs): the scaling fits of Figs 3.6-3.7, phi(I) eq. 4.10 and mu(I),
+  each with its interval and a status (determined / at a bound / not identifiable);
+- `compare_scenes`: the open strip against the full screen's centre at the same x, differences
+  against the scatter of the time-block means (or of repeated runs when several files are given).
+
+Screen coordinates throughout (x down-slope from the feed end, y across from the y = 0 side wall,
+z normal to the deck), lab frame, SI units.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+from . import figures, partition, rheology, scaling, screening
+from .io import open_run
+from .study import G, ProbeConfig, RunAnalysis, Study, _atomic_write, _cfg_get, _fmt
+
+REGIMES = ("quasi-static", "dense", "inertial")
+THESIS = {
+    "phi_exponential": {"phi_max": 0.58, "b": 1.84, "c": 0.60},
+    "mu_jop": {"mu_s": 0.382, "mu_2": 0.644, "I0": 0.279},
+    "scaling_velocity": {"n": 0.4017},
+    "scaling_flow_rate": {"n": 0.239},
+    "shear_rate_scale": {"k": 1.7},
+}
+THESIS_TEXT = {"phi_exponential": "phi_max 0.58, b 1.84, c 0.60 (eq. 4.10, ch. 6)",
+               "mu_jop": "mu_s 0.382, mu_2 0.644, I0 0.279",
+               "scaling_velocity": "n = 0.4017 +- 0.03 (Fig. 3.7)",
+               "scaling_flow_rate": "n = 0.239 +- 0.03 (Fig. 3.6)",
+               "shear_rate_scale": "k ~ 1.7 (Table 3.2)"}
+
+
+@dataclass
+class PositionsConfig:
+    """Where and when a run is probed along the screen.  Lengths in m, times in s."""
+    positions_m: tuple = (0.05, 0.15, 0.25, 0.35)  # window centres along x (from the feed end)
+    x_length_m: float = 0.04        # window length along x (8 large diameters)
+    across: str = "central"         # "central": the central band; "full": the whole width
+    central_width_m: float = 0.2    # the central band (thesis screen 308 mm: 54 mm from each wall)
+    wall_band_m: float = 0.025      # near-wall profile: y in [0, wall_band_m] (5 large diameters)
+    wall_x_m: float | None = None   # x of the near-wall profile; None: the first position; NaN: none
+    t_instant_s: float = 1.5        # the thesis's instant (Fig. 4.3)
+    instant_half_window_s: float = 0.03  # frames within +- this of t_instant_s
+    n_blocks: int = 3               # the steady window in this many blocks (time scatter)
+    probe: ProbeConfig = field(default_factory=lambda: ProbeConfig(t_start_s=1.5))
+
+    def check(self):
+        pos = np.asarray(self.positions_m, float)
+        if pos.size == 0 or not np.all(np.isfinite(pos)):
+            raise ValueError("positions: need at least one finite x [m], got %r" % (self.positions_m,))
+        for k in ("x_length_m", "central_width_m", "wall_band_m", "instant_half_window_s"):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError("%s must be a positive number, got %r" % (k, v))
+        if self.across not in ("central", "full"):
+            raise ValueError("across must be 'central' or 'full', got %r" % (self.across,))
+        if int(self.n_blocks) < 1:
+            raise ValueError("n_blocks must be >= 1, got %r" % (self.n_blocks,))
+        return self
+
+
+# ------------------------------------------------------------------ physics helpers (pure numpy)
+def regime_layers(z, codes):
+    """Contiguous layers of equal regime code along z: [(regime name, z_lo, z_hi)] with the
+    boundaries half-way between grid points (the ends at the first/last point)."""
+    z, codes = np.asarray(z, float), np.asarray(codes)
+    out = []
+    if z.size == 0:
+        return out
+    start = 0
+    for i in range(1, z.size + 1):
+        if i == z.size or codes[i] != codes[start]:
+            lo = z[start] if start == 0 else 0.5 * (z[start - 1] + z[start])
+            hi = z[i - 1] if i == z.size else 0.5 * (z[i - 1] + z[i])
+            out.append((REGIMES[int(codes[start])], float(lo), float(hi)))
+            start = i
+    return out
+
+
+def layer_thickness(layers):
+    """Total thickness [m] per regime name of a regime_layers list."""
+    t = {r: 0.0 for r in REGIMES}
+    for r, lo, hi in layers:
+        t[r] += hi - lo
+    return t
+
+
+def segregation(z, phi_small, phi_large):
+    """Centre-of-mass heights z_c = int z phi_s dz / int phi_s dz of the small and large
+    constituents, the segregation index S = (z_c,large - z_c,small) / (z_c,large + z_c,small)
+    (0 mixed, > 0 large above small; definition: this module) and the small share of the solid
+    volume.  NaN where a constituent (or the bed) is absent."""
+    z = np.asarray(z, float)
+    ps, pl = (np.clip(np.asarray(p, float), 0.0, None) for p in (phi_small, phi_large))
+    ms, ml = float(np.trapezoid(ps, z)), float(np.trapezoid(pl, z))
+    zs = float(np.trapezoid(z * ps, z) / ms) if ms > 0 else float("nan")
+    zl = float(np.trapezoid(z * pl, z) / ml) if ml > 0 else float("nan")
+    S = (zl - zs) / (zl + zs) if np.isfinite(zs + zl) and zl + zs > 0 else float("nan")
+    share = ms / (ms + ml) if ms + ml > 0 else float("nan")
+    return {"z_com_small": zs, "z_com_large": zl, "segregation_index": float(S),
+            "small_volume_share": float(share)}
+
+
+def passage_rate(passage, t0, t1, x_window=None, y_window=None, n_species=2):
+    """Passage through the apertures (/passage rows with kind 0) in t0 <= t <= t1 removed under
+    the window: rate per deck area [1/(s m^2)] per species (the local screening rate)."""
+    if passage is None or t1 <= t0:
+        return np.full(n_species, np.nan)
+    t, sp, kind, pos = (np.asarray(passage[k]) for k in ("time", "species", "kind", "pos"))
+    sel = (t >= t0) & (t <= t1) & (kind == 0)
+    area = 1.0
+    for a, w in ((0, x_window), (1, y_window)):
+        if w is not None:
+            sel &= (pos[:, a] >= w[0]) & (pos[:, a] < w[1]) if len(pos) else sel
+            area *= w[1] - w[0]
+    return np.array([np.sum(sel & (sp == s)) for s in range(n_species)], float) / ((t1 - t0) * area)
+
+
+def fit_status(fit, bounds=None, rel_tol=1e-3, max_corr=0.99):
+    """Status per parameter of a fit (a _FitBase with .result): 'at a bound' if the value sits on
+    a finite bound (within rel_tol of the bound, or 1e-6 of the bounds' span), 'not identifiable' if its interval is not
+    finite, wider than the value itself (half-width > |value|) or the parameter is correlated
+    with another beyond |r| > max_corr (the data fix only a combination), else 'determined'.
+    Returns {name: (value, (lo, hi), stderr, status)}."""
+    res = fit.result
+    cov = np.atleast_2d(np.asarray(res.covariance, float))
+    sd = np.sqrt(np.abs(np.diag(cov)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    out = {}
+    for k, name in enumerate(res.names):
+        v = float(res.values[k])
+        lo, hi = (float(c) for c in res.ci[name])
+        se = float(res.stderr_values[k])
+        st = "determined"
+        if bounds is not None:
+            b0, b1 = float(np.ravel(bounds[0])[k]), float(np.ravel(bounds[1])[k])
+            span = (b1 - b0) if np.isfinite(b1 - b0) else max(abs(v), 1.0)
+            if any(np.isfinite(b) and abs(v - b) <= max(rel_tol * abs(b), 1e-6 * span) for b in (b0, b1)):
+                st = "at a bound"
+        others = np.delete(corr[k], k) if corr.shape[0] > 1 else np.zeros(0)
+        if st == "determined" and (not np.isfinite(lo + hi + se) or 0.5 * (hi - lo) > abs(v)
+                                   or (others.size and np.nanmax(np.abs(others)) > max_corr)):
+            st = "not identifiable"
+        out[name] = (v, (lo, hi), se, st)
+    return out
+
+
+def _y_extent(run):
+    """(y0, y1, has side walls) of the run's deck in screen coordinates."""
+    cfg = run.config
+    if run.cell[1] > 0:
+        return 0.0, float(run.cell[1]), False
+    if _cfg_get(cfg, "scene", "kind") == "strip":
+        W = float(_cfg_get(cfg, "scene", "strip_width_m", default=0.0)) or float(
+            _cfg_get(cfg, "screen", "width_m", default=0.308))
+    else:
+        W = float(_cfg_get(cfg, "screen", "width_m", default=0.308))
+    return 0.0, W, bool(_cfg_get(cfg, "screen", "side_walls", default=True))
+
+
+def _deck_length(run):
+    cfg = run.config
+    if run.cell[0] > 0:
+        return float(run.cell[0])
+    return float(_cfg_get(cfg, "scene", "strip_length_m", default=0.0) or 0.0) or float(
+        _cfg_get(cfg, "screen", "length_m", default=0.45))
+
+
+# ------------------------------------------------------------------ one profile
+@dataclass
+class PositionProfile:
+    """One depth profile at one position and time set (analysis in .analysis, a RunAnalysis)."""
+    run: str
+    label: str
+    kind: str               # "centre" or "wall"
+    when: str               # "steady" or "instant"
+    x_m: float
+    x_window: tuple
+    y_window: tuple
+    analysis: RunAnalysis
+    extras: dict
+    block_values: list      # [(h, <V>, phi_bed_mean)] per time block (steady only)
+
+    @property
+    def name(self):
+        return str(self.analysis.meta["name"])
+
+    def row(self):
+        """The profile's numbers (dict, SI units) for the tables and summary.json."""
+        s = self.analysis.summary()
+        r = {"run": self.run, "label": self.label, "kind": self.kind, "when": self.when,
+             "x_m": self.x_m, "x_window_m": list(self.x_window), "y_window_m": list(self.y_window),
+             "n_frames": s["n_frames"], "t_window_s": list(s["t_window_s"]), "d_mean_m": s["d_mean_m"]}
+        for k in ("h_m", "h_over_d", "mean_velocity_m_s", "scaled_velocity", "q_star", "I_min", "I_max",
+                  "I_median", "mu_median", "phi_max_measured", "share_quasi_static", "share_dense",
+                  "share_inertial", "k_t", "k_t_stderr", "k", "k_stderr"):
+            r[k] = s.get(k, float("nan"))
+        r["sqrt_q_star"] = math.sqrt(r["q_star"]) if np.isfinite(r["q_star"]) and r["q_star"] > 0 else float("nan")
+        r.update({k: v for k, v in self.extras.items() if not k.startswith("_")})
+        if len(self.block_values) >= 2:
+            b = np.asarray(self.block_values, float)
+            se = np.nanstd(b, axis=0, ddof=1) / math.sqrt(len(b))
+            r["h_m_se"], r["mean_velocity_m_s_se"], r["phi_bed_mean_se"] = (float(v) for v in se)
+        return r
+
+    def table(self):
+        """Columns of the per-position CSV: name -> (M,) array."""
+        p, ra = self.analysis.profile, self.analysis
+        z = np.asarray(p["z"])
+        cols = {"z_m": z, "z_over_d": z / ra.meta["d_mean_m"], "phi": p["phi"]}
+        for g, nm in enumerate(self.extras["_species"]):
+            cols["phi_" + nm] = self.extras["_phi_s"][:, g]
+            cols["u_x_" + nm + "_m_s"] = self.extras["_u_s"][:, g]
+        cols["u_x_m_s"] = p["u"][:, 0]
+        cols["shear_rate_1_s"] = p["shear_rate"] if np.ndim(p["shear_rate"]) == 1 else np.full(z.size, np.nan)
+        P, tau = rheology.pressure_and_shear_stress(np.nan_to_num(p["stress"]))
+        cols["pressure_Pa"], cols["shear_stress_Pa"] = P, tau
+        I = np.full(z.size, np.nan)
+        mu = np.full(z.size, np.nan)
+        if ra.rheology is not None:
+            idx = np.searchsorted(z, ra.rheology.z)
+            I[idx], mu[idx] = ra.rheology.inertial_number, ra.rheology.effective_friction
+        cols["I"], cols["mu"] = I, mu
+        cols["regime_by_phi"] = np.where(p["phi"] > ra.probe.min_phi,
+                                         partition.regime_by_volume_fraction(p["phi"]), -1)
+        cols["regime_by_I"] = np.where(np.isfinite(I), partition.regime_by_inertial_number(np.nan_to_num(I, nan=1.0)), -1)
+        return cols
+
+
+def _z_grid(run, idx, xw, yw, probe):
+    """Depths 0 .. (highest particle centre in the window over the first/last frames + a large
+    diameter), spaced probe.dz_m; probe.z_max_m > 0 fixes the top."""
+    rmax = float(np.max(run.species["radius"]))
+    top = probe.z_max_m
+    if top <= 0:
+        top = 0.0
+        for i in (idx[0], idx[len(idx) // 2], idx[-1]):
+            p = np.asarray(run.frame(int(i)).to_screen().particles["pos"])
+            if p.size:
+                m = (p[:, 0] >= xw[0]) & (p[:, 0] <= xw[1]) & (p[:, 1] >= yw[0]) & (p[:, 1] <= yw[1])
+                if m.any():
+                    top = max(top, float(np.max(p[m, 2])))
+        top += 2 * rmax
+    return np.arange(0.0, max(top, 8 * probe.dz_m), probe.dz_m)
+
+
+def profile_at(run, idx, x_window, y_window, probe, name, n_blocks=1):
+    """CG depth profile of frames idx over the window x_window x y_window, analysed as
+    `screenflow study` does (RunAnalysis.analyse_view).  Returns (RunAnalysis, extras, blocks)."""
+    from .cg import CGConfig, DepthProfile, time_average
+    z = _z_grid(run, idx, x_window, y_window, probe)
+    view = DepthProfile(z, x_window=tuple(x_window), y_window=tuple(y_window), config=CGConfig(
+        width=probe.width_m, cutoff=probe.cutoff, kinetic_reference=probe.kinetic_reference,
+        line_rule=probe.line_rule))
+    view.compute_series((run.frame(int(i)) for i in idx), keep_series=n_blocks > 1)
+    ra = RunAnalysis(probe)
+    ra.status, ra.times = run.status, view.times
+    ra.screen_length = float(x_window[1] - x_window[0])
+    ra.screen_area = ra.screen_length * float(y_window[1] - y_window[0])
+    ra.analyse_view(run.path, z, view, run.species, run.config)
+    ra.meta["name"] = name
+    nsp = len(run.species["radius"])
+    names = [("small", "large")[g] if nsp == 2 else str(run.species["name"][g]) for g in range(nsp)]
+    phi_s = np.zeros((z.size, nsp))
+    u_s = np.full((z.size, nsp), np.nan)
+    for g, pf in enumerate(view.partial[:nsp]):
+        phi_s[:, g] = pf.volume_fraction
+        u_s[:, g] = np.where(pf.volume_fraction > 1e-3, np.nan_to_num(pf.velocity[:, 0]), np.nan)
+    ex = {"_species": names, "_phi_s": phi_s, "_u_s": u_s}
+    phi = view.fields.volume_fraction
+    bed = phi > probe.min_phi
+    ex["h_integral_m"] = float(np.trapezoid(phi, z) / 0.55)   # solid depth at phi = 0.55 (issue 11's first look)
+    s = ra.scaling
+    hb = s.h if s is not None else float("nan")
+    ex["phi_bed_mean"] = float(np.trapezoid(phi[z <= hb], z[z <= hb]) / hb) if np.isfinite(hb) and hb > 0 and np.sum(z <= hb) >= 2 else float("nan")
+    for g, nm in enumerate(names):   # depth-averaged constituent velocity, weighted by its phi
+        w = phi_s[bed, g]
+        ex["mean_velocity_%s_m_s" % nm] = float(np.sum(w * np.nan_to_num(u_s[bed, g])) / np.sum(w)) if w.sum() > 0 else float("nan")
+    if nsp >= 2:
+        ex.update(segregation(z, phi_s[:, 0], phi_s[:, 1]))
+    codes = partition.regime_by_volume_fraction(phi[bed])
+    ex["layers_by_phi"] = regime_layers(z[bed], codes)
+    ex["thickness_by_phi_m"] = layer_thickness(ex["layers_by_phi"])
+    r = ra.rheology
+    if r is not None and np.any(r.valid):
+        v = r.valid
+        ex["layers_by_I"] = regime_layers(r.z[v], partition.regime_by_inertial_number(r.inertial_number[v]))
+    else:
+        ex["layers_by_I"] = []
+    ex["thickness_by_I_m"] = layer_thickness(ex["layers_by_I"])
+    if ra.partition_fit is not None:
+        ex["partition_status"] = {k: v[3] for k, v in fit_status(
+            ra.partition_fit, tuple(zip(*(partition._FREE_BOUNDS[f] for f in ra.partition_fit.free)))).items()}
+    if ra.partition is not None:
+        ex["dominant_shear"] = {k: [list(map(float, seg)) for seg in v] for k, v in
+                                ra.partition.dominance_ranges("shear").items()}
+    blocks = []
+    if n_blocks > 1 and len(view.series) >= n_blocks:
+        for part in np.array_split(np.arange(len(view.series)), n_blocks):
+            f = time_average([view.series[i][1] for i in part])
+            try:
+                sp = scaling.scaling_from_profile({"z": z, "phi": f.volume_fraction,
+                                                   "u": np.nan_to_num(f.velocity)}, ra.meta["d_mean_m"],
+                                                  method=probe.bed_method)
+                pm = f.volume_fraction[z <= sp.h]
+                blocks.append((sp.h, sp.mean_velocity, float(np.trapezoid(pm, z[z <= sp.h]) / sp.h)
+                               if pm.size >= 2 and sp.h > 0 else float("nan")))
+            except ValueError:
+                blocks.append((np.nan, np.nan, np.nan))
+        view.series = []
+    return ra, ex, blocks
+
+
+# ------------------------------------------------------------------ the study
+class PositionStudy:
+    """Profiles at positions along the screen of one or more runs, pooled fits, report."""
+
+    def __init__(self, config: PositionsConfig | None = None):
+        self.config = (config or PositionsConfig()).check()
+
+    def compute(self, paths, progress=True):
+        from tqdm.auto import tqdm
+        self.profiles, self.runs, self.notes = [], [], []
+        for p in tqdm(list(paths), desc="runs", disable=not progress):
+            self._one_run(p, progress)
+        if not self.profiles:
+            raise ValueError("no profile could be computed: " + "; ".join(self.notes))
+        self._pool()
+        return self
+
+    def _one_run(self, path, progress):
+        from tqdm.auto import tqdm
+        c, pr = self.config, self.config.probe
+        with open_run(path) as run:
+            if run.n_frames == 0:
+                raise ValueError("%s: the run has no complete frame" % path)
+            times = np.asarray(run.times)
+            if run.cell[0] > 0:
+                raise ValueError("%s: the run is periodic along x; positions along the screen need a "
+                                 "run open along the flow (kind = 'full' or the open strip)" % path)
+            L = _deck_length(run)
+            bad = [x for x in c.positions_m if not 0 <= x <= L]
+            if bad:
+                raise ValueError("positions: x = %g m is off the deck of %s (0..%g m)" % (bad[0], path, L))
+            y0, y1, walls = _y_extent(run)
+            W = y1 - y0
+            if c.across == "central" and run.cell[1] <= 0:
+                cw = min(c.central_width_m, W)
+                yc = (y0 + 0.5 * (W - cw), y0 + 0.5 * (W + cw))
+            else:
+                yc = (y0, y1)
+            t1 = times[-1] if pr.t_end_s < 0 else pr.t_end_s
+            t0 = 0.5 * (times[0] + times[-1]) if pr.t_start_s < 0 else pr.t_start_s
+            idx_s = run.indices(t0, t1, pr.stride)
+            if len(idx_s) == 0:
+                raise ValueError("%s: no frame between t0 = %g and t1 = %g s (frames span %g..%g s)" % (
+                    path, t0, t1, times[0], times[-1]))
+            ti, dt = c.t_instant_s, c.instant_half_window_s
+            idx_i = run.indices(ti - dt, ti + dt) if times[0] - dt <= ti <= times[-1] + dt else []
+            if len(idx_i) == 0:
+                self.notes.append("%s: no frame within %g +- %g s (frames %g..%g s): no instant profiles" % (
+                    path, ti, dt, times[0], times[-1]))
+            rname = str(_cfg_get(run.config, "name", default=os.path.splitext(os.path.basename(os.fspath(path)))[0]))
+            names = [r["name"] for r in self.runs]
+            if rname in names:
+                rname = "%s_%d" % (rname, len(names) + 1)
+            jobs = []
+            for x in c.positions_m:
+                xw = (max(0.0, x - 0.5 * c.x_length_m), min(L, x + 0.5 * c.x_length_m))
+                jobs.append(("centre", x, xw, yc))
+            wx = c.positions_m[0] if c.wall_x_m is None else c.wall_x_m
+            if wx is not None and np.isfinite(wx):
+                if not walls:
+                    self.notes.append("%s: no side walls (periodic across or none): no wall profile" % path)
+                elif not 0 <= wx <= L:
+                    raise ValueError("wall_x: x = %g m is off the deck (0..%g m)" % (wx, L))
+                else:
+                    xw = (max(0.0, wx - 0.5 * c.x_length_m), min(L, wx + 0.5 * c.x_length_m))
+                    jobs.append(("wall", wx, xw, (y0, y0 + min(c.wall_band_m, W))))
+            passage = run.passage
+            fed = run.fed(int(idx_s[-1]))
+            nsp = len(run.species["radius"])
+            rinfo = {"name": rname, "path": os.fspath(path), "status": run.status,
+                     "scene": _cfg_get(run.config, "scene", "kind", default="?"),
+                     "frequency_hz": float(_cfg_get(run.config, "vibration", "frequency_hz", default=np.nan)),
+                     "amplitude_m": float(_cfg_get(run.config, "vibration", "amplitude_m", default=np.nan)),
+                     "deck_length_m": L, "deck_width_m": W, "central_band_m": list(yc),
+                     "t_steady_s": [float(times[idx_s[0]]), float(times[idx_s[-1]])],
+                     "n_frames_steady": int(len(idx_s)), "t_last_frame_s": float(times[-1]),
+                     "fed": None if fed is None else [int(v) for v in fed]}
+            ts0, ts1 = rinfo["t_steady_s"]
+            if passage is not None and fed is not None and len(fed) >= 2 and min(fed[:2]) > 0:
+                rinfo.update(asdict(screening.screening_summary(passage, fed)))
+            # passage along the whole deck (full width): 10 bins of L/10
+            edges = np.linspace(0.0, L, 11)
+            rinfo["passage_along_x"] = {
+                "x_edges_m": edges.tolist(),
+                "rate_per_s_m2": [passage_rate(passage, ts0, ts1, (a, b), (y0, y1), nsp).tolist()
+                                  for a, b in zip(edges[:-1], edges[1:])]}
+            self.runs.append(rinfo)
+            sets = [("steady", idx_s)] + ([("instant", idx_i)] if len(idx_i) else [])
+            bar = tqdm(total=len(jobs) * len(sets), desc="profiles", disable=not progress, leave=False)
+            for when, idx in sets:
+                for kind, x, xw, yw in jobs:
+                    label = "%s_x%03d%s" % (kind, int(round(x * 1e3)), "" if when == "steady" else "_t%g" % ti)
+                    try:
+                        ra, ex, blocks = profile_at(run, idx, xw, yw, pr, "%s_%s" % (rname, label),
+                                                    n_blocks=c.n_blocks if when == "steady" else 1)
+                    except (ValueError, RuntimeError) as e:
+                        self.notes.append("%s %s: %s" % (rname, label, e))
+                        bar.update()
+                        continue
+                    tw = ra.meta["t_window_s"]
+                    rate = passage_rate(passage, tw[0], tw[1], xw, yw, nsp) if when == "steady" else \
+                        passage_rate(passage, ti - dt, ti + dt, xw, yw, nsp)
+                    ex["passage_rate_small_per_s_m2"] = float(rate[0])
+                    if nsp > 1:
+                        ex["passage_rate_large_per_s_m2"] = float(rate[1])
+                    self.profiles.append(PositionProfile(rname, label, kind, when, float(x), tuple(xw),
+                                                         tuple(yw), ra, ex, blocks))
+                    bar.update()
+            bar.close()
+
+    def select(self, kind="centre", when="steady", run=None):
+        return [p for p in self.profiles if p.kind == kind and p.when == when and (run is None or p.run == run)]
+
+    def _pool(self):
+        """Fits across the steady centre profiles of all runs (Study._fit_across) + statuses."""
+        st = Study(self.config.probe)
+        st.runs = [p.analysis for p in self.select()]
+        st.failed = []
+        self.study = st
+        self.fits, self.fit_status = {}, {}
+        if not st.runs:
+            return
+        st._fit_across()
+        self.fits = st.fits
+        bounds = {"phi_exponential": rheology._PHI_LAWS["exponential"][3], "mu_jop": rheology._MU_LAWS["jop"][3]}
+        for k, f in self.fits.items():
+            if not isinstance(f, Exception):
+                self.fit_status[k] = fit_status(f, bounds.get(k))
+        self.phi_I_data = None
+        if hasattr(st, "rheology_points"):
+            I, mu, phi = st.rheology_points
+            info = {"n_points": int(I.size)}
+            if I.size:
+                info.update(I_min=float(I.min()), I_max=float(I.max()),
+                            I_decades=float(np.log10(I.max() / I.min())) if I.min() > 0 else float("nan"),
+                            phi_min=float(phi.min()), phi_max=float(phi.max()))
+            f = self.fits.get("phi_exponential")
+            if f is not None and not isinstance(f, Exception):
+                cov = f.result.covariance
+                sd = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    corr = cov / np.outer(sd, sd)
+                info["corr_b_c"] = float(corr[1, 2]) if np.all(np.isfinite(corr)) else float("nan")
+                info["corr_phi_max_b"] = float(corr[0, 1]) if np.all(np.isfinite(corr)) else float("nan")
+            self.phi_I_data = info
+
+    # ------------------------------------------------------------------ output
+    def summary(self):
+        return {"config": _jsonable(asdict(self.config)), "runs": self.runs, "notes": self.notes,
+                "profiles": [_jsonable(p.row()) for p in self.profiles],
+                "fits": {k: {n: {"value": v, "ci": list(ci), "stderr": se, "status": s,
+                                 "thesis": THESIS.get(k, {}).get(n)}
+                             for n, (v, ci, se, s) in st.items()} for k, st in self.fit_status.items()},
+                "fits_failed": {k: str(f) for k, f in self.fits.items() if isinstance(f, Exception)},
+                "phi_of_I_data": getattr(self, "phi_I_data", None)}
+
+    def write_report(self, out):
+        os.makedirs(out, exist_ok=True)
+        c = self.config
+        d_ref = 4e-3
+        L = ["# Position-resolved study (thesis Figs 3.2a, 3.6-3.7, 4.2-4.5, 5.1-5.4)", "",
+             "Generated by `screenflow study ... --positions` (postproc.positions). Windows: %g mm along x "
+             "centred on each position; across: %s (%s); near-wall band y = 0..%g mm at x = %s mm; instant "
+             "t = %g s (frames within +- %g s); steady: t >= %s s. CG: w = %g mm, cut-off %g w, dz = %g mm. "
+             "Bed depth h: %s (scaling.bed_depth); h_int = int phi dz / 0.55. The wall band misses the kernel "
+             "mass beyond the wall: for a uniform bed its phi is low by w / (B sqrt(2 pi)) = %.1f %% (B the band). "
+             "Screen coordinates, lab frame, SI." % (
+                 c.x_length_m * 1e3, c.across,
+                 "central %g mm of the width" % (c.central_width_m * 1e3) if c.across == "central" else "the whole width",
+                 c.wall_band_m * 1e3, "%g" % ((c.positions_m[0] if c.wall_x_m is None else c.wall_x_m) * 1e3),
+                 c.t_instant_s, c.instant_half_window_s, _fmt(c.probe.t_start_s), c.probe.width_m * 1e3,
+                 c.probe.cutoff, c.probe.dz_m * 1e3, c.probe.bed_method,
+                 100 * c.probe.width_m / (c.wall_band_m * math.sqrt(2 * math.pi))), ""]
+        if self.notes:
+            L += ["**Notes:**", ""] + ["- " + n for n in self.notes] + [""]
+        L += ["## Runs", "", "| run | scene | status | f [Hz] | a [mm] | steady window [s] | frames | last frame [s] | undersize recovery | Newton eff. |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in self.runs:
+            L.append("| %s | %s | %s | %s | %s | %s-%s | %d | %s | %s | %s |" % (
+                r["name"], r["scene"], r["status"], _fmt(r["frequency_hz"]), _fmt(r["amplitude_m"] * 1e3),
+                _fmt(r["t_steady_s"][0]), _fmt(r["t_steady_s"][1]), r["n_frames_steady"], _fmt(r["t_last_frame_s"]),
+                _fmt(r.get("undersize_recovery")), _fmt(r.get("newton_efficiency"))))
+        for when in ("steady", "instant"):
+            rows = [p.row() for p in self.profiles if p.when == when]
+            if not rows:
+                continue
+            L += ["", "## Along x, %s (centre band; wall band last)" % (
+                "time-averaged over the steady window" if when == "steady" else "at t = %g s" % c.t_instant_s), "",
+                "| run | profile | x [mm] | frames | h [mm] | h_int [mm] | h/d | <V> [m/s] | <V> small / large [m/s] | "
+                "<V>/sqrt(gd) | sqrt(Q*) | mean phi in bed | max phi | passage small [1/(s m^2)] | z_c small / large [mm] | "
+                "segregation S | small share | median I | median mu |",
+                "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            rows.sort(key=lambda r: (r["run"], r["kind"] != "centre", r["x_m"]))
+            for r in rows:
+                L.append("| %s | %s | %s | %d | %s | %s | %s | %s | %s / %s | %s | %s | %s | %s | %s | %s / %s | %s | %s | %s | %s |" % (
+                    r["run"], r["kind"], _fmt(r["x_m"] * 1e3), r["n_frames"], _pm(r["h_m"], r.get("h_m_se"), 1e3),
+                    _fmt(r["h_integral_m"] * 1e3), _fmt(r["h_over_d"]), _pm(r["mean_velocity_m_s"], r.get("mean_velocity_m_s_se")),
+                    _fmt(r.get("mean_velocity_small_m_s")), _fmt(r.get("mean_velocity_large_m_s")),
+                    _fmt(r["scaled_velocity"]), _fmt(r["sqrt_q_star"]), _fmt(r.get("phi_bed_mean")),
+                    _fmt(r["phi_max_measured"]), _fmt(r.get("passage_rate_small_per_s_m2")),
+                    _fmt(_mm(r.get("z_com_small"))), _fmt(_mm(r.get("z_com_large"))), _fmt(r.get("segregation_index"), ".2f"),
+                    _fmt(r.get("small_volume_share"), ".2f"), _fmt(r["I_median"]), _fmt(r["mu_median"])))
+        L += ["", "Values +- are the standard error of the mean over %d time blocks of the steady window." % c.n_blocks,
+              "", "## Regime layers (steady; thesis thresholds: phi >= 0.58 quasi-static, 0.4-0.58 dense, < 0.4 "
+              "inertial; I <= 0.018 quasi-static, 0.018-0.5 dense, > 0.5 inertial)", "",
+              "| run | profile | x [mm] | by phi: QS / dense / inertial [mm] | layers by phi (from the deck) | by I: QS / dense / inertial [mm] | layers by I |",
+              "|---|---|---|---|---|---|---|"]
+        for p in self.profiles:
+            if p.when != "steady":
+                continue
+            e = p.extras
+            L.append("| %s | %s | %s | %s | %s | %s | %s |" % (
+                p.run, p.kind, _fmt(p.x_m * 1e3), _thick(e["thickness_by_phi_m"]), _layers(e["layers_by_phi"]),
+                _thick(e["thickness_by_I_m"]), _layers(e["layers_by_I"])))
+        L += ["", "## Stress partition (eq. 4.16-4.31, k_t and k fitted per profile; Figs 5.1-5.3)", "",
+              "| run | profile | x [mm] | k_t | k (eq. 4.17) | dominant shear component (z ranges, mm) |", "|---|---|---|---|---|---|"]
+        for p in self.profiles:
+            if p.when != "steady":
+                continue
+            r = p.row()
+            dom = p.extras.get("dominant_shear")
+            L.append("| %s | %s | %s | %s | %s | %s |" % (
+                p.run, p.kind, _fmt(p.x_m * 1e3), _pm(r.get("k_t"), r.get("k_t_stderr")) + _st(p, "k_t"),
+                _pm(r.get("k"), r.get("k_stderr")) + _st(p, "k"),
+                "not fitted (too few sheared bed points below phi_c)" if p.analysis.partition_fit is None else
+                "; ".join("%s %s" % (k, ", ".join("%.1f-%.1f" % (a * 1e3, b * 1e3) for a, b in v)) for k, v in (dom or {}).items()) or "-"))
+        L += ["", "## Pooled fits (steady centre profiles of all positions and runs)", "",
+              "Status: 'at a bound' = the value sits on a bound of the fit; 'not identifiable' = its 95 % "
+              "interval is wider than the value (half-width > |value|), not finite, or it is correlated with another parameter beyond |r| = 0.99.", "",
+              "| fit | parameter | value | 95 % interval | stderr | status | thesis |", "|---|---|---|---|---|---|---|"]
+        for k, st in self.fit_status.items():
+            for n, (v, ci, se, s) in st.items():
+                L.append("| %s | %s | %s | %s .. %s | %s | %s | %s |" % (
+                    k, n, _fmt(v, ".4g"), _fmt(ci[0], ".4g"), _fmt(ci[1], ".4g"), _fmt(se), s,
+                    _fmt(THESIS.get(k, {}).get(n))))
+        for k, f in self.fits.items():
+            if isinstance(f, Exception):
+                L.append("| %s | - | not fitted: %s | | | | %s |" % (k, f, THESIS_TEXT.get(k, "")))
+        pi = getattr(self, "phi_I_data", None)
+        if pi:
+            L += ["", "phi(I) data: %d dense points (phi > %g, z > w), I = %s..%s (%s decades), phi = %s..%s%s. "
+                  "The thesis's fit spans I ~ 1e-3..1 (3 decades); b and c are separated only if I spans "
+                  "well over one decade (their correlation is given)." % (
+                      pi["n_points"], c.probe.fit_min_phi, _fmt(pi.get("I_min")), _fmt(pi.get("I_max")),
+                      _fmt(pi.get("I_decades"), ".2f"), _fmt(pi.get("phi_min")), _fmt(pi.get("phi_max")),
+                      "; corr(b, c) = %s, corr(phi_max, b) = %s" % (_fmt(pi.get("corr_b_c"), ".3f"), _fmt(pi.get("corr_phi_max_b"), ".3f"))
+                      if "corr_b_c" in pi else "")]
+        L += ["", "## Passage through the deck along x (full width, steady window)", "",
+              "| run | x [mm] | small [1/(s m^2)] | large [1/(s m^2)] |", "|---|---|---|---|"]
+        for r in self.runs:
+            pa = r["passage_along_x"]
+            e = pa["x_edges_m"]
+            for i, rate in enumerate(pa["rate_per_s_m2"]):
+                L.append("| %s | %s-%s | %s | %s |" % (r["name"], _fmt(e[i] * 1e3), _fmt(e[i + 1] * 1e3),
+                                                      _fmt(rate[0]), _fmt(rate[1] if len(rate) > 1 else None)))
+        figs = self._figures(out)
+        L += ["", "## Figures", ""]
+        for title, fn in figs:
+            L += ["### " + title, "", "![%s](%s)" % (title, os.path.basename(fn)), ""]
+        csvs = self._csvs(out)
+        L += ["## Files", "", "Per-profile CSV (z, phi, phi and u_x per constituent, shear rate, P, tau, I, mu, "
+              "regime codes 0/1/2 = quasi-static/dense/inertial, -1 = outside the bed): " +
+              ", ".join("`%s`" % os.path.basename(f) for f in csvs), ""]
+        path = os.path.join(out, "report.md")
+        _atomic_write(path, "\n".join(L) + "\n")
+        _atomic_write(os.path.join(out, "summary.json"), json.dumps(self.summary(), indent=1, default=_json_default))
+        return path
+
+    def _csvs(self, out):
+        from .vtkio import _atomic
+        paths = []
+        for p in self.profiles:
+            cols = p.table()
+            fn = os.path.join(out, "profile_%s.csv" % p.name)
+
+            def w(tmp, cols=cols):
+                with open(tmp, "w", newline="") as fh:
+                    wr = csv.writer(fh)
+                    wr.writerow(list(cols))
+                    for row in zip(*cols.values()):
+                        wr.writerow(["%.6g" % v for v in row])
+            _atomic(fn, w)
+            paths.append(fn)
+        return paths
+
+    def _figures(self, out):
+        """Per position (Study._figures: phi, u, stresses; plus per-constituent u), the along-x
+        figure, the position overlays, the scaling plots (Figs 3.6-3.7), phi(I) and mu(I)."""
+        figs = list(self.study._figures(out)) if self.study.runs else []
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        for p in self.profiles:
+            if p.when != "steady":
+                continue
+            ra = p.analysis
+            d = ra.meta["d_mean_m"]
+            fn = os.path.join(out, "velocity_species_%s.png" % p.name)
+            try:
+                figures.velocity_profile_figure(ra.profile["z"], ra.profile["u"][:, 0], d, species={
+                    nm: p.extras["_u_s"][:, g] for g, nm in enumerate(p.extras["_species"])}, path=fn)
+                figs.append(("u_x per constituent, %s" % p.name, fn))
+            except (ValueError, RuntimeError) as e:
+                self.notes.append("figure %s: %s" % (fn, e))
+        for run in [r["name"] for r in self.runs]:
+            for when in ("steady", "instant"):
+                ps = [p for p in self.profiles if p.run == run and p.when == when]
+                if not ps:
+                    continue
+                fig = Figure(figsize=(8, 3.6), layout="constrained")
+                FigureCanvasAgg(fig)
+                ax1, ax2 = fig.subplots(1, 2, sharey=True)
+                for k, p in enumerate(ps):
+                    pr = p.analysis.profile
+                    st = "--" if p.kind == "wall" else "-"
+                    lab = "%s x = %g mm" % (p.kind, p.x_m * 1e3)
+                    ax1.plot(pr["phi"], pr["z"] * 1e3, st, color="C%d" % k, label=lab)
+                    ax2.plot(pr["u"][:, 0], pr["z"] * 1e3, st, color="C%d" % k, label=lab)
+                ax1.set_xlabel(r"$\phi$"); ax1.set_ylabel("z [mm]"); ax2.set_xlabel(r"$u_x$ [m/s]")
+                ax1.legend(fontsize=6)
+                ax1.set_title("%s, %s" % (run, when), fontsize=8)
+                fn = os.path.join(out, "profiles_%s_%s.png" % (run, when))
+                figures.save_figure(fig, fn)
+                figs.append(("phi(z) and u(z) at all positions, %s, %s" % (run, when), fn))
+        # along x
+        fig = Figure(figsize=(8, 6), layout="constrained")
+        FigureCanvasAgg(fig)
+        axs = fig.subplots(2, 2, sharex=True).ravel()
+        for k, r in enumerate(self.runs):
+            ps = sorted(self.select(run=r["name"]), key=lambda p: p.x_m)
+            if ps:
+                rows = [p.row() for p in ps]
+                x = [q["x_m"] * 1e3 for q in rows]
+                axs[0].plot(x, [q["h_m"] * 1e3 for q in rows], "o-", color="C%d" % k, label="%s h" % r["name"])
+                axs[0].plot(x, [q["h_integral_m"] * 1e3 for q in rows], "s--", color="C%d" % k, label="h_int")
+                axs[1].plot(x, [q["mean_velocity_m_s"] for q in rows], "o-", color="C%d" % k, label=r["name"])
+                axs[3].plot(x, [q.get("segregation_index", np.nan) for q in rows], "o-", color="C%d" % k)
+            pa = r["passage_along_x"]
+            e = np.asarray(pa["x_edges_m"]) * 1e3
+            axs[2].step(e[:-1], [v[0] for v in pa["rate_per_s_m2"]], where="post", color="C%d" % k, label=r["name"])
+        axs[0].set_ylabel("h [mm]"); axs[1].set_ylabel(r"$\langle V\rangle$ [m/s]")
+        axs[2].set_ylabel("small passage [1/(s m$^2$)]"); axs[3].set_ylabel("segregation S")
+        axs[2].set_xlabel("x [mm]"); axs[3].set_xlabel("x [mm]")
+        axs[0].legend(fontsize=6); axs[1].legend(fontsize=6)
+        fn = os.path.join(out, "along_x.png")
+        figures.save_figure(fig, fn)
+        figs.append(("h(x), <V>(x), passage along x, segregation (steady)", fn))
+        # Fig. 3.6 (flow rate) with the run as group; Study._figures gives Fig. 3.7
+        ps = [p for p in self.select() if p.analysis.scaling is not None]
+        if len(ps) >= 2:
+            rows = [p.row() for p in ps]
+            f = self.fits.get("scaling_flow_rate")
+            fn = os.path.join(out, "scaling_flow_rate.png")
+            try:
+                figures.scaling_figure([q["h_over_d"] for q in rows], [q["sqrt_q_star"] for q in rows],
+                                       fit=None if isinstance(f, Exception) else f, kind="flow_rate",
+                                       groups=[q["run"] for q in rows], path=fn)
+                figs.append(("sqrt(Q*) against h/d (Fig. 3.6)", fn))
+            except (ValueError, RuntimeError, TypeError) as e:
+                self.notes.append("figure %s: %s" % (fn, e))
+        return [f for f in figs if f[1]]
+
+
+# ------------------------------------------------------------------ section 4: strip vs full screen
+def compare_scenes(full: PositionStudy, strip: PositionStudy, n_sigma=2.0):
+    """The open strip against the full screen's centre at the same x (steady profiles): per
+    position h, <V>, mean phi in the bed, the small passage rate, and the rms differences of
+    phi(z) and u_x(z) on the common depths.  Scatter: the spread of repeated runs when a scene has
+    several, else the standard error of the time-block means; a difference 'within scatter' if
+    |diff| <= n_sigma x the combined scatter.  Returns a list of row dicts (SI)."""
+    def by_x(st):
+        out = {}
+        for p in st.select():
+            out.setdefault(round(p.x_m, 6), []).append(p)
+        return out
+    F, S = by_x(full), by_x(strip)
+    rows = []
+    for x in sorted(set(F) & set(S)):
+        pf, ps = F[x], S[x]
+        row = {"x_m": x}
+        for key, se_key in (("h_m", "h_m_se"), ("mean_velocity_m_s", "mean_velocity_m_s_se"),
+                            ("phi_bed_mean", "phi_bed_mean_se"), ("passage_rate_small_per_s_m2", None)):
+            vf = np.array([p.row()[key] for p in pf], float)
+            vs = np.array([p.row()[key] for p in ps], float)
+            sf, ss = (_scatter(v, [p.row().get(se_key, np.nan) if se_key else _poisson_se(p) for p in g])
+                      for v, g in ((vf, pf), (vs, ps)))
+            diff = float(np.nanmean(vs) - np.nanmean(vf))
+            sc = float(math.hypot(sf, ss)) if np.isfinite(sf) and np.isfinite(ss) else float("nan")
+            row[key] = {"full": float(np.nanmean(vf)), "strip": float(np.nanmean(vs)), "diff": diff,
+                        "scatter": sc, "verdict": "-" if not np.isfinite(sc) else
+                        ("within scatter" if abs(diff) <= n_sigma * sc else "differs")}
+        for fld in ("phi", "u"):
+            a, b = _on_common_z(pf[0], ps[0], fld)
+            row["rms_diff_" + fld] = float(np.sqrt(np.mean((a - b) ** 2))) if a.size else float("nan")
+        rows.append(row)
+    return rows
+
+
+def _scatter(values, se_list):
+    """Run-to-run spread (std of the run means) with >= 2 runs, else the time-block standard error."""
+    v = np.asarray(values, float)
+    if np.sum(np.isfinite(v)) >= 2:
+        return float(np.nanstd(v, ddof=1) / math.sqrt(np.sum(np.isfinite(v))))
+    s = np.asarray(se_list, float)
+    return float(s[0]) if s.size else float("nan")
+
+
+def _poisson_se(p):
+    """Standard error of a passage rate from the count (Poisson): rate / sqrt(count)."""
+    r = p.row()
+    rate = r.get("passage_rate_small_per_s_m2", np.nan)
+    tw = r["t_window_s"]
+    area = (p.x_window[1] - p.x_window[0]) * (p.y_window[1] - p.y_window[0])
+    n = rate * (tw[1] - tw[0]) * area
+    return float(rate / math.sqrt(n)) if n > 0 else float("nan")
+
+
+def _on_common_z(pa, pb, fld):
+    za, zb = pa.analysis.profile["z"], pb.analysis.profile["z"]
+    top = min(za[-1], zb[-1])
+    z = za[za <= top]
+    ga = pa.analysis.profile[fld]
+    gb = pb.analysis.profile[fld]
+    if fld == "u":
+        ga, gb = ga[:, 0], gb[:, 0]
+    return np.interp(z, za, ga), np.interp(z, zb, gb)
+
+
+def write_comparison(out, rows, full_names=(), strip_names=()):
+    """comparison.md + comparison.csv of compare_scenes rows; returns the markdown path."""
+    os.makedirs(out, exist_ok=True)
+    L = ["# Open strip against the full screen's centre (issue 11 section 4)", "",
+         "Full screen: %s; strip: %s. Steady windows; scatter = spread of repeated runs if a scene has "
+         "several, else the standard error of the time-block means (passage: Poisson); 'differs' if "
+         "|strip - full| > 2 x the combined scatter." % (", ".join(full_names) or "-", ", ".join(strip_names) or "-"), "",
+         "| x [mm] | quantity | full | strip | strip - full | scatter | verdict |", "|---|---|---|---|---|---|---|"]
+    flat = []
+    for r in rows:
+        for key, unit in (("h_m", 1e3), ("mean_velocity_m_s", 1), ("phi_bed_mean", 1), ("passage_rate_small_per_s_m2", 1)):
+            q = r[key]
+            name = {"h_m": "h [mm]", "mean_velocity_m_s": "<V> [m/s]", "phi_bed_mean": "mean phi in bed",
+                    "passage_rate_small_per_s_m2": "small passage [1/(s m^2)]"}[key]
+            L.append("| %s | %s | %s | %s | %s | %s | %s |" % (_fmt(r["x_m"] * 1e3), name, _fmt(q["full"] * unit),
+                                                             _fmt(q["strip"] * unit), _fmt(q["diff"] * unit),
+                                                             _fmt(q["scatter"] * unit), q["verdict"]))
+            flat.append([r["x_m"], key, q["full"], q["strip"], q["diff"], q["scatter"], q["verdict"]])
+        L.append("| %s | rms phi(z) diff / rms u_x(z) diff [m/s] | | | %s / %s | | |" % (
+            _fmt(r["x_m"] * 1e3), _fmt(r["rms_diff_phi"]), _fmt(r["rms_diff_u"])))
+        flat.append([r["x_m"], "rms_diff_phi", "", "", r["rms_diff_phi"], "", ""])
+        flat.append([r["x_m"], "rms_diff_u_m_s", "", "", r["rms_diff_u"], "", ""])
+    path = os.path.join(out, "comparison.md")
+    _atomic_write(path, "\n".join(L) + "\n")
+    lines = ["x_m,quantity,full,strip,diff,scatter,verdict"] + [",".join(str(v) for v in f) for f in flat]
+    _atomic_write(os.path.join(out, "comparison.csv"), "\n".join(lines) + "\n")
+    return path
+
+
+# ------------------------------------------------------------------ formatting
+def _mm(v):
+    return None if v is None or not np.isfinite(v) else v * 1e3
+
+
+def _pm(v, se=None, scale=1.0):
+    if v is None or not np.isfinite(v):
+        return "-"
+    s = _fmt(v * scale)
+    if se is not None and np.isfinite(se):
+        s += " +- " + _fmt(se * scale, ".2g")
+    return s
+
+
+def _st(p, name):
+    st = p.extras.get("partition_status", {}).get(name)
+    return "" if st is None else " (%s)" % st
+
+
+def _thick(t):
+    return " / ".join("%.1f" % (t[r] * 1e3) for r in REGIMES)
+
+
+def _layers(layers):
+    return "; ".join("%s %.1f-%.1f" % (r, lo * 1e3, hi * 1e3) for r, lo, hi in layers) or "-"
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def _jsonable(d):
+    return json.loads(json.dumps(d, default=_json_default))
+
+
+# ------------------------------------------------------------------ CLI glue (postproc.cli)
+def parse_positions(text):
+    """'0.05,0.15,0.25' -> (0.05, 0.15, 0.25); ValueError naming the bad item."""
+    out = []
+    for s in str(text).split(","):
+        s = s.strip()
+        if not s:
+            continue
+        try:
+            v = float(s)
+        except ValueError:
+            raise ValueError("--positions: %r is not a number (give x in m, comma-separated)" % s) from None
+        if not np.isfinite(v):
+            raise ValueError("--positions: %r is not a finite number" % s)
+        out.append(v)
+    if not out:
+        raise ValueError("--positions: no position given")
+    return tuple(out)
+
+
+def run_cli(a, probe):
+    """`screenflow study RUN.h5 ... --positions ...` (a: argparse namespace, probe: ProbeConfig)."""
+    import sys
+    given = {k: getattr(a, arg) for k, arg in (
+        ("x_length_m", "x_length"), ("across", "across"), ("central_width_m", "central_width"),
+        ("wall_band_m", "wall_band"), ("wall_x_m", "wall_x"), ("t_instant_s", "t"),
+        ("instant_half_window_s", "dt"), ("n_blocks", "blocks")) if getattr(a, arg, None) is not None}
+    if given.get("wall_x_m", 0.0) < 0:
+        given["wall_x_m"] = float("nan")
+    pr = {"t_start_s": PositionsConfig().probe.t_start_s if a.t0 is None else a.t0}
+    if getattr(a, "dz", None) is not None:
+        pr["dz_m"] = a.dz
+    cfg = PositionsConfig(positions_m=parse_positions(a.positions), probe=replace(probe, **pr), **given)
+    st = PositionStudy(cfg).compute(a.runs)
+    path = st.write_report(a.out)
+    print("report: %s (%d runs, %d profiles)" % (path, len(st.runs), len(st.profiles)))
+    for r in st.select():
+        q = r.row()
+        print("  %s x = %5.0f mm  h = %.2f mm (h/d %.2f)  <V> = %.3f m/s" % (
+            r.run, q["x_m"] * 1e3, q["h_m"] * 1e3, q["h_over_d"], q["mean_velocity_m_s"]))
+    if a.compare_strip:
+        strip = PositionStudy(replace(cfg, wall_x_m=float("nan"))).compute(a.compare_strip)
+        strip.write_report(os.path.join(a.out, "strip"))
+        cp = write_comparison(a.out, compare_scenes(st, strip), [r["name"] for r in st.runs],
+                              [r["name"] for r in strip.runs])
+        print("comparison: %s" % cp)
+    for n in st.notes:
+        print("note: %s" % n, file=sys.stderr)
+    return 0
