@@ -373,7 +373,7 @@ class PositionStudy:
                 yc = (y0, y1)
             t1 = times[-1] if pr.t_end_s < 0 else pr.t_end_s
             t0 = 0.5 * (times[0] + times[-1]) if pr.t_start_s < 0 else pr.t_start_s
-            idx_s = run.indices(t0, t1, pr.stride)
+            idx_s = run.indices(t0, t1, pr.stride) if t0 <= t1 else []
             if len(idx_s) == 0:
                 raise ValueError("%s: no frame between t0 = %g and t1 = %g s (frames span %g..%g s)" % (
                     path, t0, t1, times[0], times[-1]))
@@ -722,7 +722,7 @@ def compare_scenes(full: PositionStudy, strip: PositionStudy, n_sigma=2.0):
             sc = float(math.hypot(sf, ss)) if np.isfinite(sf) and np.isfinite(ss) else float("nan")
             row[key] = {"full": float(np.nanmean(vf)), "strip": float(np.nanmean(vs)), "diff": diff,
                         "scatter": sc, "verdict": "-" if not np.isfinite(sc) else
-                        ("within scatter" if abs(diff) <= n_sigma * sc else "differs")}
+                        ("within scatter" if abs(diff) <= n_sigma * sc + 1e-9 * abs(np.nanmean(vf)) else "differs")}
         for fld in ("phi", "u"):
             a, b = _on_common_z(pf[0], ps[0], fld)
             row["rms_diff_" + fld] = float(np.sqrt(np.mean((a - b) ** 2))) if a.size else float("nan")

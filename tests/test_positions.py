@@ -1,0 +1,294 @@
+"""Position-resolved study (postproc.positions) on a synthetic full screen of known physics.
+
+The deck (80 x 60 mm, side walls, open along x) carries a simple-cubic bed of touching spheres
+(solid fraction pi/6) 10 layers deep (20 mm) for x < 40 mm and 6 layers (12 mm) beyond; the lower
+half of each column is species 0 (small), the upper half species 1 (large).  Velocity
+u_x = U0 + GAMMA z, halved in a strip y < 16 mm along the y = 0 side wall.  Passage rows are put
+at known places and times.  The tool must recover phi, u, h(x), <V>, the wall/centre selection,
+the segregation and the local passage rates."""
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from postproc import positions as P
+from postproc.study import ProbeConfig
+from screenlib import schema
+from test_cg_synth import lattice
+
+A, R, RHO = 2e-3, 1e-3, 2500.0
+NX, NY = 40, 30                 # 80 x 60 mm
+U0, GAMMA = 0.1, 5.0
+Y_WALL = 16e-3                  # the slow strip along the y = 0 wall
+TIMES = (1.5, 1.6, 1.7, 1.8)
+PHI = math.pi / 6
+W_CG = 1.5e-3
+
+
+def make_full(path, nz=(10, 6), jitter=0.0, wall_slow=True, periodic_y=False, name="synth_full"):
+    kind = "strip" if periodic_y else "full"
+    cfg = {"name": name, "scene": {"kind": kind, "strip_length_m": NX * A if periodic_y else 0.0,
+                                   "strip_width_m": NY * A},
+           "screen": {"length_m": NX * A, "width_m": NY * A, "side_walls": not periodic_y},
+           "vibration": {"frequency_hz": 4.0, "amplitude_m": 1e-3}}
+    w = schema.RunWriter(path, config=cfg, dt=1e-6, species=[
+        {"name": "small", "radius": R, "density": RHO}, {"name": "large", "radius": R, "density": RHO}],
+        cell=(0.0, NY * A if periodic_y else 0.0, 0.0), gravity=(4.15, 0, -8.89))
+    parts = []
+    for half, n in ((0, nz[0]), (1, nz[1])):
+        p = lattice((NX // 2, NY, n), a=A, r=R, density=RHO, offset=(half * NX // 2 * A, 0, 0))
+        p["species"] = (p["pos"][:, 2] > 0.5 * n * A).astype(np.int64)
+        parts.append(p)
+    base = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    base["id"] = np.arange(len(base["id"]))
+    for k, t in enumerate(TIMES):
+        p = {kk: v.copy() for kk, v in base.items()}
+        ux = U0 * (1 + jitter * (k - 1.5)) + GAMMA * p["pos"][:, 2]
+        if wall_slow:
+            ux = np.where(p["pos"][:, 1] < Y_WALL, 0.5 * ux, ux)
+        p["vel"][:, 0] = ux
+        w.write_frame(t, 1000 * (k + 1), p, schema.empty_contacts(0), fed=[20000, 20000])
+    # passage: 60 small at (20, 30) mm and 20 at (20, 4) mm (wall band) in the steady window,
+    # 10 at (60, 30) mm, 30 before it (t < 1.5) at (20, 30) mm
+    rows = [(1.55, 0.02, 0.03, 60), (1.65, 0.02, 0.004, 20), (1.75, 0.06, 0.03, 10), (1.0, 0.02, 0.03, 30)]
+    pos = np.concatenate([np.tile([x, y, -0.01], (n, 1)) for _, x, y, n in rows])
+    tt = np.concatenate([np.full(n, t) for t, _, _, n in rows])
+    m = len(tt)
+    w.append_passage({"time": tt, "id": np.arange(m) + 10**6, "species": np.zeros(m, int),
+                      "radius": np.full(m, R), "pos": pos, "kind": np.zeros(m, int)})
+    w.set_status("finished")
+    w.close()
+    return path
+
+
+def config(**kw):
+    base = dict(positions_m=(0.02, 0.06), x_length_m=0.016, central_width_m=0.01, wall_band_m=0.008,
+                wall_x_m=0.02, t_instant_s=1.5, instant_half_window_s=0.03, n_blocks=2,
+                probe=ProbeConfig(t_start_s=1.5, width_m=W_CG, cutoff=3.0, dz_m=0.5e-3, fit_partition=False))
+    base.update(kw)
+    return P.PositionsConfig(**base)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    path = make_full(tmp_path_factory.mktemp("pos") / "full.h5")
+    return P.PositionStudy(config()).compute([path], progress=False)
+
+
+def _get(study, kind="centre", when="steady", x=0.02):
+    [p] = [q for q in study.profiles if q.kind == kind and q.when == when and abs(q.x_m - x) < 1e-9]
+    return p
+
+
+def _bulk(z, lo, hi):
+    return (z > lo) & (z < hi)
+
+
+@pytest.mark.parametrize("x, h", [(0.02, 10 * A), (0.06, 6 * A)])
+def test_centre_recovers_phi_u_and_depth_at_each_position(study, x, h):
+    p = _get(study, x=x)
+    pr = p.analysis.profile
+    z = pr["z"]
+    bulk = _bulk(z, 3 * W_CG, h - 3 * W_CG)     # 3 kernel widths from the deck and the surface
+    assert bulk.sum() >= 4
+    assert np.allclose(pr["phi"][bulk], PHI, rtol=0.01)
+    assert np.allclose(pr["u"][bulk, 0], U0 + GAMMA * z[bulk], rtol=0.01)
+    row = p.row()
+    # threshold depth: phi falls to half its plateau at the bed surface
+    assert row["h_m"] == pytest.approx(h, rel=0.04)
+    # depth average of a linear profile (eq. 3.20): U0 + GAMMA h / 2
+    assert row["mean_velocity_m_s"] == pytest.approx(U0 + GAMMA * h / 2, rel=0.04)
+    # mass-equivalent depth at phi = 0.55: h phi / 0.55 (the kernel tail below the deck lost)
+    assert row["h_integral_m"] == pytest.approx(h * PHI / 0.55, rel=0.1)
+
+
+def test_wall_band_selects_the_wall_and_misses_the_kernel_beyond_it(study):
+    p = _get(study, kind="wall")
+    pr = p.analysis.profile
+    z = pr["z"]
+    bulk = _bulk(z, 3 * W_CG, 10 * A - 3 * W_CG)
+    # the slow strip along the wall: half the centre's velocity
+    assert np.allclose(pr["u"][bulk, 0], 0.5 * (U0 + GAMMA * z[bulk]), rtol=0.01)
+    # a uniform bed against the wall: the band average of the CG field is low by w / (B sqrt(2 pi))
+    expect = PHI * (1 - W_CG / (0.008 * math.sqrt(2 * math.pi)))
+    assert np.allclose(pr["phi"][bulk], expect, rtol=0.015)
+    assert p.y_window == (0.0, 0.008)
+
+
+def test_constituent_velocity_and_segregation(study):
+    p = _get(study)
+    z = p.analysis.profile["z"]
+    us = p.extras["_u_s"]
+    h = 10 * A
+    small = _bulk(z, 3 * W_CG, 0.5 * h - 3 * W_CG)
+    large = _bulk(z, 0.5 * h + 3 * W_CG, h - 3 * W_CG)
+    assert np.allclose(us[small, 0], U0 + GAMMA * z[small], rtol=0.01)
+    assert np.allclose(us[large, 1], U0 + GAMMA * z[large], rtol=0.01)
+    r = p.row()
+    # large above small: centres of mass h/4 and 3h/4, S = 0.5; the kernel tail cut at the deck
+    # lifts the small one by ~0.4 mm (S ~ 0.47)
+    assert r["z_com_large"] == pytest.approx(0.75 * h, rel=0.02)
+    assert r["z_com_small"] == pytest.approx(0.25 * h, abs=0.6e-3)
+    assert r["segregation_index"] == pytest.approx(0.5, abs=0.04)
+    assert r["small_volume_share"] == pytest.approx(0.5, abs=0.04)
+
+
+def test_local_passage_rates(study):
+    dt = TIMES[-1] - TIMES[0]
+    c = _get(study).row()["passage_rate_small_per_s_m2"]
+    assert c == pytest.approx(60 / (dt * 0.016 * 0.01))       # wall-band and early rows excluded
+    w = _get(study, kind="wall").row()["passage_rate_small_per_s_m2"]
+    assert w == pytest.approx(20 / (dt * 0.016 * 0.008))
+    far = _get(study, x=0.06).row()["passage_rate_small_per_s_m2"]
+    assert far == pytest.approx(10 / (dt * 0.016 * 0.01))
+    run = study.runs[0]
+    total = np.sum([r[0] for r in run["passage_along_x"]["rate_per_s_m2"]]) * (NX * A / 10) * NY * A * dt
+    assert total == pytest.approx(90)
+
+
+def test_instant_profile_uses_the_frames_around_t(study):
+    p = _get(study, when="instant")
+    assert p.row()["n_frames"] == 1 and p.row()["t_window_s"] == [1.5, 1.5]
+    assert p.row()["h_m"] == pytest.approx(10 * A, rel=0.04)
+
+
+def test_regime_layers_of_the_lattice_bed(study):
+    # phi = 0.52: dense by phi all through the bed's core, no quasi-static layer
+    t = _get(study).extras["thickness_by_phi_m"]
+    assert t["quasi-static"] == 0.0 and t["dense"] > 0.012
+
+
+def test_report_files_and_cli(tmp_path):
+    path = make_full(tmp_path / "full.h5")
+    out = tmp_path / "rep"
+    cmd = [sys.executable, "-m", "screenlib.cli", "study", str(path), "--positions", "0.02,0.06",
+           "--x-length", "0.016", "--central-width", "0.01", "--wall-band", "0.008", "--t", "1.5",
+           "--t0", "1.5", "--width", "1.5e-3", "--cutoff", "3", "--out", str(out)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    for f in ("report.md", "summary.json", "along_x.png", "profile_synth_full_centre_x020.csv",
+              "profile_synth_full_wall_x020.csv", "profile_synth_full_centre_x020_t1.5.csv"):
+        assert (out / f).exists(), f
+    s = json.loads((out / "summary.json").read_text())
+    hs = {r["x_m"]: r["h_m"] for r in s["profiles"] if r["kind"] == "centre" and r["when"] == "steady"}
+    assert hs[0.02] == pytest.approx(10 * A, rel=0.04) and hs[0.06] == pytest.approx(6 * A, rel=0.04)
+    head = (out / "profile_synth_full_centre_x020.csv").read_text().splitlines()[0]
+    assert head.startswith("z_m,z_over_d,phi,phi_small,u_x_small_m_s,phi_large")
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["--positions", "0.02,abc"], "'abc' is not a number"),
+    (["--positions", "0.5"], "off the deck"),
+    (["--positions", "0.02", "--x-length", "-1"], "--x-length must be a positive number"),
+    (["--positions", "0.02", "--t0", "9"], "no frame between"),
+])
+def test_cli_user_errors_are_one_line(tmp_path, args, msg):
+    path = make_full(tmp_path / "full.h5")
+    p = subprocess.run([sys.executable, "-m", "screenlib.cli", "study", str(path), "--out",
+                        str(tmp_path / "o")] + args, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    errors = [ln for ln in p.stderr.splitlines() if "error" in ln]    # (progress bars aside)
+    assert len(errors) == 1 and msg in errors[0] and "Traceback" not in p.stderr
+
+
+def test_periodic_along_x_is_refused(tmp_path):
+    from test_study import make_run
+    path = make_run(tmp_path / "per.h5")
+    with pytest.raises(ValueError, match="periodic along x"):
+        P.PositionStudy(config()).compute([path], progress=False)
+
+
+def test_instant_outside_the_run_is_a_note_not_an_error(tmp_path):
+    path = make_full(tmp_path / "full.h5")
+    st = P.PositionStudy(config(t_instant_s=5.0)).compute([path], progress=False)
+    assert not [p for p in st.profiles if p.when == "instant"]
+    assert any("no instant profiles" in n for n in st.notes)
+
+
+def test_strip_against_full_centre(tmp_path):
+    full = P.PositionStudy(config()).compute([make_full(tmp_path / "f.h5", jitter=0.02)], progress=False)
+    same = P.PositionStudy(config(wall_x_m=float("nan"))).compute(
+        [make_full(tmp_path / "s.h5", jitter=0.02, wall_slow=False, periodic_y=True, name="strip")], progress=False)
+    thin = P.PositionStudy(config(wall_x_m=float("nan"))).compute(
+        [make_full(tmp_path / "t.h5", nz=(7, 6), jitter=0.02, wall_slow=False, periodic_y=True, name="strip")],
+        progress=False)
+    rows = P.compare_scenes(full, same)
+    r = {q["x_m"]: q for q in rows}
+    # same bed at the centre: no difference beyond the scatter (the <V> jitter gives a scatter)
+    assert r[0.02]["mean_velocity_m_s"]["scatter"] > 0
+    for q in rows:
+        for k in ("h_m", "mean_velocity_m_s", "phi_bed_mean"):
+            assert q[k]["verdict"] == "within scatter", (q["x_m"], k, q[k])
+        assert q["rms_diff_phi"] < 1e-6
+    # a bed 7 layers deep instead of 10 at x = 20 mm: h differs by 6 mm
+    r = {q["x_m"]: q for q in P.compare_scenes(full, thin)}
+    assert r[0.02]["h_m"]["diff"] == pytest.approx(-3 * A, rel=0.1)
+    assert r[0.02]["h_m"]["verdict"] == "differs"
+    assert r[0.06]["h_m"]["verdict"] == "within scatter"
+    md = P.write_comparison(str(tmp_path / "cmp"), rows, ["f"], ["s"])
+    assert os.path.exists(md) and os.path.exists(os.path.join(tmp_path, "cmp", "comparison.csv"))
+
+
+# ------------------------------------------------------------------ pure helpers
+@given(st.lists(st.integers(0, 2), min_size=0, max_size=40))
+@settings(max_examples=60, deadline=None)
+def test_regime_layers_tile_the_depth(codes):
+    z = np.arange(len(codes)) * 0.5e-3
+    layers = P.regime_layers(z, codes)
+    if not codes:
+        assert layers == []
+        return
+    assert layers[0][1] == z[0] and layers[-1][2] == z[-1]
+    assert all(a[2] == b[1] for a, b in zip(layers, layers[1:]))        # contiguous
+    assert all(a[0] != b[0] for a, b in zip(layers, layers[1:]))        # maximal
+    assert sum(P.layer_thickness(layers).values()) == pytest.approx(z[-1] - z[0])
+
+
+@given(st.integers(0, 30), st.integers(0, 30))
+@settings(max_examples=40, deadline=None)
+def test_segregation_of_two_slabs(ns, nl):
+    # small in [0, a), large in [a, 2a): z_c = a/2 and 3a/2, S = 1/2; a constituent absent: NaN
+    z = np.linspace(0, 2e-2, 401)
+    a = 1e-2
+    ps = np.where(z < a, 0.3, 0.0) * (ns > 0)
+    pl = np.where(z >= a, 0.3, 0.0) * (nl > 0)
+    s = P.segregation(z, ps, pl)
+    if ns and nl:
+        assert s["segregation_index"] == pytest.approx(0.5, abs=0.01)
+        assert s["small_volume_share"] == pytest.approx(0.5, abs=0.01)
+    else:
+        assert math.isnan(s["segregation_index"])
+        if not ns and not nl:
+            assert math.isnan(s["small_volume_share"])
+
+
+def test_passage_rate_edges():
+    empty = {"time": np.zeros(0), "species": np.zeros(0, int), "kind": np.zeros(0, int), "pos": np.zeros((0, 3))}
+    assert np.all(P.passage_rate(empty, 0.0, 1.0, (0, 1), (0, 1)) == 0)
+    assert np.all(np.isnan(P.passage_rate(None, 0.0, 1.0)))
+    assert np.all(np.isnan(P.passage_rate(empty, 1.0, 1.0)))
+
+
+def test_fit_status_determined_at_bound_not_identifiable():
+    from postproc.fitting import fit_curve
+
+    class F:
+        def __init__(self, r):
+            self.result = r
+    rng = np.random.default_rng(0)
+    x = np.linspace(1, 10, 30)
+    y = 2 * x ** 0.4 * (1 + 0.01 * rng.normal(size=x.size))
+    ok = P.fit_status(F(fit_curve(lambda x, a, n: a * x ** n, x, y, (1, 1), ("a", "n"))))
+    assert ok["n"][3] == "determined" and ok["n"][1][0] < 0.4 < ok["n"][1][1]
+    # slope 3 with the bound a <= 1: the fit sits on the bound
+    b = P.fit_status(F(fit_curve(lambda x, a: a * x, x, 3 * x, (0.5,), ("a",), bounds=((0,), (1,)))), ((0,), (1,)))
+    assert b["a"][3] == "at a bound"
+    # y = a b x: only the product is fixed by the data
+    d = P.fit_status(F(fit_curve(lambda x, a, b: a * b * x, x, y, (1, 1), ("a", "b"))))
+    assert d["a"][3] == "not identifiable" and d["b"][3] == "not identifiable"
