@@ -292,3 +292,36 @@ def test_fit_status_determined_at_bound_not_identifiable():
     # y = a b x: only the product is fixed by the data
     d = P.fit_status(F(fit_curve(lambda x, a, b: a * b * x, x, y, (1, 1), ("a", "b"))))
     assert d["a"][3] == "not identifiable" and d["b"][3] == "not identifiable"
+
+
+# ------------------------------------------------------------------ one real YADE run
+@pytest.mark.yade
+def test_real_reduced_full_screen(tmp_path):
+    """A tiny kind = 'full' screen (60 x 50 mm, side walls, 0.15 s): the study runs on a real file
+    and its numbers obey what must hold: a bed under the feed, flow down the slope, phi below
+    random close packing, and passage rates that count exactly the /passage rows."""
+    from screenlib.schema import PASSAGE_THROUGH
+    from postproc.io import open_run
+    from test_yade_scene import run_screen
+    cfg = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples", "full_screen.toml")
+    r = run_screen(cfg, tmp_path, "length_m=0.06", "width_m=0.05", "duration_s=0.15", "rate_per_s=3000",
+                   "every_s=0.025", timeout=240)
+    assert r.returncode == 0, r.stderr[-2000:]
+    path = tmp_path / "full_screen.h5"
+    c = P.PositionsConfig(positions_m=(0.015, 0.045), x_length_m=0.02, central_width_m=0.03, wall_band_m=0.01,
+                          t_instant_s=0.1, n_blocks=2,
+                          probe=ProbeConfig(t_start_s=0.075, width_m=3e-3, fit_partition=False))
+    st = P.PositionStudy(c).compute([path], progress=False)
+    first = _get(st, x=0.015).row()
+    assert first["h_m"] > 3e-3 and 0.05 < first["phi_max_measured"] < 0.64
+    assert all(p.row()["mean_velocity_m_s"] > 0 for p in st.profiles if p.analysis.scaling is not None)
+    assert _get(st, kind="wall", x=0.015).y_window == (0.0, 0.01)
+    with open_run(path) as run:
+        pg = run.passage
+    t0, t1 = st.runs[0]["t_steady_s"]
+    n = np.sum((pg["time"] >= t0) & (pg["time"] <= t1) & (pg["kind"] == PASSAGE_THROUGH) & (pg["species"] == 0))
+    pa = st.runs[0]["passage_along_x"]
+    counted = np.sum([v[0] for v in pa["rate_per_s_m2"]]) * (0.06 / 10) * 0.05 * (t1 - t0)
+    assert counted == pytest.approx(n) and n > 0
+    st.write_report(str(tmp_path / "rep"))
+    assert (tmp_path / "rep" / "report.md").exists()
