@@ -106,6 +106,9 @@ def test_centre_recovers_phi_u_and_depth_at_each_position(study, x, h):
     assert row["mean_velocity_m_s"] == pytest.approx(U0 + GAMMA * h / 2, rel=0.04)
     # mass-equivalent depth at phi = 0.55: h phi / 0.55 (the kernel tail below the deck lost)
     assert row["h_integral_m"] == pytest.approx(h * PHI / 0.55, rel=0.1)
+    # the particles' own solid volume: exactly h phi / 0.55 (whole lattice cells in the window)
+    assert row["h_particles_m"] == pytest.approx(h * PHI / 0.55, rel=1e-9)
+    assert row["small_volume_share_particles"] == pytest.approx(0.5)
 
 
 def test_wall_band_selects_the_wall_and_misses_the_kernel_beyond_it(study):
