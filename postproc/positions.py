@@ -28,6 +28,7 @@ import csv
 import json
 import math
 import os
+import warnings
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -221,7 +222,9 @@ class PositionProfile:
         r.update({k: v for k, v in self.extras.items() if not k.startswith("_")})
         if len(self.block_values) >= 2:
             b = np.asarray(self.block_values, float)
-            se = np.nanstd(b, axis=0, ddof=1) / math.sqrt(len(b))
+            with warnings.catch_warnings():      # blocks without a bed: NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                se = np.nanstd(b, axis=0, ddof=1) / math.sqrt(len(b))
             r["h_m_se"], r["mean_velocity_m_s_se"], r["phi_bed_mean_se"] = (float(v) for v in se)
         return r
 

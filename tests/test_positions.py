@@ -200,6 +200,22 @@ def test_cli_user_errors_are_one_line(tmp_path, args, msg):
     assert len(errors) == 1 and msg in errors[0] and "Traceback" not in p.stderr
 
 
+def test_frames_without_particles_give_a_report(tmp_path):
+    path = tmp_path / "empty.h5"
+    w = schema.RunWriter(path, config={"name": "empty", "scene": {"kind": "full"},
+                                       "screen": {"length_m": NX * A, "width_m": NY * A}}, dt=1e-6,
+                         species=[{"name": "small", "radius": R, "density": RHO},
+                                  {"name": "large", "radius": R, "density": RHO}])
+    none = {k: v[:0] for k, v in lattice((1, 1, 1)).items()}
+    for k, t in enumerate(TIMES):
+        w.write_frame(t, k, none, schema.empty_contacts(0), fed=[0, 0])
+    w.set_status("finished")
+    w.close()
+    st = P.PositionStudy(config()).compute([path], progress=False)
+    assert all(math.isnan(p.row()["h_m"]) and p.row()["h_particles_m"] == 0 for p in st.profiles)
+    assert os.path.exists(st.write_report(str(tmp_path / "rep")))
+
+
 def test_periodic_along_x_is_refused(tmp_path):
     from test_study import make_run
     path = make_run(tmp_path / "per.h5")
