@@ -43,12 +43,16 @@ THESIS = {
     "mu_jop": {"mu_s": 0.382, "mu_2": 0.644, "I0": 0.279},
     "scaling_velocity": {"n": 0.4017},
     "scaling_flow_rate": {"n": 0.239},
+    "scaling_velocity_h_part": {"n": 0.4017},
+    "scaling_flow_rate_h_part": {"n": 0.239},
     "shear_rate_scale": {"k": 1.7},
 }
 THESIS_TEXT = {"phi_exponential": "phi_max 0.58, b 1.84, c 0.60 (eq. 4.10, ch. 6)",
                "mu_jop": "mu_s 0.382, mu_2 0.644, I0 0.279",
                "scaling_velocity": "n = 0.4017 +- 0.03 (Fig. 3.7)",
                "scaling_flow_rate": "n = 0.239 +- 0.03 (Fig. 3.6)",
+               "scaling_velocity_h_part": "n = 0.4017 +- 0.03 (Fig. 3.7)",
+               "scaling_flow_rate_h_part": "n = 0.239 +- 0.03 (Fig. 3.6)",
                "shear_rate_scale": "k ~ 1.7 (Table 3.2)"}
 
 
@@ -475,6 +479,18 @@ class PositionStudy:
             return
         st._fit_across()
         self.fits = st.fits
+        # the same scaling with h_part (solid volume / area / 0.55): the threshold h of a sparse
+        # layer of beads is its one-bead thickness whatever its coverage, h_part is not
+        rows = [p.row() for p in self.select() if p.analysis.scaling is not None]
+        rows = [r for r in rows if r["h_particles_m"] > 0 and r["mean_velocity_m_s"] > 0]
+        if len(rows) >= 3:
+            x = np.array([r["h_particles_m"] / r["d_mean_m"] for r in rows])
+            for name, key in (("velocity", "scaled_velocity"), ("flow_rate", "sqrt_q_star")):
+                try:
+                    self.fits["scaling_%s_h_part" % name] = scaling.PowerLawFit().compute(
+                        x, np.array([r[key] for r in rows]))
+                except (ValueError, RuntimeError) as e:
+                    self.fits["scaling_%s_h_part" % name] = e
         bounds = {"phi_exponential": rheology._PHI_LAWS["exponential"][3], "mu_jop": rheology._MU_LAWS["jop"][3]}
         for k, f in self.fits.items():
             if not isinstance(f, Exception):
@@ -711,6 +727,21 @@ class PositionStudy:
                 figs.append(("sqrt(Q*) against h/d (Fig. 3.6)", fn))
             except (ValueError, RuntimeError, TypeError) as e:
                 self.notes.append("figure %s: %s" % (fn, e))
+            for kind, key in (("velocity", "scaled_velocity"), ("flow_rate", "sqrt_q_star")):
+                f = self.fits.get("scaling_%s_h_part" % kind)
+                if f is None:
+                    continue
+                fn = os.path.join(out, "scaling_%s_h_part.png" % kind)
+                ok = [q for q in rows if q["h_particles_m"] > 0 and q["mean_velocity_m_s"] > 0]
+                try:
+                    fig = figures.scaling_figure([q["h_particles_m"] / q["d_mean_m"] for q in ok], [q[key] for q in ok],
+                                                 fit=None if isinstance(f, Exception) else f, kind=kind,
+                                                 groups=[q["run"] for q in ok])
+                    fig.axes[0].set_xlabel(r"$h_{part}/d$ (solid volume / area / 0.55 / d)")
+                    figures.save_figure(fig, fn)
+                    figs.append(("%s against h_part/d" % ("<V>/sqrt(gd)" if kind == "velocity" else "sqrt(Q*)"), fn))
+                except (ValueError, RuntimeError, TypeError) as e:
+                    self.notes.append("figure %s: %s" % (fn, e))
         return [f for f in figs if f[1]]
 
 
