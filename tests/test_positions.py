@@ -324,7 +324,7 @@ def test_real_reduced_full_screen(tmp_path):
     from test_yade_scene import run_screen
     cfg = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples", "full_screen.toml")
     r = run_screen(cfg, tmp_path, "length_m=0.06", "width_m=0.05", "duration_s=0.15", "rate_per_s=3000",
-                   "every_s=0.025", timeout=240)
+                   "every_s=0.025", "threads=1", timeout=240)
     assert r.returncode == 0, r.stderr[-2000:]
     path = tmp_path / "full_screen.h5"
     c = P.PositionsConfig(positions_m=(0.015, 0.045), x_length_m=0.02, central_width_m=0.03, wall_band_m=0.01,
