@@ -35,19 +35,26 @@ def clean_env(threads=1, extra=None):
     return env
 
 
-def yade_command(script, args=()):
-    return [SYSTEM_PYTHON, "-s", script, *map(str, args)]
+SETPRIV = "/usr/bin/setpriv"   # util-linux: sets the parent-death signal, then execs the command
+
+
+def yade_command(script, args=(), die_with_parent=False):
+    """The command line; die_with_parent: the child gets SIGKILL when the thread that started
+    it dies (prctl PR_SET_PDEATHSIG via setpriv), so a killed batch or Dask worker leaves no
+    orphan YADE writing to a run file that a retried job resumes."""
+    pre = [SETPRIV, "--pdeathsig", "KILL"] if die_with_parent and os.path.exists(SETPRIV) else []
+    return [*pre, SYSTEM_PYTHON, "-s", script, *map(str, args)]
 
 
 def run_yade_script(script, args=(), threads=1, stream=True, timeout=None, extra_env=None,
-                    cwd=None):
+                    cwd=None, die_with_parent=False):
     """Run `script` under /usr/bin/python3 (YADE in module mode); stream its output.
 
     Returns the exit code (stream=True) or a CompletedProcess (stream=False, output
     captured).  Ctrl-C is passed on to the child, which then stops cleanly."""
     if not os.path.exists(SYSTEM_PYTHON):
         raise RuntimeError("%s not found: YADE needs Debian's system Python" % SYSTEM_PYTHON)
-    cmd = yade_command(script, args)
+    cmd = yade_command(script, args, die_with_parent=die_with_parent)
     env = clean_env(threads, extra_env)
     if not stream:
         return subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True,
@@ -70,11 +77,13 @@ def run_yade_script(script, args=(), threads=1, stream=True, timeout=None, extra
         return 124
 
 
-def run_config(config, out, threads=1, resume=False, overrides=(), timeout=None, stream=True):
+def run_config(config, out, threads=1, resume=False, overrides=(), timeout=None, stream=True,
+               die_with_parent=False):
     """`screenflow run`: the scene entry script on a TOML configuration."""
     args = [os.path.abspath(config), "--out", os.path.abspath(out), "--threads", str(threads)]
     if resume:
         args.append("--resume")
     for o in overrides:
         args += ["--set", o]
-    return run_yade_script(RUN_SCRIPT, args, threads=threads, stream=stream, timeout=timeout)
+    return run_yade_script(RUN_SCRIPT, args, threads=threads, stream=stream, timeout=timeout,
+                           die_with_parent=die_with_parent)
