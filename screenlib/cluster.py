@@ -25,6 +25,9 @@ import sys
 from dataclasses import dataclass, field, fields
 
 
+CONNECT_TIMEOUT = "20s"     # to reach a running scheduler (--scheduler)
+
+
 class ClusterError(ValueError):
     """A bad cluster option or an unreachable cluster; the message names what is wrong."""
 
@@ -130,7 +133,7 @@ def dask_client(scheduler=None, cluster=None, slurm=None, dashboard=False, log=p
     owned = None
     if scheduler:
         try:
-            client = Client(scheduler, timeout="20s")
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
         except (OSError, TimeoutError, ValueError) as e:
             raise ClusterError("cannot reach the Dask scheduler %s: %s" % (scheduler, e)) from None
         desc = "Dask scheduler %s" % scheduler
