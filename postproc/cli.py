@@ -170,7 +170,14 @@ def cmd_study(a):
     probe = ProbeConfig(t_start_s=-1.0 if a.t0 is None else a.t0, t_end_s=-1.0 if a.t1 is None else a.t1,
                         stride=a.stride, x_window_m=xw, n_x_windows=a.x_windows,
                         cg=cg_config(a, CGConfig.for_rheology()))
-    st = Study(probe).compute(a.runs)
+    from screenlib import cluster
+    backend = cluster.backend_from_args(a)
+    if backend is None:
+        st = Study(probe).compute(a.runs)
+    else:
+        from .cluster import ClusterMap
+        with cluster.dask_client(**backend) as client:
+            st = Study(probe).compute(a.runs, mapper=ClusterMap(client, a.frames_per_task))
     path = st.write_report(a.out)
     for p, why in st.failed:
         print("skipped %s: %s" % (p, why), file=sys.stderr)
@@ -216,6 +223,10 @@ def _study_args(s):
                    help="probe window along the flow [m] (default: the whole strip)")
     from .cg.config import CGConfig
     add_cg_options(s, CGConfig.for_rheology())   # the study's CG settings (= ProbeConfig().cg: 4w)
+    from screenlib.cluster import add_cluster_args
+    add_cluster_args(s)
+    s.add_argument("--frames-per-task", type=int, default=0,
+                   help="with a Dask cluster: frames per worker task (default: about one task per worker over all runs)")
     s.set_defaults(func=lambda a: _guard(cmd_study, a))
 
 

@@ -69,7 +69,9 @@ class RunAnalysis:
     def __init__(self, probe: ProbeConfig | None = None):
         self.probe = probe or ProbeConfig()
 
-    def compute(self, path, progress=False):
+    def compute(self, path, progress=False, frame_map=None):
+        """frame_map(path, view, frame indices) -> the view's per-frame results in frame order,
+        computed elsewhere (postproc.cluster: on Dask workers); None: here, frame by frame."""
         from .cg import DepthProfile
         pr = self.probe
         with open_run(path) as run:
@@ -92,7 +94,12 @@ class RunAnalysis:
                 zmax = (float(np.max(pz)) if pz.size else 0.0) + 2 * float(np.max(species["radius"]))
             z = np.arange(0.0, max(zmax, 4 * pr.dz_m), pr.dz_m)
             view = DepthProfile(z, x_window=pr.x_window_m, config=pr.cg.replace(progress=progress))
-            view.compute_series((run.frame(i) for i in idx), keep_series=False)
+            if frame_map is None:
+                view.compute_series((run.frame(i) for i in idx), keep_series=False)
+            else:   # per-frame CG done on the workers; compute_series's own time average here
+                series = frame_map(path, view, idx)
+                view._one = lambda s: s
+                view.compute_series(series, keep_series=False)
             self.times = view.times
             passage = run.passage
             fed = self._fed(run, idx[-1])
@@ -223,19 +230,20 @@ class Study:
     """A sweep of runs -> fits across runs and one report (markdown + PNG)."""
     probe: ProbeConfig = field(default_factory=ProbeConfig)
 
-    def compute(self, paths, progress=True):
+    def compute(self, paths, progress=True, mapper=None):
+        """mapper: None (serial) or a postproc.cluster.ClusterMap (runs and their frames over
+        Dask workers); both give the same numbers."""
         from tqdm.auto import tqdm
         self.runs, self.failed = [], []
-        from dataclasses import replace
-        for p in tqdm(list(paths), desc="runs", disable=not progress):
-            try:
-                for probe, tag in self._probes_for(p):
-                    ra = RunAnalysis(probe).compute(p)
-                    if tag:
-                        ra.meta["name"] = "%s_%s" % (ra.meta["name"], tag)
-                    self.runs.append(ra)
-            except Exception as e:  # one broken run must not stop the study
-                self.failed.append((os.fspath(p), "%s: %s" % (type(e).__name__, e)))
+        paths = list(paths)
+        if mapper is None:
+            done = (self._analyse(p) for p in paths)
+        else:
+            done = mapper.map(lambda p: self._analyse(p, mapper.frame_map), paths)
+        for ras, failure in tqdm(done, total=len(paths), desc="runs", disable=not progress):
+            self.runs.extend(ras)
+            if failure:
+                self.failed.append(failure)
         seen = {}
         for ra in self.runs:  # figure and table names must be unique
             n = str(ra.meta["name"])
@@ -246,6 +254,20 @@ class Study:
             raise ValueError("no run could be analysed: " + "; ".join("%s (%s)" % f for f in self.failed))
         self._fit_across()
         return self
+
+    def _analyse(self, p, frame_map=None):
+        """([RunAnalysis] of one run's probes, None), or the probes done before it broke and
+        (path, reason): a broken run must not stop the study."""
+        ras = []
+        try:
+            for probe, tag in self._probes_for(p):
+                ra = RunAnalysis(probe).compute(p, frame_map=frame_map)
+                if tag:
+                    ra.meta["name"] = "%s_%s" % (ra.meta["name"], tag)
+                ras.append(ra)
+        except Exception as e:
+            return ras, (os.fspath(p), "%s: %s" % (type(e).__name__, e))
+        return ras, None
 
     def _probes_for(self, path):
         """[(ProbeConfig, name tag)]: one probe, or n_x_windows along a plate open along x."""

@@ -202,8 +202,8 @@ def slurm_options_from_args(a):
                          cores=a.cores, memory=a.memory, walltime=a.walltime, jobs=a.slurm_jobs)
 
 
-def pool_from_args(a):
-    """None for the local pool, else dask_pool(...) from the parsed command line."""
+def backend_from_args(a):
+    """None (no Dask option given) or the dask_client keyword arguments from the command line."""
     scheduler, spec = getattr(a, "scheduler", None), getattr(a, "cluster", None)
     if scheduler and spec:
         raise ClusterError("give --scheduler or --cluster, not both")
@@ -216,4 +216,10 @@ def pool_from_args(a):
         return None
     slurm = slurm_options_from_args(a) if kind == "slurm" else None
     _need_dask()
-    return dask_pool(a.scheduler, a.cluster, slurm, a.dashboard)
+    return dict(scheduler=scheduler, cluster=spec, slurm=slurm, dashboard=a.dashboard)
+
+
+def pool_from_args(a):
+    """None for the local pool, else dask_pool(...) from the parsed command line."""
+    kw = backend_from_args(a)
+    return None if kw is None else dask_pool(**kw)

@@ -233,6 +233,7 @@ def test_unreachable_scheduler_is_one_line(tmp_path, capsys, monkeypatch):
 def test_local_cluster_listens_on_loopback_only(local2):
     """LocalCluster: scheduler, nannies and workers bind 127.0.0.1; no dashboard."""
     c = local2
+    c.wait_for_workers(2, timeout=120)      # a worker killed by an earlier test is restarted by its nanny
     info = c.scheduler_info()
     addrs = [info["address"]] + list(info["workers"]) + [w["nanny"] for w in info["workers"].values()]
     assert len(info["workers"]) == 2
@@ -244,3 +245,60 @@ def test_local_cluster_listens_on_loopback_only(local2):
         for conn in p.net_connections(kind="inet"):
             if conn.status == psutil.CONN_LISTEN:
                 assert conn.laddr.ip in ("127.0.0.1", "::1"), (p.pid, conn)
+
+
+def _assert_same(a, b, where=""):
+    """Equal numbers (to 1e-12 relative), recursively through dicts, tuples and arrays."""
+    if isinstance(a, dict):
+        assert sorted(a) == sorted(b), where
+        for k in a:
+            _assert_same(a[k], b[k], "%s.%s" % (where, k))
+    elif isinstance(a, (list, tuple)) and not (a and isinstance(a[0], (int, float))):
+        assert len(a) == len(b), where
+        for k, (x, y) in enumerate(zip(a, b)):
+            _assert_same(x, y, "%s[%d]" % (where, k))
+    elif isinstance(a, str) or a is None:
+        assert a == b, where
+    else:
+        x, y = np.asarray(a, float), np.asarray(b, float)
+        assert x.shape == y.shape, where
+        np.testing.assert_allclose(x, y, rtol=1e-12, atol=0, equal_nan=True, err_msg=where)
+
+
+@pytest.mark.yade
+def test_study_on_the_cluster_equals_the_serial_study(local_pool_run, local2, tmp_path):
+    """The two batch runs (and a missing one), studied serially and on the LocalCluster with
+    each run's frames cut into tasks of 2 frames: the same profiles, fits and report numbers
+    (1e-12), the same failure."""
+    from postproc.cluster import ClusterMap
+    from postproc.study import ProbeConfig, Study
+    out, _ = local_pool_run
+    runs = [out / "long" / "small_strip.h5", out / "short" / "small_strip.h5", tmp_path / "missing.h5"]
+    probe = ProbeConfig(t_start_s=0.0, width_m=3e-3, dz_m=2e-3, fit_partition=False)
+    serial = Study(probe).compute(runs, progress=False)
+    mapper = ClusterMap(local2, frames_per_task=2)
+    assert len(mapper._chunks(range(9))) == 5
+    dist = Study(probe).compute(runs, progress=False, mapper=mapper)
+    assert [ra.meta["name"] for ra in serial.runs] == [ra.meta["name"] for ra in dist.runs]
+    assert len(serial.runs) == 2 and serial.failed == dist.failed and len(serial.failed) == 1
+    assert serial.runs[0].meta["n_frames"] == 9 and serial.runs[0].rheology is not None
+    for ra, rb in zip(serial.runs, dist.runs):
+        _assert_same(ra.profile, rb.profile, "profile")
+        _assert_same(ra.summary(), rb.summary(), "summary")
+        _assert_same(list(ra.times), list(rb.times), "times")
+    assert sorted(serial.fits) == sorted(dist.fits)
+    for k, f in serial.fits.items():
+        g = dist.fits[k]
+        if isinstance(f, Exception):
+            assert type(f) is type(g) and str(f) == str(g)
+        else:
+            _assert_same(dict(f.params), dict(g.params), k)
+
+
+def test_study_cluster_options_are_checked_one_line(tmp_path, capsys):
+    from postproc.cli import add_study_parser  # noqa: F401  (the study command carries the options)
+    run = tmp_path / "r.h5"
+    run.write_bytes(b"")
+    code = cli.main(["study", str(run), "--out", str(tmp_path / "o"), "--cluster", "local:0"])
+    err = capsys.readouterr().err
+    assert code == 2 and "local:N needs N >= 1" in err and len(err.strip().splitlines()) == 1
