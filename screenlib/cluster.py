@@ -148,7 +148,9 @@ def dask_client(scheduler=None, cluster=None, slurm=None, dashboard=False, log=p
         else:
             from dask_jobqueue import SLURMCluster
             o = slurm or SlurmOptions()
-            owned = SLURMCluster(scheduler_options={"dashboard_address": ":8787" if dashboard else None},
+            # the scheduler's HTTP server (/health, /metrics, the dashboard with --dashboard)
+            # stays on the login node's loopback: reach it with ssh -L 8787:127.0.0.1:8787
+            owned = SLURMCluster(scheduler_options={"dashboard_address": "127.0.0.1:8787"},
                                  **_slurm_kwargs(o))
             owned.scale(jobs=o.jobs)
             desc = "SLURMCluster (%d jobs x %d cores, queue %s)" % (o.jobs, o.cores, o.queue or "default")
