@@ -25,15 +25,19 @@ class ClusterMap:
 
     def __init__(self, client, frames_per_task=0, max_runs_at_once=64):
         self.client = client
-        self.frames_per_task = int(frames_per_task)   # 0: split each run over all workers
+        self.frames_per_task = int(frames_per_task)   # 0: about one task per worker overall
         self.max_runs_at_once = max_runs_at_once
+        self.n_runs = 1
 
     def _chunks(self, idx):
+        """Frame chunks: frames_per_task each, or (0) such that all runs together make about one
+        task per worker: one long run is split over every worker, 1000 short runs are one
+        task each (no flood of tiny tasks through the scheduler)."""
         idx = list(idx)
         n = self.frames_per_task
         if n <= 0:
             workers = max(1, sum(self.client.nthreads().values()))
-            n = max(1, math.ceil(len(idx) / workers))
+            n = max(1, math.ceil(len(idx) * self.n_runs / workers))
         return [idx[k:k + n] for k in range(0, len(idx), n)]
 
     def frame_map(self, path, view, idx):
@@ -43,5 +47,6 @@ class ClusterMap:
     def map(self, fn, items):
         """fn over items in client threads (each waits on its runs' frame tasks); order kept."""
         items = list(items)
+        self.n_runs = max(1, len(items))
         with cf.ThreadPoolExecutor(max_workers=max(1, min(len(items), self.max_runs_at_once))) as ex:
             yield from ex.map(fn, items)
