@@ -67,6 +67,7 @@ def run_case(case, threads):
         from yade import mpy as mp
         mp.configure()
         mp.TIMEOUT = 60
+        mp.VERBOSE_OUTPUT = "--verbose" in sys.argv
     nsub = (mp.numThreads - 1) if mpi else 0
     rank = mp.rank if mpi else 0
     from yade import O
@@ -153,4 +154,6 @@ if __name__ == "__main__":
         driver()
     else:
         th = int(args[args.index("--threads") + 1]) if "--threads" in args else 1
+        if "--steps" in args:
+            STEPS = int(args[args.index("--steps") + 1])
         run_case(args[0], th)

@@ -13,6 +13,9 @@ import pytest
 
 from screenlib import batch, cli, cluster, schema
 
+# ~50 s on a quiet 2-core machine; starting worker processes at `nice 15` on a machine at load
+# 15 took 2 min here, so the per-test limit is raised above the suite's 300 s
+pytestmark = pytest.mark.timeout(900)
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMALL = os.path.join(ROOT, "examples", "small_strip.toml")
 # two tiny real-YADE rows: "short" (3 frames) and "long" (9 frames, one checkpoint per frame)
