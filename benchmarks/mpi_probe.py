@@ -9,7 +9,7 @@ Cases (module-mode YADE on /usr/bin/python3, Debian's yade 2023.02a + python3-mp
   noverlet the same with the collider's default verletDist (no sphere on the master rank)
   insert   spheres plus a PyRunner that inserts one sphere every 50 steps (as our feed does)
   screen   examples/full_screen.toml with a 2000-bead initial bed split along x, our engines
-           (HarmonicMotionEngine on the plate boxes, the feed/guard tick, the export hook)
+           (the plate's motion, the feed/guard tick inserting beads, the export hook)
 mpy's rank 0 is the master (walls, no spheres), ranks 1..N-1 hold the spheres: "2 subdomains
 along x" is -np 3.  Each case prints one line "RESULT case ranks threads status steps/s detail".
 The driver runs every case under `nice -n 15` with a timeout (a hang is a result too).
