@@ -8,7 +8,7 @@ Cases (module-mode YADE on /usr/bin/python3, Debian's yade 2023.02a + python3-mp
   spheres  480 spheres on a fixed box split along x in 2 subdomains (mpy's own use case)
   noverlet the same with the collider's default verletDist (no sphere on the master rank)
   insert   spheres plus a PyRunner that inserts one sphere every 50 steps (as our feed does)
-  screen   examples/full_screen.toml with a 2000-bead initial bed split along x, our engines
+  screen   examples/full_screen_reference.toml (moving plate) + a 2000-bead initial bed split along x, our engines
            (the plate's motion, the feed/guard tick inserting beads, the export hook)
 mpy's rank 0 is the master (walls, no spheres), ranks 1..N-1 hold the spheres: "2 subdomains
 along x" is -np 3.  Each case prints one line "RESULT case ranks threads status steps/s detail".
@@ -82,7 +82,7 @@ def run_case(case, threads):
     elif case == "screen":
         from screenlib import config as C
         from screenlib import scene
-        cfg = C.load(os.path.join(ROOT, "examples", "full_screen.toml"),
+        cfg = C.load(os.path.join(ROOT, "examples", "full_screen_reference.toml"),
                      {"feed.initial_particles": "2000", "time.duration_s": "0.2", "export.every_s": "0.002"})
         out = os.path.join(os.environ.get("TMPDIR", "/tmp"), "mpi_probe_r%d_%d" % (rank, os.getpid()))
         os.makedirs(out, exist_ok=True)

@@ -245,7 +245,11 @@ def test_local_cluster_listens_on_loopback_only(local2):
     # the scheduler and the nannies live in this process, the workers in child processes
     me = psutil.Process(os.getpid())
     for p in [me] + me.children(recursive=True):
-        for conn in p.net_connections(kind="inet"):
+        try:
+            conns = p.net_connections(kind="inet")
+        except (psutil.NoSuchProcess, psutil.ZombieProcess):   # a child that just ended
+            continue
+        for conn in conns:
             if conn.status == psutil.CONN_LISTEN:
                 assert conn.laddr.ip in ("127.0.0.1", "::1"), (p.pid, conn)
 
