@@ -97,6 +97,27 @@ def test_local_cluster_gives_the_same_files_and_summary_as_the_local_pool(table,
     assert all(v[0] == "skipped (finished)" for v in res_c.values())
 
 
+def test_local_cluster_listens_on_loopback_only(local2):
+    """LocalCluster: scheduler, nannies and workers bind 127.0.0.1; no dashboard."""
+    c = local2
+    c.wait_for_workers(2, timeout=120)
+    info = c.scheduler_info()
+    addrs = [info["address"]] + list(info["workers"]) + [w["nanny"] for w in info["workers"].values()]
+    assert len(info["workers"]) == 2
+    assert all(a.startswith("tcp://127.0.0.1:") for a in addrs), addrs
+    assert not c.dashboard_link or "127.0.0.1" in c.dashboard_link
+    # the scheduler and the nannies live in this process, the workers in child processes
+    me = psutil.Process(os.getpid())
+    for p in [me] + me.children(recursive=True):
+        try:
+            conns = p.net_connections(kind="inet")
+        except (psutil.NoSuchProcess, psutil.ZombieProcess):   # a child that just ended
+            continue
+        for conn in conns:
+            if conn.status == psutil.CONN_LISTEN:
+                assert conn.laddr.ip in ("127.0.0.1", "::1"), (p.pid, conn)
+
+
 def _yade_child(jobdir):
     """The YADE process running the job in jobdir (a child of a Dask worker), or None."""
     for p in psutil.process_iter(["cmdline"]):
@@ -231,27 +252,6 @@ def test_unreachable_scheduler_is_one_line(tmp_path, capsys, monkeypatch):
                      "--scheduler", "tcp://127.0.0.1:%d" % port])
     err = capsys.readouterr().err
     assert code == 2 and "cannot reach the Dask scheduler" in err and len(err.strip().splitlines()) == 1
-
-
-def test_local_cluster_listens_on_loopback_only(local2):
-    """LocalCluster: scheduler, nannies and workers bind 127.0.0.1; no dashboard."""
-    c = local2
-    c.wait_for_workers(2, timeout=120)      # a worker killed by an earlier test is restarted by its nanny
-    info = c.scheduler_info()
-    addrs = [info["address"]] + list(info["workers"]) + [w["nanny"] for w in info["workers"].values()]
-    assert len(info["workers"]) == 2
-    assert all(a.startswith("tcp://127.0.0.1:") for a in addrs), addrs
-    assert not c.dashboard_link or "127.0.0.1" in c.dashboard_link
-    # the scheduler and the nannies live in this process, the workers in child processes
-    me = psutil.Process(os.getpid())
-    for p in [me] + me.children(recursive=True):
-        try:
-            conns = p.net_connections(kind="inet")
-        except (psutil.NoSuchProcess, psutil.ZombieProcess):   # a child that just ended
-            continue
-        for conn in conns:
-            if conn.status == psutil.CONN_LISTEN:
-                assert conn.laddr.ip in ("127.0.0.1", "::1"), (p.pid, conn)
 
 
 def _assert_same(a, b, where=""):
