@@ -278,10 +278,11 @@ def test_study_on_the_cluster_equals_the_serial_study(local_pool_run, local2, tm
     each run's frames cut into tasks of 2 frames: the same profiles, fits and report numbers
     (1e-12), the same failure."""
     from postproc.cluster import ClusterMap
+    from postproc.cg.config import CGConfig
     from postproc.study import ProbeConfig, Study
     out, _ = local_pool_run
     runs = [out / "long" / "small_strip.h5", out / "short" / "small_strip.h5", tmp_path / "missing.h5"]
-    probe = ProbeConfig(t_start_s=0.0, width_m=3e-3, dz_m=2e-3, fit_partition=False)
+    probe = ProbeConfig(t_start_s=0.0, dz_m=2e-3, fit_partition=False, cg=CGConfig.for_rheology(width=3e-3))
     serial = Study(probe).compute(runs, progress=False)
     mapper = ClusterMap(local2, frames_per_task=2)
     assert len(mapper._chunks(range(9))) == 5
