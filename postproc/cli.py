@@ -173,7 +173,14 @@ def cmd_study(a):
     if a.positions:   # profiles at positions along the screen (postproc.positions)
         from .positions import run_cli
         return run_cli(a, probe)
-    st = Study(probe).compute(a.runs)
+    from screenlib import cluster
+    backend = cluster.backend_from_args(a)
+    if backend is None:
+        st = Study(probe).compute(a.runs)
+    else:
+        from .cluster import ClusterMap
+        with cluster.dask_client(**backend) as client:
+            st = Study(probe).compute(a.runs, mapper=ClusterMap(client, a.frames_per_task))
     path = st.write_report(a.out)
     for p, why in st.failed:
         print("skipped %s: %s" % (p, why), file=sys.stderr)
@@ -220,6 +227,10 @@ def _study_args(s):
     from .cg.config import CGConfig
     add_cg_options(s, CGConfig.for_rheology())   # the study's CG settings (= ProbeConfig().cg: 4w)
     _positions_args(s)
+    from screenlib.cluster import add_cluster_args
+    add_cluster_args(s)
+    s.add_argument("--frames-per-task", type=int, default=0,
+                   help="with a Dask cluster: frames per worker task (default: about one task per worker over all runs)")
     s.set_defaults(func=lambda a: _guard(cmd_study, a))
 
 
