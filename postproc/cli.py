@@ -219,6 +219,24 @@ def _study_args(s):
     s.set_defaults(func=lambda a: _guard(cmd_study, a))
 
 
+MIN_WIDTH_PER_DIAMETER = 0.25   # w below d/4 resolves single beads: no continuum field
+
+
+def _check_width(path, width):
+    """Refuse a CG width far below the smallest bead (one line naming both)."""
+    from .io import open_run
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # cut files: the command warns itself
+        with open_run(path) as run:
+            radius = np.asarray(run.species["radius"], float)
+    if radius.size and width < MIN_WIDTH_PER_DIAMETER * 2 * radius.min():
+        raise ValueError("--width %g m is far below the smallest bead (d = %g m): the fields would "
+                         "resolve single beads, not a continuum; use --width >= %g m (d/4; "
+                         "docs/coarse-graining.md)" % (width, 2 * radius.min(),
+                                                       MIN_WIDTH_PER_DIAMETER * 2 * radius.min()))
+
+
 def _guard(fn, a):
     """User errors (bad file, empty window, bad numbers) -> one line, exit 2."""
     from screenlib.schema import SchemaError
@@ -229,7 +247,13 @@ def _guard(fn, a):
     for p in ([a.run] if hasattr(a, "run") else a.runs):
         if not os.path.exists(p):
             return _err("%s does not exist" % p)
+    from screenlib.rundir import check_output_dir
+    problem = check_output_dir(a.out, min_free=0)     # before computing, not after
+    if problem:
+        return _err(problem.replace("output folder", "--out folder"))
     try:
+        if getattr(a, "width", None) is not None and hasattr(a, "run"):
+            _check_width(a.run, a.width)
         return fn(a)
     except (SchemaError, ValueError, OSError) as e:
         return _err(str(e))

@@ -110,7 +110,7 @@ class Run:
     def _load(self, info):
         a = self._f.attrs
         self.config = json.loads(a["config"])
-        self.status = _text(a["status"])
+        self.status = info["status"]
         self.dt = float(a["dt"])
         self.gravity = np.asarray(a["gravity"], float)
         self.screen_origin = np.asarray(a["screen_origin"], float)
@@ -123,13 +123,17 @@ class Run:
         names = sorted(self._f["frames"].keys())
         self.incomplete_frame = None
         self.lost_frames = list(info["lost_frames"])
+        self._n_passage = info["n_passage"]
+        self.passage_lost = info["passage_lost"]
         if self.cut is not None:
             names = names[:info["n_frames"]]
             self.incomplete_frame = self.lost_frames[0] if self.lost_frames else None
-            warnings.warn("%s: the file is cut short (%d of %d bytes)%s; reading its %d complete "
+            warnings.warn("%s: the file is cut short (%d of %d bytes)%s%s%s; reading its %d complete "
                           "frames up to %s%s" % (
                               self.path, self.cut[0], self.cut[1],
                               ", frames %s lost" % ", ".join(self.lost_frames) if self.lost_frames else "",
+                              ", the last %d passage rows lost" % self.passage_lost if self.passage_lost else "",
+                              ", its status lost" if self.status == schema.STATUS_LOST else "",
                               len(names), names[-1] if names else "(none)",
                               " (t = %.6g s)" % info["last_time"] if names else ""),
                           RuntimeWarning, stacklevel=4)
@@ -173,7 +177,7 @@ class Run:
     def passage(self):
         """The passage log: dict of arrays (time, id, species, radius, pos, kind)."""
         g = self._f["passage"]
-        return {k: g[k][...] for k in schema.PASSAGE_FIELDS}
+        return {k: g[k][:self._n_passage] for k in schema.PASSAGE_FIELDS}
 
     def fed(self, i=-1):
         """Particles fed per species up to frame i (None if the writer did not record it)."""

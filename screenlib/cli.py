@@ -19,70 +19,23 @@ def _err(msg, code=2):
 
 def cmd_run(a):
     from . import config as cfgmod
+    from . import timestep
     from .launcher import run_config
     if not os.path.isfile(a.config):
         return _err("configuration file %s does not exist" % a.config)
-    overrides = dict(kv.split("=", 1) for kv in a.set if "=" in kv)
-    bad = [kv for kv in a.set if "=" not in kv]
-    if bad:
-        return _err("--set expects key=value, got %r" % bad[0])
-    try:  # validate before YADE starts: errors surface in a second, not after an import
-        cfgmod.load(a.config, overrides or None)
+    try:  # resolve and validate once, before YADE starts: errors surface in a second
+        cfg = cfgmod.resolve(a.config, a.set, a.threads)
+        timestep.choose_dt(cfg)
     except cfgmod.ConfigError as e:
         return _err(str(e))
-    except UnicodeDecodeError:
-        return _err("%s: not valid TOML: the file is not UTF-8 text" % a.config)
     out = a.out or os.path.join("runs", os.path.splitext(os.path.basename(a.config))[0])
-    problem = check_output_dir(out)
+    problem = check_output_dir(out, file_name=cfg.export.file_name, resume=a.resume)
     if problem:
         return _err(problem)
-    return run_config(a.config, out, threads=a.threads, resume=a.resume, overrides=a.set)
+    return run_config(cfg, out, resume=a.resume)
 
 
-MIN_FREE_BYTES = 200 * 2**20   # default; the environment variable SCREENFLOW_MIN_FREE_MB overrides
-
-
-def min_free_bytes():
-    """The free space a run needs at start-up: SCREENFLOW_MIN_FREE_MB [MB] or 200 MB.  Raises
-    ValueError (message names the variable) for a value that is not a number >= 0."""
-    v = os.environ.get("SCREENFLOW_MIN_FREE_MB", "")
-    if not v.strip():
-        return MIN_FREE_BYTES
-    try:
-        mb = float(v)
-    except ValueError:
-        mb = float("nan")
-    if not mb >= 0:
-        raise ValueError("SCREENFLOW_MIN_FREE_MB = %r must be a number of megabytes >= 0" % v)
-    return mb * 2**20
-
-
-def check_output_dir(out, min_free=None):
-    """A message if `out` cannot take a run (not creatable, not writable, disk full), else None."""
-    import shutil
-    if min_free is None:
-        try:
-            min_free = min_free_bytes()
-        except ValueError as e:
-            return str(e)
-    if os.path.exists(out) and not os.path.isdir(out):
-        return "output path %s exists and is not a folder" % out
-    try:
-        os.makedirs(out, exist_ok=True)
-    except (OSError, ValueError) as e:
-        return "cannot create the output folder %s: %s" % (out, getattr(e, "strerror", None) or e)
-    probe = os.path.join(out, ".screenflow-write-test")
-    try:
-        with open(probe, "w") as fh:
-            fh.write("x")
-        os.remove(probe)
-    except OSError as e:
-        return "the output folder %s is not writable: %s" % (out, e.strerror or e)
-    free = shutil.disk_usage(out).free
-    if free < min_free:
-        return ("only %.0f MB free in %s; a run needs at least %.0f MB (SCREENFLOW_MIN_FREE_MB)" % (
-            free / 2**20, out, min_free / 2**20))
-    return None
+from .rundir import MIN_FREE_BYTES, check_output_dir, min_free_bytes  # noqa: E402,F401
 
 
 def cmd_validate(a):
@@ -98,8 +51,15 @@ def cmd_validate(a):
                     s["last_complete"] or "(none)")
                 if s["last_complete"]:
                     notes += " (t = %.6g s)" % s["last_time"]
+            if s["passage_lost"]:
+                notes += ", the last %d passage rows lost" % s["passage_lost"]
             if s["cut"]:
                 notes += ", file cut short (%d of %d bytes)" % tuple(s["cut"])
+            if s["status"].startswith("failed"):   # a conforming file of a run that did not finish
+                print("%s: RUN FAILED: %s (%d frames readable%s)" % (
+                    p, s["status"][len("failed"):].lstrip(": "), s["n_frames"], notes))
+                code = 1
+                continue
             print("%s: ok (%d frames, %d passage rows, status %s%s)" % (
                 p, s["n_frames"], s["n_passage"], s["status"], notes))
         except SchemaError as e:
@@ -114,7 +74,8 @@ def build_parser():
     r = sub.add_parser("run", help="run a YADE scene from a TOML configuration")
     r.add_argument("config")
     r.add_argument("--out", help="output folder (default runs/<config name>)")
-    r.add_argument("--threads", type=int, default=1)
+    r.add_argument("--threads", type=int, default=None,
+                   help="OpenMP threads (default: time.threads of the configuration)")
     r.add_argument("--resume", action="store_true", help="continue a killed run")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a configuration value (leaf name or section.key)")

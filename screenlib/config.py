@@ -260,10 +260,36 @@ def load(path, overrides=None) -> RunConfig:
         raise ConfigError("configuration file %s does not exist" % path) from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError("%s: not valid TOML: %s" % (path, e)) from None
+    except UnicodeDecodeError:
+        raise ConfigError("%s: not valid TOML: the file is not UTF-8 text" % path) from None
+    except OSError as e:
+        raise ConfigError("cannot read the configuration %s: %s" % (path, e.strerror or e)) from None
     cfg = from_dict(d, validate_now=not overrides)
     if overrides:
         cfg = from_flat(overrides, base=cfg)
     return cfg
+
+
+def parse_sets(items):
+    """`--set KEY=VALUE` arguments -> {key: value}; ConfigError naming one without '='."""
+    out = {}
+    for item in items or ():
+        if "=" not in item:
+            raise ConfigError("--set expects KEY=VALUE, got %r" % item)
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def resolve(path, sets=(), threads=None) -> RunConfig:
+    """The one place a run's configuration is read: the TOML file, then the `--set KEY=VALUE`
+    overrides, then `threads` (None: keep time.threads of the file, as every CLI flag whose
+    value is None keeps the configured value), validated once.  The YADE child gets the result
+    as JSON (to_json / from_json) and does not read the TOML again."""
+    overrides = parse_sets(sets)
+    if threads is not None:
+        overrides["time.threads"] = threads
+    return load(path, overrides or None)
 
 
 def from_json(text) -> RunConfig:

@@ -70,11 +70,27 @@ def run_yade_script(script, args=(), threads=1, stream=True, timeout=None, extra
         return 124
 
 
-def run_config(config, out, threads=1, resume=False, overrides=(), timeout=None, stream=True):
-    """`screenflow run`: the scene entry script on a TOML configuration."""
-    args = [os.path.abspath(config), "--out", os.path.abspath(out), "--threads", str(threads)]
-    if resume:
-        args.append("--resume")
-    for o in overrides:
-        args += ["--set", o]
-    return run_yade_script(RUN_SCRIPT, args, threads=threads, stream=stream, timeout=timeout)
+def run_config(config, out, threads=None, resume=False, overrides=(), timeout=None, stream=True):
+    """`screenflow run`: the scene entry script on a configuration.
+
+    `config` is a RunConfig already resolved, or a TOML path resolved here (with `overrides`,
+    `--set` strings, and `threads`, None = time.threads of the file) through config.resolve,
+    the one reader.  The child gets the resolved configuration as JSON (a temporary file) and
+    does not parse the TOML again.  A configuration error raises ConfigError."""
+    import tempfile
+    from . import config as cfgmod
+    cfg = config if isinstance(config, cfgmod.RunConfig) else cfgmod.resolve(config, overrides, threads)
+    fd, resolved = tempfile.mkstemp(prefix="screenflow-%s-" % cfg.name, suffix=".resolved.json")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(cfg.to_json())
+        args = [resolved, "--out", os.path.abspath(out)]
+        if resume:
+            args.append("--resume")
+        return run_yade_script(RUN_SCRIPT, args, threads=cfg.time.threads, stream=stream,
+                               timeout=timeout)
+    finally:
+        try:
+            os.remove(resolved)
+        except OSError:
+            pass

@@ -948,6 +948,19 @@ def checkpoint_json(out_path):
     return os.path.splitext(out_path)[0] + ".ckpt.json"
 
 
+def remove_checkpoints(out_path):
+    """Delete a finished run's checkpoint sidecar, saved scenes and temporaries (nothing is left
+    to resume; the run file holds the result)."""
+    import glob
+    import os
+    stem = os.path.splitext(out_path)[0]
+    for p in glob.glob(glob.escape(stem) + ".ckpt.*"):
+        try:
+            os.remove(p)
+        except OSError:
+            pass
+
+
 def config_difference(old, new):
     """None if two configurations (dicts) may continue one run (only time.duration_s and
     time.threads may differ), else the differing keys in words."""

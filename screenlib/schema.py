@@ -361,8 +361,26 @@ def validate_open(f, cut=None, allow_incomplete_last=False):
             type(e).__name__, str(e).splitlines()[0] if str(e) else "", _cut_words(cut))) from None
 
 
+STATUS_LOST = "unknown (the file is cut short; its status was in the lost part)"
+
+
+def _root_status(f, cut):
+    """The status attribute as text.  A writer rewrites it last ("finished"), and HDF5 then
+    stores it at the end of the file: a finished file cut short (an interrupted copy, a full
+    disk) has lost it, yet its frames are intact, so it reads as STATUS_LOST."""
+    if "status" not in f.attrs:
+        if cut is not None:
+            return STATUS_LOST
+        raise SchemaError("root attribute 'status' is missing")
+    st = f.attrs["status"]
+    return st.decode() if isinstance(st, bytes) else str(st)
+
+
 def _validate(f, cut, allow_incomplete_last):
+    status = _root_status(f, cut)
     for k, shp in ROOT_ATTRS.items():
+        if k == "status":
+            continue
         if k not in f.attrs:
             raise SchemaError("root attribute %r is missing" % k)
         if shp is not None and np.shape(f.attrs[k]) != shp:
@@ -422,21 +440,47 @@ def _validate(f, cut, allow_incomplete_last):
             hint += "; accept the cut with allow_incomplete_last (validate --allow-incomplete)"
         raise SchemaError("%s: %s%s%s" % (where, problem, hint, _cut_words(cut)))
     passage = {k: f["passage"][k] for k in PASSAGE_FIELDS if k in f["passage"]}
+    n_stored = min((d.shape[0] for d in passage.values()), default=0)
+    n_kept = n_stored
     if cut is not None:
-        for k, d in passage.items():
-            if _storage_end(d) > cut[0]:
-                raise SchemaError("passage/%s lies in the lost part of the file%s" % (k, _cut_words(cut)))
+        n_kept = min((_intact_rows(d, cut[0]) for d in passage.values()), default=0)
+        if n_kept < n_stored and not allow_incomplete_last:
+            raise SchemaError("passage: rows %d..%d lie in the lost part of the file; accept the cut "
+                              "with allow_incomplete_last (validate --allow-incomplete)%s" % (
+                                  n_kept, n_stored - 1, _cut_words(cut)))
+        incomplete = incomplete or n_kept < n_stored
     try:
-        passage = {k: d[...] for k, d in passage.items()}
+        passage = {k: d[:n_kept] for k, d in passage.items()}
     except Exception as e:                 # noqa: BLE001
         raise SchemaError("passage: unreadable (%s)%s" % (e, _cut_words(cut))) from None
     npass = _check_table("passage", passage, PASSAGE_FIELDS)
-    status = f.attrs["status"]
-    status = status.decode() if isinstance(status, bytes) else str(status)
     return {"n_frames": len(names) - len(lost), "n_passage": npass,
+            "passage_lost": n_stored - npass,
             "status": status, "incomplete": incomplete, "lost_frames": lost,
             "last_complete": last_name, "last_time": float(last_time) if last_name else None,
             "cut": cut}
+
+
+def _intact_rows(d, real_size):
+    """How many leading rows of a chunked 1-row-major dataset lie wholly inside the first
+    real_size bytes of a file cut short (the rest read as zeros through _PaddedFile)."""
+    n = d.shape[0]
+    if n == 0:
+        return 0
+    if d.chunks is None:
+        return n if _storage_end(d) <= real_size else 0
+    rows = d.chunks[0]
+    good = {}
+    try:
+        for k in range(d.id.get_num_chunks()):
+            ci = d.id.get_chunk_info(k)
+            good[ci.chunk_offset[0] // rows] = ci.byte_offset + ci.size <= real_size
+    except Exception:                      # noqa: BLE001 - unreadable chunk index
+        return 0
+    kept = 0
+    while kept < n and good.get(kept // rows, False):
+        kept = min(n, (kept // rows + 1) * rows)
+    return kept
 
 
 def _cut_words(cut):
@@ -487,3 +531,15 @@ def read_config(path):
     import h5py
     with h5py.File(os.fspath(path), "r", locking=False) as f:
         return json.loads(f.attrs["config"])
+
+
+def read_status(path):
+    """The run status stored in a run file ("running", "finished", "failed: ..."), or None if
+    the file cannot be read or has none."""
+    try:
+        import h5py
+        with h5py.File(os.fspath(path), "r", locking=False) as f:
+            st = f.attrs.get("status")
+    except Exception:          # noqa: BLE001 - a missing, damaged or cut file
+        return None
+    return None if st is None else (st.decode() if isinstance(st, bytes) else str(st))

@@ -44,5 +44,13 @@ def import_yade(threads=1):
     d = find_yade_module_dir()
     if d not in sys.path:
         sys.path.insert(0, d)
-    import yade  # noqa: E402
+    import contextlib
+    import io
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):   # yade/__init__.py prints "Using python version: ..."
+        import yade  # noqa: E402
+    rest = "".join(l for l in buf.getvalue().splitlines(True)
+                   if not l.startswith("Using python version"))
+    if rest:
+        sys.stdout.write(rest)
     return yade

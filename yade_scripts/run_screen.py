@@ -1,6 +1,7 @@
 """Run one vibrating-screen simulation (YADE in module mode under /usr/bin/python3).
 
     run_screen.py CONFIG.toml --out DIR [--threads N] [--set key=value ...] [--resume]
+    run_screen.py RESOLVED.json --out DIR [--resume]     (as `screenflow run` starts it)
 
 Writes DIR/<export.file_name> (the screenflow/1 HDF5 contract).  --resume continues a killed
 run from its last checkpoint (DIR/<stem>.ckpt.json); a run killed before its first checkpoint
@@ -10,23 +11,8 @@ frames written so far are kept); 1 any other error (traceback); 130 interrupted.
 """
 import argparse
 import os
-import shutil
 import sys
 import time
-
-MIN_FREE_MB_DEFAULT = 200     # override with the environment variable SCREENFLOW_MIN_FREE_MB
-
-
-def min_free_bytes():
-    v = os.environ.get("SCREENFLOW_MIN_FREE_MB", "")
-    try:
-        mb = float(v) if v.strip() else MIN_FREE_MB_DEFAULT
-    except ValueError:
-        fail("SCREENFLOW_MIN_FREE_MB = %r is not a number of megabytes" % v)
-    if not mb >= 0:
-        fail("SCREENFLOW_MIN_FREE_MB = %r must be >= 0" % v)
-    return mb * 2**20
-
 
 def fail(msg, code=2):
     print("run_screen: " + msg, file=sys.stderr, flush=True)
@@ -45,33 +31,15 @@ def parse(argv):
     return p.parse_args(argv)
 
 
-def check_out_dir(out):
-    try:
-        os.makedirs(out, exist_ok=True)
-    except OSError as e:
-        fail("cannot create the output folder %s: %s" % (out, e.strerror))
-    if not os.path.isdir(out):
-        fail("%s is not a folder" % out)
-    probe = os.path.join(out, ".screenflow_write_test_%d" % os.getpid())
-    try:
-        with open(probe, "w") as fh:
-            fh.write("x")
-        os.remove(probe)
-    except OSError as e:
-        fail("the output folder %s is not writable: %s" % (out, e.strerror))
-    free = shutil.disk_usage(out).free
-    need = min_free_bytes()
-    if free < need:
-        fail("only %.0f MB free in %s (need at least %.0f MB, SCREENFLOW_MIN_FREE_MB)" % (
-            free / 2**20, out, need / 2**20))
-
-
 def restart_without_checkpoint(cfg, path):
     """--resume on a run that has no checkpoint yet: check that the file is this run's (when
     it can still be read), then remove it so that the run starts again from t = 0."""
     import json
     from screenlib import schema
     from screenlib.scene import checkpoint_json, config_difference
+    if schema.read_status(path) == "finished":
+        fail("--resume: %s is a finished run (its checkpoints are removed when a run finishes); "
+             "nothing to continue: choose another --out to run it again" % path)
     old = None
     try:
         old = schema.read_config(path)
@@ -92,31 +60,26 @@ def restart_without_checkpoint(cfg, path):
 def main(argv=None):
     a = parse(sys.argv[1:] if argv is None else argv)
     from screenlib import config as C
+    from screenlib import rundir
     from screenlib import timestep as ts
-    overrides = {}
-    for item in a.set:
-        if "=" not in item:
-            fail("--set %r: expected KEY=VALUE" % item)
-        k, v = item.split("=", 1)
-        overrides[k.strip()] = v.strip()
-    if a.threads is not None:
-        overrides["time.threads"] = str(a.threads)
     try:
-        cfg = C.load(a.config, overrides or None)
+        if a.config.endswith(".json"):   # resolved by `screenflow run` (launcher.run_config)
+            if a.set or a.threads is not None:
+                fail("--set / --threads go with a TOML configuration, not a resolved .json")
+            with open(a.config) as fh:
+                cfg = C.from_json(fh.read())
+        else:
+            cfg = C.resolve(a.config, a.set, a.threads)
         dt, est = ts.choose_dt(cfg)
     except C.ConfigError as e:
         fail(str(e))
-    except UnicodeDecodeError:
-        fail("%s: not valid TOML: the file is not UTF-8 text" % a.config)
-    except OSError as e:
-        fail("cannot read the configuration %s: %s" % (a.config, e.strerror or e))
-    check_out_dir(a.out)
+    except (OSError, ValueError) as e:
+        fail("cannot read the configuration %s: %s" % (a.config, getattr(e, "strerror", None) or e))
     path = os.path.join(a.out, cfg.export.file_name)
-    if os.path.exists(path) and not a.resume:
-        fail("%s already exists; refusing to overwrite it (use --resume to continue that run, "
-             "or remove the file / choose another --out)" % path)
-    if a.resume and not os.path.exists(path):
-        fail("--resume: %s does not exist" % path)
+    problem = (rundir.check_output_dir(a.out, file_name=cfg.export.file_name, resume=a.resume)
+               or rundir.make_output_dir(a.out))
+    if problem:
+        fail(problem)
     from screenlib.scene import checkpoint_json
     if a.resume and not os.path.exists(checkpoint_json(path)):
         # killed before its first checkpoint: nothing to continue from.  The run is
@@ -156,6 +119,7 @@ def main(argv=None):
             raise
         mb = sess.mass_balance()
         sess.writer.set_status("finished")
+        scene.remove_checkpoints(path)
         with open(os.path.join(a.out, os.path.splitext(cfg.export.file_name)[0] + ".state.json"), "w") as fh:
             fh.write(sess.state.to_json())
         print("done: %d frames, fed %s, passed %s, discharged %s, present %d, mass balance %s, "
