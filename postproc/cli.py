@@ -51,15 +51,7 @@ def cg_config(a, base=None, **extra):
 
 
 def _window(run, a):
-    t = run.times
-    if len(t) == 0:
-        raise ValueError("%s has no complete frame" % run.path)
-    t0 = a.t0 if a.t0 is not None else 0.5 * (t[0] + t[-1])
-    t1 = a.t1 if a.t1 is not None else t[-1]
-    idx = run.indices(t0, t1, a.stride)
-    if len(idx) == 0:
-        raise ValueError("no frame in %g..%g s (frames span %g..%g s)" % (t0, t1, t[0], t[-1]))
-    return idx
+    return run.window(a.t0, a.t1, a.stride)
 
 
 def _extent(run, idx, a):
@@ -167,7 +159,7 @@ def cmd_study(a):
     from .cg.config import CGConfig
     from .study import ProbeConfig, Study
     xw = tuple(a.x_window) if a.x_window else None
-    probe = ProbeConfig(t_start_s=-1.0 if a.t0 is None else a.t0, t_end_s=-1.0 if a.t1 is None else a.t1,
+    probe = ProbeConfig(t_start_s=a.t0, t_end_s=a.t1,
                         stride=a.stride, x_window_m=xw, n_x_windows=a.x_windows,
                         cg=cg_config(a, CGConfig.for_rheology()))
     st = Study(probe).compute(a.runs)

@@ -49,6 +49,21 @@ def _finish(fig, path, dpi):
     return fig
 
 
+UNDETERMINED_STYLE = {"color": "0.65", "ls": "--", "lw": 1.0}   # fits not (fully) determined
+
+
+def _fit_line(fit, label):
+    """(plot kwargs, label) of a fitted curve: greyed out and labelled with the status of its
+    undetermined parameters unless every parameter is determined (postproc.fitting)."""
+    est = getattr(fit, "estimates", None)
+    if not est:
+        return {"ls": "-"}, label
+    bad = ["%s %s" % (k, e.status) for k, e in est.items() if not e.determined]
+    if not bad:
+        return {"ls": "-"}, label
+    return dict(UNDETERMINED_STYLE), "%s (%s)" % (label, ", ".join(bad))
+
+
 def _shade_regimes(ax, y, regimes, vertical=True):
     """Shade contiguous runs of regime codes along y (depth axis)."""
     start, seen = 0, set()
@@ -138,8 +153,9 @@ def scaling_figure(h_over_d, y, fit=None, kind="velocity", groups=None, path=Non
         xx = np.geomspace(x.min(), x.max(), 100)
         p, ci = fit.params, fit.ci["n"]
         half = 0.5 * (ci[1] - ci[0])
-        ax.loglog(xx, fit.predict(xx), "C3-",
-                  label=rf"${p['a']:.3g}\,(h/d)^{{{p['n']:.3f}\pm{half:.3f}}}$")
+        kw, lab = _fit_line(fit, rf"${p['a']:.3g}\,(h/d)^{{{p['n']:.3f}\pm{half:.3f}}}$")
+        kw.setdefault("color", "C3")
+        ax.loglog(xx, fit.predict(xx), label=lab, **kw)
     ax.set_xlabel(r"scaled depth $h/d$")
     ax.set_ylabel(r"$\sqrt{Q^*}$" if kind == "flow_rate" else r"$\langle V\rangle/\sqrt{gd}$")
     ax.legend(fontsize=7)
@@ -166,7 +182,8 @@ def mu_of_I_figure(data=None, fits=None, model_curves=None, transitions=None,
         lo, hi = 1e-3, 1.0
     for lab, f in (fits or {}).items():
         II = np.geomspace(lo, hi, 200)
-        ax.semilogx(II, f.predict(II), "-", label=lab)
+        kw, lab = _fit_line(f, lab)
+        ax.semilogx(II, f.predict(II), label=lab, **kw)
     for lab, (I, mu) in (model_curves or {}).items():
         ax.semilogx(I, mu, "-", lw=1.5, label=lab)
     for i, (lab, tr) in enumerate((transitions or {}).items()):
@@ -188,7 +205,8 @@ def phi_of_I_figure(I, phi, fits=None, path=None, dpi=200):
     ax.semilogx(I, phi, "ko", ms=3, label="DEM")
     II = np.geomspace(np.nanmin(I), np.nanmax(I), 200)
     for lab, f in (fits or {}).items():
-        ax.semilogx(II, f.predict(II), "-", label=lab)
+        kw, lab = _fit_line(f, lab)
+        ax.semilogx(II, f.predict(II), label=lab, **kw)
     ax.set_xlabel(r"inertial number $I$")
     ax.set_ylabel(r"solids concentration $\phi$")
     ax.legend(fontsize=7)
@@ -252,7 +270,8 @@ def partition_curve_figure(size, fraction_passed, aperture=None, fits=None, path
     ax.plot(size * 1e3, fraction_passed, "ko", label="DEM")
     xx = np.linspace(0.5 * size.min(), 1.2 * max(size.max(), aperture or 0), 200)
     for lab, f in (fits or {}).items():
-        ax.plot(xx * 1e3, 1.0 - f.predict(xx), "-", label=lab)
+        kw, lab = _fit_line(f, lab)
+        ax.plot(xx * 1e3, 1.0 - f.predict(xx), label=lab, **kw)
     if aperture is not None:
         ax.axvline(aperture * 1e3, color="0.5", ls=":", label="aperture")
     ax.set_xlabel("particle diameter (mm)")

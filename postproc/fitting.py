@@ -21,6 +21,7 @@ from scipy import optimize, stats
 from .compute import Compute
 
 __all__ = [
+    "DETERMINED", "AT_BOUND", "NOT_IDENTIFIABLE", "Estimate", "parameter_status", "Law",
     "FitResult",
     "fit_curve",
     "as_float_array",
@@ -86,6 +87,91 @@ def check_same_length(**arrays) -> int:
 
 
 # --------------------------------------------------------------------------
+# how far to trust a fitted number: the one status mechanism
+# --------------------------------------------------------------------------
+DETERMINED = "determined"              # finite interval that excludes zero, inside the bounds
+AT_BOUND = "at a bound"                # the fit stopped on a bound: the number is a limit
+NOT_IDENTIFIABLE = "not identifiable"  # the data do not fix it (no finite interval, or one
+                                       # wider than the value itself, e.g. 6e-18 +- 4.8)
+BOUND_RTOL = 1e-6                      # "on a bound": within this fraction of the bounds' range
+
+
+def parameter_status(value, stderr, ci, lower=-np.inf, upper=np.inf) -> str:
+    """Status of one fitted parameter (DETERMINED / AT_BOUND / NOT_IDENTIFIABLE).
+
+    Not identifiable: no finite standard error or interval; at a bound: within BOUND_RTOL of
+    the bounds' range (or of the bound's size when the other side is open) of a finite bound;
+    else not identifiable if the interval's half-width reaches |value| (the data cannot tell
+    the value from zero), else determined."""
+    lo, hi = float(ci[0]), float(ci[1])
+    if not (np.isfinite(value) and np.isfinite(stderr) and np.isfinite(lo) and np.isfinite(hi)):
+        return NOT_IDENTIFIABLE
+    span = upper - lower if np.isfinite(lower) and np.isfinite(upper) else None
+    for b in (lower, upper):
+        if np.isfinite(b):
+            tol = BOUND_RTOL * (span if span else max(abs(b), abs(value), 1e-300))
+            if abs(value - b) <= tol:
+                return AT_BOUND
+    if 0.5 * (hi - lo) >= abs(value):
+        return NOT_IDENTIFIABLE
+    return DETERMINED
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One fitted parameter with its interval and status; `value` is None unless determined,
+    so that an undetermined number cannot be used as a result by accident (`fit_value` keeps
+    the optimiser's number for diagnostics)."""
+    name: str
+    fit_value: float
+    stderr: float
+    ci: tuple
+    status: str
+    level: float = 0.95
+
+    @property
+    def determined(self) -> bool:
+        return self.status == DETERMINED
+
+    @property
+    def value(self):
+        return self.fit_value if self.determined else None
+
+    def text(self, spec=".3g") -> str:
+        """Report text: "0.382 [0.35, 0.41]" or the status in words, never a bare number."""
+        lo, hi = self.ci
+        if self.determined:
+            return "%s [%s, %s]" % (format(self.fit_value, spec), format(lo, spec), format(hi, spec))
+        if self.status == AT_BOUND:
+            return "at a bound (%s)" % format(self.fit_value, spec)
+        return "not identifiable"
+
+    def as_dict(self) -> dict:
+        """For JSON: value (None unless determined), fit_value, stderr, ci, level, status."""
+        f = lambda v: float(v) if np.isfinite(v) else None   # noqa: E731
+        return {"value": self.value, "fit_value": f(self.fit_value), "stderr": f(self.stderr),
+                "ci": [f(self.ci[0]), f(self.ci[1])], "level": self.level, "status": self.status}
+
+
+# --------------------------------------------------------------------------
+# a fitted law: one table entry
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Law:
+    """A law fitted to data.  Adding one is a single entry in its table (rheology.MU_LAWS,
+    rheology.PHI_LAWS): the fit class, the study's fits across runs (in_study), its report
+    row with the published values and summary.json, and the figure line all come from it."""
+    name: str
+    model: Callable                   # model(x, *params), vectorised
+    params: tuple                     # parameter names, in the model's order
+    p0: tuple                         # start values
+    bounds: tuple                     # ((lower, ...), (upper, ...))
+    source: str                       # where the law comes from (thesis eq. / paper)
+    reference: str = ""               # published values, for the report's comparison column
+    in_study: bool = False            # fitted across the runs of a study
+
+
+# --------------------------------------------------------------------------
 # result container
 # --------------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -112,6 +198,34 @@ class FitResult:
     level: float
     n_boot: int = 0
     boot_samples: np.ndarray | None = field(default=None, repr=False)
+    lower: np.ndarray | None = None        # the fit's bounds (None: unbounded)
+    upper: np.ndarray | None = None
+
+    @property
+    def estimates(self) -> dict:
+        """{name: Estimate}: value, interval (self.ci) and status of each parameter."""
+        k = len(self.names)
+        lo = np.full(k, -np.inf) if self.lower is None else np.asarray(self.lower, float)
+        hi = np.full(k, np.inf) if self.upper is None else np.asarray(self.upper, float)
+        ci = self.ci
+        return {n: Estimate(n, float(v), float(se), tuple(ci[n]),
+                            parameter_status(v, se, ci[n], lo[i], hi[i]), self.level)
+                for i, (n, v, se) in enumerate(zip(self.names, self.values, self.stderr_values))}
+
+    @property
+    def status(self) -> dict:
+        return {n: e.status for n, e in self.estimates.items()}
+
+    @property
+    def determined(self) -> bool:
+        """True if every parameter is determined."""
+        return all(e.determined for e in self.estimates.values())
+
+    def as_dict(self) -> dict:
+        """For JSON: each parameter's Estimate.as_dict, plus R^2, points, bootstrap size."""
+        return {"parameters": {n: e.as_dict() for n, e in self.estimates.items()},
+                "r2": float(self.r2), "n_points": int(self.n_points), "n_boot": int(self.n_boot),
+                "interval": "bootstrap" if self.ci_boot_values is not None else "student-t"}
 
     @property
     def params(self) -> dict:
@@ -264,6 +378,7 @@ def fit_curve(
         r2=_r2(y, yhat), rmse=float(np.sqrt(np.mean(resid ** 2))),
         chi2_reduced=chi2, n_points=n, dof=dof, level=level,
         n_boot=0 if samples is None else len(samples), boot_samples=samples,
+        lower=np.array(lo, float), upper=np.array(hi, float),
     )
 
 
@@ -292,3 +407,11 @@ class _FitBase(Compute):
     @property
     def r2(self) -> float:
         return self._require().r2
+
+    @property
+    def estimates(self) -> dict:
+        return self._require().estimates
+
+    @property
+    def status(self) -> dict:
+        return self._require().status

@@ -194,6 +194,22 @@ class Run:
             raise ValueError("time window: t1 (%g) is before t0 (%g)" % (hi, lo))
         return np.nonzero((self.times >= lo) & (self.times <= hi))[0][::stride]
 
+    def window(self, t0=None, t1=None, stride=1):
+        """Indices of the frames to average over: t0..t1, every stride-th.  The one default
+        of every time-averaged result: t0 None = the second half of the run (its steady
+        part, midway between the first and last frame), t1 None = the last frame.  ValueError
+        naming the frames' span if the window holds none."""
+        t = self.times
+        if len(t) == 0:
+            raise ValueError("%s has no complete frame" % self.path)
+        lo = 0.5 * (t[0] + t[-1]) if t0 is None else float(t0)
+        hi = t[-1] if t1 is None else float(t1)
+        idx = self.indices(lo, hi, stride)
+        if len(idx) == 0:
+            raise ValueError("%s: no frame in %g..%g s (frames span %g..%g s)" % (
+                self.path, lo, hi, t[0], t[-1]))
+        return idx
+
     def frames(self, t0=None, t1=None, stride=1, screen=False):
         """Lazy iteration over the frames in the time window [t0, t1] (each read when reached);
         screen=True yields them in screen coordinates."""

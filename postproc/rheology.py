@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fitting import (FitResult, _FitBase, as_float_array, check_finite,
+from .fitting import (FitResult, Law, _FitBase, as_float_array, check_finite,
                       check_min_points, check_positive, fit_curve)
 
 __all__ = [
@@ -327,21 +327,25 @@ def _check_I(I):
     return I
 
 
-_MU_LAWS = {
-    # name: (model, names, p0, bounds)
-    "jop": (lambda I, mu_s, mu_2, I0: mu_jop(I, mu_s, mu_2, I0),
-            ("mu_s", "mu_2", "I0"), (MU_S_GLASS, MU_2_GLASS, I0_GLASS),
-            ((0.0, 0.0, 1e-6), (5.0, 5.0, 100.0))),
-    "linear": (mu_linear, ("mu_min", "b"), (0.4, 0.5), ((-5.0, -100.0), (5.0, 100.0))),
-}
+# The fitted laws (one entry each; docs/rheology.md "Extending").
+MU_LAWS = {law.name: law for law in (
+    Law("jop", lambda I, mu_s, mu_2, I0: mu_jop(I, mu_s, mu_2, I0), ("mu_s", "mu_2", "I0"),
+        (MU_S_GLASS, MU_2_GLASS, I0_GLASS), ((0.0, 0.0, 1e-6), (5.0, 5.0, 100.0)),
+        source="eq. 4.13, Jop et al. 2006", reference="mu_s = 0.382, mu_2 = 0.644, I0 = 0.279",
+        in_study=True),
+    Law("linear", mu_linear, ("mu_min", "b"), (0.4, 0.5), ((-5.0, -100.0), (5.0, 100.0)),
+        source="eq. 2.19"),
+)}
 
-_PHI_LAWS = {
-    "exponential": (phi_exponential, ("phi_max", "b", "c"), (0.58, 1.84, 0.6),
-                    ((0.0, 0.0, 0.01), (1.0, 100.0, 5.0))),
-    "hatano": (phi_hatano, ("phi_max", "a", "delta"), (0.6, 0.3, 1.0),
-               ((0.0, 0.0, 0.01), (1.0, 100.0, 5.0))),
-    "linear": (phi_linear, ("phi_max", "a"), (0.6, 0.2), ((0.0, -100.0), (1.0, 100.0))),
-}
+PHI_LAWS = {law.name: law for law in (
+    Law("exponential", phi_exponential, ("phi_max", "b", "c"), (0.58, 1.84, 0.6),
+        ((0.0, 0.0, 0.01), (1.0, 100.0, 5.0)), source="eq. 4.10",
+        reference="phi_max = 0.58, b = 1.84, c = 0.60", in_study=True),
+    Law("hatano", phi_hatano, ("phi_max", "a", "delta"), (0.6, 0.3, 1.0),
+        ((0.0, 0.0, 0.01), (1.0, 100.0, 5.0)), source="Hatano 2007"),
+    Law("linear", phi_linear, ("phi_max", "a"), (0.6, 0.2), ((0.0, -100.0), (1.0, 100.0)),
+        source="eq. 2.18"),
+)}
 
 
 class _LawFit(_FitBase):
@@ -352,10 +356,10 @@ class _LawFit(_FitBase):
         if law not in self._laws:
             raise ValueError(f"law must be one of {sorted(self._laws)}, got {law!r}")
         self.law = law
-        model, names, dp0, dbounds = self._laws[law]
-        self._model, self.names = model, names
-        self.p0 = tuple(p0) if p0 is not None else dp0
-        self.bounds = bounds if bounds is not None else dbounds
+        spec = self._laws[law]
+        self._model, self.names = spec.model, spec.params
+        self.p0 = tuple(p0) if p0 is not None else spec.p0
+        self.bounds = bounds if bounds is not None else spec.bounds
         self.n_boot, self.level, self.seed = n_boot, level, seed
 
     def compute(self, I, y, frames=None, sigma=None):
@@ -379,7 +383,7 @@ class MuIFit(_LawFit):
     Laws: "jop" (eq. 4.13: mu_s, mu_2, I0), "linear" (eq. 2.19: mu_min, b).
     """
 
-    _laws = _MU_LAWS
+    _laws = MU_LAWS
     _y_name = "mu"
 
     def __init__(self, law="jop", **kw):
@@ -393,7 +397,7 @@ class PhiIFit(_LawFit):
     phi_max, a, delta), "linear" (eq. 2.18: phi_max, a).
     """
 
-    _laws = _PHI_LAWS
+    _laws = PHI_LAWS
     _y_name = "phi"
 
     def __init__(self, law="exponential", **kw):

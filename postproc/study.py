@@ -30,8 +30,8 @@ G = 9.81
 @dataclass
 class ProbeConfig:
     """Where and how a run is probed.  Times in s, lengths in m (screen coordinates)."""
-    t_start_s: float = -1.0          # < 0: the second half of the run (steady state)
-    t_end_s: float = -1.0            # < 0: the last frame
+    t_start_s: float | None = None   # None: the second half of the run (io.Run.window)
+    t_end_s: float | None = None     # None: the last frame
     stride: int = 1                  # every n-th frame of the window
     x_window_m: tuple | None = None  # probe window along the flow; None: the whole strip
     n_x_windows: int = 1             # > 1: runs not periodic along x are probed in this many
@@ -75,13 +75,7 @@ class RunAnalysis:
         with open_run(path) as run:
             if run.n_frames == 0:
                 raise ValueError("%s: the run has no complete frame" % path)
-            times = np.asarray(run.times)
-            t1 = times[-1] if pr.t_end_s < 0 else pr.t_end_s
-            t0 = 0.5 * (times[0] + times[-1]) if pr.t_start_s < 0 else pr.t_start_s
-            idx = [i for i in run.indices(t0, t1, pr.stride)]
-            if not idx:
-                raise ValueError("%s: no frame between t = %g and %g s (frames span %g..%g s)" % (
-                    path, t0, t1, times[0], times[-1]))
+            idx = [int(i) for i in run.window(pr.t_start_s, pr.t_end_s, pr.stride)]
             cfg = run.config
             species = run.species
             self.status = run.status
@@ -182,9 +176,8 @@ class RunAnalysis:
                      phi_max_measured=float(np.max(r.volume_fraction)),
                      shear_rate_median=float(np.median(r.shear_rate[v])))
         if self.partition_fit is not None:
-            for k in self.partition_fit.params:
-                m[k] = float(self.partition_fit.params[k])
-                m[k + "_stderr"] = float(self.partition_fit.stderr[k])
+            for k, e in self.partition_fit.estimates.items():
+                m.update(_estimate_columns(k, e))
         if self.screening is not None:
             m.update(asdict(self.screening))
         if self.passage is not None and len(self.passage["time"]):
@@ -198,6 +191,14 @@ class RunAnalysis:
         return m
 
 
+def _estimate_columns(name, e):
+    """Flat summary columns of one Estimate: the value (None unless determined), its interval,
+    standard error and status."""
+    d = e.as_dict()
+    return {name: d["value"], name + "_ci": d["ci"], name + "_stderr": d["stderr"],
+            name + "_status": d["status"]}
+
+
 def _atomic_write(path, text):
     """Write text atomically (temp file in the same folder + os.replace; no temp left on error)."""
     from .vtkio import _atomic
@@ -208,6 +209,15 @@ def _atomic_write(path, text):
     return _atomic(path, w)
 
 
+def _fmt_est(ra, name):
+    """A per-run fitted constant for the report: value when determined, else its status."""
+    f = ra.partition_fit
+    if f is None or name not in f.estimates:
+        return "-"
+    e = f.estimates[name]
+    return _fmt(e.fit_value) if e.determined else e.status
+
+
 def _fmt(v, spec=".3g"):
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "-"
@@ -216,6 +226,33 @@ def _fmt(v, spec=".3g"):
     if isinstance(v, (float, np.floating)):
         return format(float(v), spec)
     return str(v)
+
+
+# the across-run rheology fits: every law of these tables marked in_study
+_STUDY_LAWS = {"phi": (rheology.PHI_LAWS, rheology.PhiIFit), "mu": (rheology.MU_LAWS, rheology.MuIFit)}
+
+
+def _law_fits(I, ys, runs):
+    """{"<quantity>_<law>": fit or the exception}; runs labels the points for the bootstrap."""
+    out = {}
+    for q, (laws, cls) in _STUDY_LAWS.items():
+        for law in laws.values():
+            if law.in_study:
+                try:
+                    out["%s_%s" % (q, law.name)] = cls(law=law.name).compute(I, ys[q], frames=runs)
+                except (ValueError, RuntimeError) as e:
+                    out["%s_%s" % (q, law.name)] = e
+    return out
+
+
+def _law_of(name):
+    q, _, law = name.partition("_")
+    laws = _STUDY_LAWS.get(q, ({},))[0]
+    return laws.get(law)
+
+
+_REFERENCE = {"scaling_velocity": "n = 0.40 +- 0.03", "scaling_flow_rate": "n = 0.239 +- 0.03",
+              "shear_rate_scale": "k ~ 1.7"}
 
 
 @dataclass
@@ -279,14 +316,13 @@ class Study:
             phi_all.append(r.volume_fraction[v]); lab.append(np.full(v.sum(), k))
         self.fits = {}
         if I_all:
-            I, mu, phi, frames = map(np.concatenate, (I_all, mu_all, phi_all, lab))
+            I, mu, phi, runs = map(np.concatenate, (I_all, mu_all, phi_all, lab))
             self.rheology_points = (I, mu, phi)
-            for name, mk in (("phi_exponential", lambda: rheology.PhiIFit(law="exponential").compute(I, phi)),
-                             ("mu_jop", lambda: rheology.MuIFit(law="jop").compute(I, mu))):
-                try:
-                    self.fits[name] = mk()
-                except (ValueError, RuntimeError) as e:
-                    self.fits[name] = e
+            self.rheology_runs = runs
+            # points of one run are correlated (one profile, one kernel): the bootstrap resamples
+            # whole runs (cluster bootstrap), not single points
+            for name, fit in _law_fits(I, {"phi": phi, "mu": mu}, runs).items():
+                self.fits[name] = fit
         pts = [ra.scaling for ra in self.runs if ra.scaling is not None and ra.scaling.h > 0
                and ra.scaling.mean_velocity > 0]
         if len(pts) >= 3:
@@ -319,8 +355,14 @@ class Study:
     # ------------------------------------------------------------------ report
     def write_report(self, out):
         os.makedirs(out, exist_ok=True)
+        probe = {k: ("second half of the run" if k == "t_start_s" else "last frame") if v is None
+                 and k in ("t_start_s", "t_end_s") else v for k, v in asdict(self.probe).items()}
         L = ["# Study report", "", "Generated by `screenflow post study` (postproc.study). Probe: %s." % (
-            ", ".join("%s = %s" % kv for kv in asdict(self.probe).items())), ""]
+            ", ".join("%s = %s" % kv for kv in probe.items())), "",
+             "Fitted numbers are given as value [%d %% interval] when determined; otherwise the "
+             "status says why there is no number: *at a bound* (the fit stopped on a limit of "
+             "its range) or *not identifiable* (the data do not fix it). Bootstrap intervals "
+             "resample whole runs." % 95, ""]
         if self.failed:
             L += ["**Runs that could not be analysed:**", ""] + ["- `%s`: %s" % f for f in self.failed] + [""]
         unfinished = [ra.meta["name"] for ra in self.runs if ra.meta.get("status") != "finished"]
@@ -335,7 +377,7 @@ class Study:
                 s["name"], _fmt(s["frequency_hz"]), _fmt(s["amplitude_m"] * 1e3), _fmt(s["Gamma"]),
                 s["n_frames"], _fmt(s["t_window_s"][0]), _fmt(s["t_window_s"][1]), _fmt(s.get("h_over_d")),
                 _fmt(s.get("mean_velocity_m_s")), _fmt(s.get("scaled_velocity")), _fmt(s.get("I_median")),
-                _fmt(s.get("mu_median")), _fmt(s.get("k_t")), _fmt(s.get("k")), _fmt(s.get("undersize_recovery")),
+                _fmt(s.get("mu_median")), _fmt_est(ra, "k_t"), _fmt_est(ra, "k"), _fmt(s.get("undersize_recovery")),
                 _fmt(s.get("newton_efficiency")), _fmt(s.get("passage_rate_small_per_s_m2"))))
         L += ["", "## Transition inertial numbers (Tables 5.1 / 5.2 analogues)", "",
               "Measured: the range of I over the bed and the share of bed points in each phi regime "
@@ -357,16 +399,19 @@ class Study:
                 _fmt(sm.get("share_inertial"), ".2f"),
                 _fmt(tr["printed"].quasi_static_to_dense), _fmt(tr["printed"].dense_to_inertial),
                 _fmt(tr["consistent"].quasi_static_to_dense), _fmt(tr["consistent"].dense_to_inertial)))
-        L += ["", "## Fits across runs", "", "| fit | parameters (+- standard error) | R^2 | thesis |", "|---|---|---|---|"]
-        thesis = {"phi_exponential": "phi_max = 0.58, b = 1.84, c = 0.60", "mu_jop": "mu_s = 0.382, mu_2 = 0.644, I0 = 0.279",
-                  "scaling_velocity": "n = 0.40 +- 0.03", "scaling_flow_rate": "n = 0.239 +- 0.03",
-                  "shear_rate_scale": "k ~ 1.7"}
+        L += ["", "## Fits across runs", "", "| fit | parameters: value [95 % interval] or status | R^2 | points (runs) | source | thesis |",
+              "|---|---|---|---|---|---|"]
         for name, fit in self.fits.items():
+            law = _law_of(name)
+            src = law.source if law else ""
+            ref = law.reference if law else _REFERENCE.get(name, "")
             if isinstance(fit, Exception):
-                L.append("| %s | not fitted: %s | - | %s |" % (name, fit, thesis.get(name, "")))
+                L.append("| %s | not fitted: %s | - | - | %s | %s |" % (name, fit, src, ref))
                 continue
-            ps = ", ".join("%s = %s +- %s" % (k, _fmt(v), _fmt(fit.stderr.get(k))) for k, v in fit.params.items())
-            L.append("| %s | %s | %s | %s |" % (name, ps, _fmt(fit.r2), thesis.get(name, "")))
+            ps = ", ".join("%s = %s" % (k, e.text()) for k, e in fit.estimates.items())
+            nruns = len(np.unique(self.rheology_runs)) if law else fit.result.n_points
+            L.append("| %s | %s | %s | %d (%d) | %s | %s |" % (name, ps, _fmt(fit.r2), fit.result.n_points,
+                                                               nruns, src, ref))
         L += ["", "## Figures", ""]
         figs = self._figures(out)
         for title, fn in figs:
@@ -375,6 +420,9 @@ class Study:
         _atomic_write(path, "\n".join(L) + "\n")
         rows = [dict((k, (v if not isinstance(v, tuple) else list(v))) for k, v in ra.summary().items()) for ra in self.runs]
         _atomic_write(os.path.join(out, "summary.json"), json.dumps(rows, indent=1, default=float))
+        fits = {name: ({"error": str(f)} if isinstance(f, Exception) else f.result.as_dict())
+                for name, f in self.fits.items()}
+        _atomic_write(os.path.join(out, "fits.json"), json.dumps(fits, indent=1, default=float))
         return path
 
     def _figures(self, out):
@@ -400,13 +448,13 @@ class Study:
             I, mu, phi = self.rheology_points
             try:
                 fn = os.path.join(out, "mu_of_I.png")
-                fits = {"Jop et al. 2006 fit": self.fits["mu_jop"]} if not isinstance(self.fits.get("mu_jop"), Exception) else {}
+                fits = self._law_fits_for("mu")
                 II = np.geomspace(1e-4, 3, 400)
                 curves = {"eq. 4.31 printed (Table 4.1)": (II, partition.effective_friction_model(II, variant="printed"))}
                 figures.mu_of_I_figure({"DEM (all runs)": (I, mu)}, fits=fits, model_curves=curves, path=fn)
                 figs.append(("mu(I)", fn))
                 fn = os.path.join(out, "phi_of_I.png")
-                fits = {"eq. 4.10 fit": self.fits["phi_exponential"]} if not isinstance(self.fits.get("phi_exponential"), Exception) else {}
+                fits = self._law_fits_for("phi")
                 figures.phi_of_I_figure(I, phi, fits=fits, path=fn)
                 figs.append(("phi(I)", fn))
             except (ValueError, RuntimeError) as e:
@@ -424,6 +472,12 @@ class Study:
                 figs.append(("scaling figure failed: %s" % e, ""))
             figs.append(self._regime_map(out))
         return [f for f in figs if f[1]]
+
+    def _law_fits_for(self, quantity):
+        """{legend label: fit} of the across-run fits of one quantity (figures grey out the
+        ones not determined)."""
+        return {"%s fit (%s)" % (_law_of(n).name, _law_of(n).source): f for n, f in self.fits.items()
+                if n.startswith(quantity + "_") and _law_of(n) and not isinstance(f, Exception)}
 
     def _regime_map(self, out):
         """Regime map: each run's profile points in (Gamma, I), coloured by the phi regime."""

@@ -110,6 +110,7 @@ class ExportConfig:
     contacts: bool = True
     vtk: bool = False                       # also write particle .vtu + .pvd for ParaView
     checkpoint_every_frames: int = 1        # O.save every K frames (resume recomputes < K periods); 0: never
+    keep_checkpoints: bool = False          # keep the last checkpoint of a finished run (to extend it with --resume)
     progress_every_s: float = 10.0          # wall-clock seconds between progress lines
     perf_log: bool = True                   # <file>.perf.jsonl: wall time, beads, engine times per frame
     file_name: str = "run.h5"
@@ -275,7 +276,7 @@ def parse_sets(items):
     out = {}
     for item in items or ():
         if "=" not in item:
-            raise ConfigError("--set expects KEY=VALUE, got %r" % item)
+            raise ConfigError("--set expects key=value, got %r" % item)
         k, v = item.split("=", 1)
         out[k.strip()] = v.strip()
     return out

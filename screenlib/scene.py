@@ -968,6 +968,9 @@ def config_difference(old, new):
     # runs made before screen.surface existed were built of facets
     if isinstance(old.get("screen"), dict):
         old["screen"].setdefault("surface", "facets")
+    for d in (old, new):       # what happens after the run finishes is no part of its physics
+        if isinstance(d.get("export"), dict):
+            d["export"].pop("keep_checkpoints", None)
     for d in (old, new):
         d["time"] = {k: v for k, v in d.get("time", {}).items() if k not in ("duration_s", "threads")}
     if old == new:

@@ -377,9 +377,9 @@ def _root_status(f, cut):
 
 
 def _validate(f, cut, allow_incomplete_last):
-    status = _root_status(f, cut)
     for k, shp in ROOT_ATTRS.items():
         if k == "status":
+            status = _root_status(f, cut)
             continue
         if k not in f.attrs:
             raise SchemaError("root attribute %r is missing" % k)

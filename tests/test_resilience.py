@@ -263,12 +263,13 @@ def test_mass_balance_every_frame_and_passage_not_doubled(killed_and_resumed):
 @pytest.mark.yade
 def test_checkpoints_leave_no_temporaries(killed_and_resumed):
     r = killed_and_resumed
-    names = os.listdir(r["out"])
+    names = r["leftovers"]                  # the folder of the killed run
     assert not [n for n in names if ".tmp" in n], names
     scenes = [n for n in names if n.endswith(".yade.bin") and ".tmp" not in n]
     assert len(scenes) == 1, names          # the previous scene is removed once replaced
-    ck = json.load(open(os.path.join(r["out"], "small_strip.ckpt.json")))
-    assert ck["scene"] == scenes[0]
+    assert r["ck"]["scene"] == scenes[0]
+    # once the resumed run has finished, its checkpoints are gone too
+    assert not [n for n in os.listdir(r["out"]) if ".ckpt" in n], os.listdir(r["out"])
 
 
 @pytest.mark.yade

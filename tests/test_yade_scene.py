@@ -262,7 +262,7 @@ def test_box_periodic_flow_frame_method_and_resume(tmp_path):
     # rows are rings cut below half the cell along x (periodic flow), the screen static in
     # the frame method (newton.mask skips it), checkpoint and resume of a Box scene
     sets = ["surface=boxes", "periodic_flow=true", "strip_length_m=0.045", "method=frame",
-            "rate_per_s=0", "checkpoint_every_frames=2"]      # the initial bed, passed ones re-fed
+            "rate_per_s=0", "checkpoint_every_frames=2", "keep_checkpoints=true"]   # the initial bed, passed ones re-fed
     p = run_screen(SMALL, tmp_path, "duration_s=0.1", *sets, timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
     p = run_screen(SMALL, tmp_path, "duration_s=0.14", *sets, timeout=120, extra=["--resume"])
@@ -362,13 +362,14 @@ def test_resume_check_treats_runs_before_surface_as_facets():
 
 
 def test_resume_from_checkpoint(tmp_path):
-    p = run_screen(SMALL, tmp_path, "duration_s=0.1", "checkpoint_every_frames=2", timeout=120)
+    p = run_screen(SMALL, tmp_path, "duration_s=0.1", "checkpoint_every_frames=2",
+                   "keep_checkpoints=true", timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
     assert (tmp_path / "small_strip.ckpt.json").exists()
     ck = json.loads((tmp_path / "small_strip.ckpt.json").read_text())
     assert ck["time"] == pytest.approx(0.06, abs=1e-3)     # frames 0, .02 (2nd), .04, .06 (4th)
     p = run_screen(SMALL, tmp_path, "duration_s=0.16", "checkpoint_every_frames=2", timeout=120,
-                   extra=["--resume"])
+                   extra=["--resume"])          # keep_checkpoints may differ: not the physics
     assert p.returncode == 0, p.stderr[-2000:]
     s = schema.validate(tmp_path / "small_strip.h5")
     assert s["status"] == "finished"

@@ -37,9 +37,6 @@ def restart_without_checkpoint(cfg, path):
     import json
     from screenlib import schema
     from screenlib.scene import checkpoint_json, config_difference
-    if schema.read_status(path) == "finished":
-        fail("--resume: %s is a finished run (its checkpoints are removed when a run finishes); "
-             "nothing to continue: choose another --out to run it again" % path)
     old = None
     try:
         old = schema.read_config(path)
@@ -50,6 +47,10 @@ def restart_without_checkpoint(cfg, path):
         if diff is not None:
             fail("--resume: %s was written with another configuration (differs in %s); "
                  "refusing to replace it" % (path, diff))
+    if schema.read_status(path) == "finished":
+        fail("--resume: %s is a finished run and its checkpoints were removed when it finished; "
+             "nothing to continue (to extend runs later, run them with "
+             "export.keep_checkpoints = true)" % path)
     print("run_screen: --resume: %s has no checkpoint yet (%s missing; "
           "export.checkpoint_every_frames = %d): restarting the run from t = 0" % (
               path, os.path.basename(checkpoint_json(path)), cfg.export.checkpoint_every_frames),
@@ -119,7 +120,8 @@ def main(argv=None):
             raise
         mb = sess.mass_balance()
         sess.writer.set_status("finished")
-        scene.remove_checkpoints(path)
+        if not cfg.export.keep_checkpoints:
+            scene.remove_checkpoints(path)
         with open(os.path.join(a.out, os.path.splitext(cfg.export.file_name)[0] + ".state.json"), "w") as fh:
             fh.write(sess.state.to_json())
         print("done: %d frames, fed %s, passed %s, discharged %s, present %d, mass balance %s, "
