@@ -263,6 +263,32 @@ def _r2(y, yhat) -> float:
     return 1.0 - ss_res / ss_tot if ss_tot > 0 else (1.0 if ss_res == 0 else 0.0)
 
 
+def _covariance_by_svd(model, x, p, s2, sigma, rcond=1e-10):
+    """Covariance s2 (J^T J)^+ from a central-difference Jacobian at p, with infinite variance
+    for every parameter that has a component in J's null space (unconstrained by the data)."""
+    p = np.asarray(p, float)
+    cols = []
+    for j in range(p.size):
+        h = 1e-6 * max(abs(p[j]), 1e-3)
+        dp = np.zeros_like(p)
+        dp[j] = h
+        cols.append((np.asarray(model(x, *(p + dp)), float) - np.asarray(model(x, *(p - dp)), float)) / (2 * h))
+    J = np.column_stack(cols)
+    if sigma is not None:
+        J = J / np.asarray(sigma, float)[:, None]
+    _, S, Vt = np.linalg.svd(J, full_matrices=True)
+    S = np.r_[S, np.zeros(p.size - S.size)]
+    keep = S > rcond * (S[0] if S.size and S[0] > 0 else 1.0)
+    V = Vt[keep]
+    cov = (V.T / S[keep] ** 2) @ V * s2
+    null = Vt[~keep]
+    if null.size:
+        free = np.sum(null ** 2, axis=0) > 1e-8
+        cov[free, :] = np.inf
+        cov[:, free] = np.inf
+    return cov
+
+
 def fit_curve(
     model: Callable,
     x,
@@ -339,6 +365,11 @@ def fit_curve(
     else:
         chi2 = float(np.sum((resid / sigma) ** 2)) / dof
     pcov = np.atleast_2d(pcov)
+    if not np.all(np.isfinite(pcov)):
+        # curve_fit gives up on the whole covariance when one direction is unconstrained;
+        # keep the parameters the data do fix, mark the others infinite (not identifiable)
+        pcov = _covariance_by_svd(model, x, popt, chi2 if sigma is None else 1.0,
+                                  None if sigma is None else sigma)
     stderr = np.sqrt(np.clip(np.diag(pcov), 0, np.inf))
     tq = stats.t.ppf(0.5 + level / 2, dof)
     ci_t = np.column_stack([popt - tq * stderr, popt + tq * stderr])

@@ -152,6 +152,20 @@ class Run:
         self.times = np.array([self._f["frames"][n].attrs["time"] for n in names], float)
 
     @property
+    def run_config(self):
+        """The stored configuration as a screenlib.config.RunConfig (missing keys at their
+        defaults, not validated: a file may come from an older version)."""
+        from screenlib import config as C
+        return C.from_dict(self.config, validate_now=False)
+
+    @property
+    def plate(self):
+        """(length, width, periodic_x, periodic_y) [m] of the plate the run was built with,
+        read back through the code that built it (screenlib.geometry.plate_extent)."""
+        from screenlib.geometry import plate_extent
+        return plate_extent(self.run_config)
+
+    @property
     def n_frames(self):
         return len(self._names)
 

@@ -90,14 +90,9 @@ class RunAnalysis:
             self.times = view.times
             passage = run.passage
             fed = self._fed(run, idx[-1])
-            self.screen_length = float(_cfg_get(cfg, "screen", "length_m", default=0.45))
-            cellx, celly = float(run.cell[0]), float(run.cell[1])
-            if _cfg_get(cfg, "scene", "kind") == "strip":
-                Ls = float(_cfg_get(cfg, "scene", "strip_length_m", default=0.0)) or self.screen_length
-                self.screen_area = (cellx if cellx > 0 else Ls) * (celly if celly > 0 else
-                                                                   float(_cfg_get(cfg, "scene", "strip_width_m", default=0.0)))
-            else:
-                self.screen_area = self.screen_length * float(_cfg_get(cfg, "screen", "width_m", default=0.308))
+            plate_l, plate_w, _, _ = run.plate          # the layout the scene built
+            self.screen_length = float(plate_l)
+            self.screen_area = float(plate_l * plate_w)
             self.screen_origin = np.asarray(run.screen_origin)
             self.screen_axes = np.asarray(run.screen_axes)
         f = view.fields
@@ -293,13 +288,11 @@ class Study:
         with open_run(path) as run:
             if run.cell[0] > 0 or run.n_frames == 0:
                 return [(pr, "")]
-            cfg = run.config
+            L = float(run.plate[0])
             fr = run.frame(-1).to_screen()
             x = np.asarray(fr.particles["pos"])[:, 0]
         if x.size == 0:
             return [(pr, "")]
-        L = float(_cfg_get(cfg, "scene", "strip_length_m", default=0.0)) or float(
-            _cfg_get(cfg, "screen", "length_m", default=0.45))
         x0 = float(np.min(x))
         edges = np.linspace(x0, x0 + L, pr.n_x_windows + 1)
         return [(replace(pr, x_window_m=(float(a), float(b))), "x%02d" % k)
@@ -399,19 +392,7 @@ class Study:
                 _fmt(sm.get("share_inertial"), ".2f"),
                 _fmt(tr["printed"].quasi_static_to_dense), _fmt(tr["printed"].dense_to_inertial),
                 _fmt(tr["consistent"].quasi_static_to_dense), _fmt(tr["consistent"].dense_to_inertial)))
-        L += ["", "## Fits across runs", "", "| fit | parameters: value [95 % interval] or status | R^2 | points (runs) | source | thesis |",
-              "|---|---|---|---|---|---|"]
-        for name, fit in self.fits.items():
-            law = _law_of(name)
-            src = law.source if law else ""
-            ref = law.reference if law else _REFERENCE.get(name, "")
-            if isinstance(fit, Exception):
-                L.append("| %s | not fitted: %s | - | - | %s | %s |" % (name, fit, src, ref))
-                continue
-            ps = ", ".join("%s = %s" % (k, e.text()) for k, e in fit.estimates.items())
-            nruns = len(np.unique(self.rheology_runs)) if law else fit.result.n_points
-            L.append("| %s | %s | %s | %d (%d) | %s | %s |" % (name, ps, _fmt(fit.r2), fit.result.n_points,
-                                                               nruns, src, ref))
+        L += self._fits_table()
         L += ["", "## Figures", ""]
         figs = self._figures(out)
         for title, fn in figs:
@@ -424,6 +405,24 @@ class Study:
                 for name, f in self.fits.items()}
         _atomic_write(os.path.join(out, "fits.json"), json.dumps(fits, indent=1, default=float))
         return path
+
+    def _fits_table(self):
+        """The report's "Fits across runs" section: each parameter as value [interval] when
+        determined, else its status; source and published values from the law table."""
+        L = ["", "## Fits across runs", "", "| fit | parameters: value [95 % interval] or status | R^2 | points (runs) | source | thesis |",
+             "|---|---|---|---|---|---|"]
+        for name, fit in self.fits.items():
+            law = _law_of(name)
+            src = law.source if law else ""
+            ref = law.reference if law else _REFERENCE.get(name, "")
+            if isinstance(fit, Exception):
+                L.append("| %s | not fitted: %s | - | - | %s | %s |" % (name, fit, src, ref))
+                continue
+            ps = ", ".join("%s = %s" % (k, e.text()) for k, e in fit.estimates.items())
+            nruns = len(np.unique(self.rheology_runs)) if law else fit.result.n_points
+            L.append("| %s | %s | %s | %d (%d) | %s | %s |" % (name, ps, _fmt(fit.r2), fit.result.n_points,
+                                                               nruns, src, ref))
+        return L
 
     def _figures(self, out):
         figs = []

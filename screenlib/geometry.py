@@ -60,6 +60,23 @@ def periodic_extent(extent, aperture, bar):
     return max(1, int(round(extent / pitch))) * pitch
 
 
+def plate_extent(cfg):
+    """(length, width, periodic_x, periodic_y) [m] of the plate a RunConfig builds: the whole
+    screen (scene.kind = "full"), or the strip, whose periodic lengths are rounded to whole
+    pitches.  The scene (screenlib.scene.layout) and postproc (a run's stored configuration)
+    both read the layout through this function."""
+    s, sc = cfg.screen, cfg.scene
+    if sc.kind == "full":
+        return s.length_m, s.width_m, False, False
+    a, b = s.aperture_m, s.bar_m
+    W = periodic_extent(sc.strip_width_m, a, b)
+    L = sc.strip_length_m if sc.strip_length_m > 0 else s.length_m
+    px = bool(sc.periodic_flow)
+    if px:
+        L = periodic_extent(L, a, b)
+    return L, W, px, True
+
+
 def _rect_triangles(x0, y0, x1, y1, z=0.0):
     a, b, c, d = (x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y1, z)
     return [(a, b, c), (a, c, d)]

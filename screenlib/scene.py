@@ -103,21 +103,15 @@ class Layout:
 
 def layout(cfg) -> Layout:
     s, fd, sc = cfg.screen, cfg.feed, cfg.scene
-    a, b = s.aperture_m, s.bar_m
     dl = fd.d_large_m
     box_h = max(2.0 * dl, 0.01)
+    L, W, px, py = geo.plate_extent(cfg)
     if sc.kind == "full":
-        L, W = s.length_m, s.width_m
-        ox, oz, px, py = 0.0, 0.0, False, False
+        ox, oz = 0.0, 0.0
         cell = (0.0, 0.0, 0.0)
         rate = fd.rate_per_s
         back, sides = s.back_wall, s.side_walls
     else:
-        W = geo.periodic_extent(sc.strip_width_m, a, b)
-        L = sc.strip_length_m if sc.strip_length_m > 0 else s.length_m
-        px, py = bool(sc.periodic_flow), True
-        if px:
-            L = geo.periodic_extent(L, a, b)
         rate = fd.rate_per_s * W / s.width_m
         back, sides = (s.back_wall and not px), False
         ox = 0.0 if px else 4.0 * dl
