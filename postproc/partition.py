@@ -40,8 +40,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from .fitting import (FitResult, _FitBase, check_finite, check_min_points,
-                      check_positive, fit_curve)
+from .fitting import _FitBase, check_finite, check_min_points, check_positive, fit_curve
 from .rheology import inertial_number, mu_jop, phi_exponential
 
 __all__ = [

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fitting import (FitResult, Law, _FitBase, as_float_array, check_finite,
-                      check_min_points, check_positive, fit_curve)
+from .fitting import (Law, _FitBase, check_finite, check_min_points, check_positive,
+                      fit_curve)
 
 __all__ = [
     "MU_S_GLASS", "MU_2_GLASS", "I0_GLASS",

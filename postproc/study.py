@@ -258,7 +258,6 @@ class Study:
     def compute(self, paths, progress=True):
         from tqdm.auto import tqdm
         self.runs, self.failed = [], []
-        from dataclasses import replace
         for p in tqdm(list(paths), desc="runs", disable=not progress):
             try:
                 for probe, tag in self._probes_for(p):

@@ -71,7 +71,7 @@ def main(argv=None):
                 cfg = C.from_json(fh.read())
         else:
             cfg = C.resolve(a.config, a.set, a.threads)
-        dt, est = ts.choose_dt(cfg)
+        ts.choose_dt(cfg)              # refuses an unstable dt before anything is written
     except C.ConfigError as e:
         fail(str(e))
     except (OSError, ValueError) as e:
