@@ -220,12 +220,19 @@ _FAMILIES = {
 }
 
 
+# the fitted constants (partition.PartitionFit) each family of components depends on
+_FAMILY_CONSTANTS = {"static": ("k", "k_t", "mu_1", "mu_2", "I0", "mu_w"), "collisional": ("k",),
+                     "turbulent": ("k_t",)}
+
+
 def stress_components_figure(partition: StressPartition, d=None, family="all",
-                             normalise=True, path=None, dpi=200):
+                             normalise=True, path=None, dpi=200, fit=None):
     """Stress components against scaled depth (Figs 5.1-5.3).
 
     family: "static" (Fig. 5.1), "collisional" (5.2), "turbulent" (5.3) or
-    "all" (three panels).  ``normalise=True`` divides by max(P).
+    "all" (three panels).  ``normalise=True`` divides by max(P).  ``fit`` (the
+    PartitionFit that gave the constants): a family that depends on a constant
+    not determined is drawn grey, its panel title naming the status.
     """
     fams = list(_FAMILIES) if family == "all" else [family]
     for f in fams:
@@ -237,11 +244,14 @@ def stress_components_figure(partition: StressPartition, d=None, family="all",
     axes = fig.subplots(1, len(fams), sharey=True, squeeze=False)[0]
     scale = float(np.nanmax(partition.pressure)) if normalise else 1.0
     y = partition.z / d
+    est = getattr(fit, "estimates", None) or {}
     for ax, f in zip(axes, fams):
+        bad = ["%s %s" % (k, est[k].status) for k in _FAMILY_CONSTANTS[f] if k in est and not est[k].determined]
         for (attr, lab), st in zip(_FAMILIES[f], ("-o", "--s")):
-            ax.plot(getattr(partition, attr) / scale, y, st, ms=3, label=lab)
+            kw = {"color": UNDETERMINED_STYLE["color"]} if bad else {}
+            ax.plot(getattr(partition, attr) / scale, y, st, ms=3, label=lab, **kw)
         ax.set_xlabel("stress / max P" if normalise else "stress (Pa)")
-        ax.set_title(f, fontsize=9)
+        ax.set_title(f + ("\n(%s)" % ", ".join(bad) if bad else ""), fontsize=9)
         ax.legend(fontsize=7)
     axes[0].set_ylabel(r"scaled depth $h/d$")
     return _finish(fig, path, dpi)

@@ -351,6 +351,18 @@ class FirstOrderRate:
     ci: tuple
     n_passed: int
     n_fed: int
+    level: float = 0.95
+
+    @property
+    def estimate(self):
+        """s with its interval and status (postproc.fitting.parameter_status)."""
+        from .fitting import Estimate, parameter_status
+        return Estimate("s", self.s, self.stderr, self.ci,
+                        parameter_status(self.s, self.stderr, self.ci, 0.0, np.inf), self.level)
+
+    @property
+    def status(self):
+        return self.estimate.status
 
 
 def first_order_rate_from_log(log, fed, origin, axes, screen_length, species=SMALL, level=0.95):
@@ -380,4 +392,4 @@ def first_order_rate_from_log(log, fed, origin, axes, screen_length, species=SMA
     a = 1 - level
     lo = stats.chi2.ppf(a / 2, 2 * n) / (2 * exposure)
     hi = stats.chi2.ppf(1 - a / 2, 2 * n + 2) / (2 * exposure)
-    return FirstOrderRate(float(s), float(s / np.sqrt(n)), (float(lo), float(hi)), n, int(nfed))
+    return FirstOrderRate(float(s), float(s / np.sqrt(n)), (float(lo), float(hi)), n, int(nfed), level)

@@ -438,7 +438,7 @@ class Study:
                 figs.append(("down-slope velocity against depth, %s" % name, fn))
                 if ra.partition is not None:
                     fn = os.path.join(out, "stress_%s.png" % name)
-                    figures.stress_components_figure(ra.partition, d=d, path=fn)
+                    figures.stress_components_figure(ra.partition, d=d, path=fn, fit=ra.partition_fit)
                     figs.append(("stress components against depth, %s" % name, fn))
             except (ValueError, RuntimeError) as e:
                 figs.append(("figure for %s failed: %s" % (name, e), ""))

@@ -76,10 +76,18 @@ def run_config(config, out, threads=None, resume=False, overrides=(), timeout=No
     `config` is a RunConfig already resolved, or a TOML path resolved here (with `overrides`,
     `--set` strings, and `threads`, None = time.threads of the file) through config.resolve,
     the one reader.  The child gets the resolved configuration as JSON (a temporary file) and
-    does not parse the TOML again.  A configuration error raises ConfigError."""
+    does not parse the TOML again.  A configuration error gives exit code 2 and one line
+    (stderr, or the CompletedProcess's stderr with stream=False), as the child's would."""
     import tempfile
     from . import config as cfgmod
-    cfg = config if isinstance(config, cfgmod.RunConfig) else cfgmod.resolve(config, overrides, threads)
+    try:
+        cfg = config if isinstance(config, cfgmod.RunConfig) else cfgmod.resolve(config, overrides, threads)
+    except cfgmod.ConfigError as e:       # as the child would report it: one line, exit 2
+        msg = "screenflow: error: %s" % e
+        if not stream:
+            return subprocess.CompletedProcess([RUN_SCRIPT], 2, "", msg + "\n")
+        print(msg, file=sys.stderr)
+        return 2
     fd, resolved = tempfile.mkstemp(prefix="screenflow-%s-" % cfg.name, suffix=".resolved.json")
     try:
         with os.fdopen(fd, "w") as fh:

@@ -170,3 +170,24 @@ def test_figures_grey_out_undetermined_fits():
     grey = [l for lab, l in lines.items() if lab.startswith("flat (")]
     assert len(grey) == 1 and "I0" in grey[0].get_label() and grey[0].get_linestyle() == "--"
     assert grey[0].get_color() == figures.UNDETERMINED_STYLE["color"]
+
+
+def test_partition_figure_greys_families_of_undetermined_constants():
+    from postproc import figures, partition
+    z = np.linspace(0.002, 0.02, 12)
+    part = partition.partition_stress(z, np.full(12, 5.0), np.full(12, 0.5), 50 * (0.022 - z) + 1)
+    good = fitting.Estimate("k", 1.0, 0.1, (0.8, 1.2), DETERMINED)
+    bad = fitting.Estimate("k_t", 6e-18, 4.8, (-9.4, 9.4), AT_BOUND)
+    fit = SimpleNamespace(estimates={"k": good, "k_t": bad})
+    fig = figures.stress_components_figure(part, d=4e-3, fit=fit)
+    titles = {ax.get_title().split("\n")[0]: ax for ax in fig.axes}
+    assert "k_t at a bound" in titles["turbulent"].get_title()
+    assert "k_t at a bound" in titles["static"].get_title()
+    assert titles["collisional"].get_title() == "collisional"
+    assert titles["turbulent"].get_lines()[0].get_color() == figures.UNDETERMINED_STYLE["color"]
+
+
+def test_first_order_rate_has_a_status():
+    from postproc.screening import FirstOrderRate
+    assert FirstOrderRate(10.0, 1.0, (8.0, 12.0), 100, 200).status == DETERMINED
+    assert FirstOrderRate(0.5, 0.5, (0.01, 2.8), 1, 200).status == NOT_IDENTIFIABLE
