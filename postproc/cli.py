@@ -159,9 +159,11 @@ def cmd_study(a):
     from .cg.config import CGConfig
     from .study import ProbeConfig, Study
     xw = tuple(a.x_window) if a.x_window else None
-    probe = ProbeConfig(t_start_s=a.t0, t_end_s=a.t1,
-                        stride=a.stride, x_window_m=xw, n_x_windows=a.x_windows,
-                        cg=cg_config(a, CGConfig.for_rheology()))
+    given = {"stride": a.stride, "n_x_windows": a.x_windows}
+    # a flag left out keeps ProbeConfig's default (None = "the configured value")
+    probe = ProbeConfig(t_start_s=a.t0, t_end_s=a.t1, x_window_m=xw,
+                        cg=cg_config(a, CGConfig.for_rheology()),
+                        **{k: v for k, v in given.items() if v is not None})
     st = Study(probe).compute(a.runs)
     path = st.write_report(a.out)
     for p, why in st.failed:
@@ -202,8 +204,9 @@ def _study_args(s):
     s.add_argument("--out", required=True)
     s.add_argument("--t0", type=float, default=None)
     s.add_argument("--t1", type=float, default=None)
-    s.add_argument("--stride", type=int, default=1)
-    s.add_argument("--x-windows", type=int, default=1, help="probe open (non-periodic) strips in N windows along x")
+    s.add_argument("--stride", type=int, default=None, help="every n-th frame (default ProbeConfig.stride)")
+    s.add_argument("--x-windows", type=int, default=None,
+                   help="probe open (non-periodic) strips in N windows along x (default 1)")
     s.add_argument("--x-window", type=float, nargs=2, default=None, metavar=("X0", "X1"),
                    help="probe window along the flow [m] (default: the whole strip)")
     from .cg.config import CGConfig

@@ -4,8 +4,6 @@ runs leave nothing behind, post commands check their output before computing."""
 import glob
 import json
 import os
-import subprocess
-import sys
 import warnings
 
 import numpy as np
@@ -18,11 +16,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMALL = os.path.join(ROOT, "examples", "small_strip.toml")
 
 
-def screenflow(*argv, env=None, timeout=180):
-    e = dict(os.environ)
-    e.update(env or {})
-    return subprocess.run([sys.executable, "-m", "screenlib.cli", *map(str, argv)], capture_output=True,
-                          text=True, timeout=timeout, cwd=ROOT, env=e)
+from test_resilience import screenflow  # noqa: E402  (`screenflow ...` as the user types it)
 
 
 def one_line_error(r, *words, code=2):
@@ -235,3 +229,25 @@ def test_post_refuses_a_width_far_below_a_bead(tmp_path, capsys):
     assert cli.main(["post", "profile", run, "--out", str(tmp_path / "cg"), "--width", "2e-3",
                      "--t0", "0"]) == 0
     assert (tmp_path / "cg" / "profile.csv").exists()
+
+
+def test_study_flags_left_out_keep_the_probe_defaults(monkeypatch, tmp_path):
+    from postproc import cli as pcli, study
+    seen = {}
+
+    class FakeStudy:
+        def __init__(self, probe):
+            seen["probe"] = probe
+            self.failed, self.runs = [], []
+
+        def compute(self, runs):
+            return self
+
+        def write_report(self, out):
+            return out
+    monkeypatch.setattr(study, "Study", FakeStudy)
+    run = _run_file(tmp_path / "r.h5")
+    assert cli.main(["study", run, "--out", str(tmp_path / "rep")]) == 0
+    assert seen["probe"] == study.ProbeConfig()
+    assert cli.main(["study", run, "--out", str(tmp_path / "rep"), "--stride", "2"]) == 0
+    assert seen["probe"].stride == 2 and seen["probe"].n_x_windows == study.ProbeConfig().n_x_windows
