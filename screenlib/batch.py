@@ -40,7 +40,7 @@ class Job:
     name: str
     params: dict
     base: str | None = None
-    threads: int = 1
+    threads: int | None = None         # None: time.threads of the configuration
     config: object = field(default=None, repr=False)
 
 
@@ -91,7 +91,7 @@ def jobs_from_table(path, base=None):
     jobs, names = [], set()
     for lineno, row in parse_table(path):
         where = "%s:%d" % (path, lineno)
-        params, threads, rbase = {}, 1, base
+        params, threads, rbase = {}, None, base
         name = None
         for col, val in row.items():
             h = col.rstrip("!")

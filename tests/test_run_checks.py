@@ -251,3 +251,20 @@ def test_study_flags_left_out_keep_the_probe_defaults(monkeypatch, tmp_path):
     assert seen["probe"] == study.ProbeConfig()
     assert cli.main(["study", run, "--out", str(tmp_path / "rep"), "--stride", "2"]) == 0
     assert seen["probe"].stride == 2 and seen["probe"].n_x_windows == study.ProbeConfig().n_x_windows
+
+
+def test_batch_job_without_a_threads_column_keeps_the_base_threads(tmp_path, monkeypatch):
+    from screenlib import batch
+    base = tmp_path / "base.toml"
+    cfg = config.RunConfig()
+    cfg.time.threads = 2
+    base.write_text(config.dump_toml(cfg))
+    table = tmp_path / "t.table"
+    table.write_text("description frequency_hz\nf8 8\n")
+    (job,) = batch.jobs_from_table(str(table), base=str(base))
+    assert job.threads is None and job.config.time.threads == 2
+    seen = _capture_child(monkeypatch)
+    cfgpath = tmp_path / "job.toml"
+    cfgpath.write_text(config.dump_toml(job.config))
+    assert launcher.run_config(str(cfgpath), tmp_path / "o", threads=job.threads) == 0
+    assert seen["threads"] == 2 and seen["config"]["time"]["threads"] == 2

@@ -40,7 +40,9 @@ def main():
         return 2
     job = job[0]
     out = batch.safe_job_dir(os.environ.get("SCREENFLOW_OUT", os.path.join("runs", "yade-batch")), job.name)
-    args = [job.base, "--out", out, "--threads", str(job.threads), "--set", "name=%s" % job.name]
+    args = [job.base, "--out", out, "--set", "name=%s" % job.name]
+    if job.threads is not None:
+        args += ["--threads", str(job.threads)]
     for k, v in job.params.items():
         args += ["--set", "%s=%s" % (k, v)]
     if os.path.exists(os.path.join(out, job.config.export.file_name)):
