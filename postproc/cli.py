@@ -219,8 +219,9 @@ MIN_WIDTH_PER_DIAMETER = 0.25   # w below d/4 resolves single beads: no continuu
 
 def _check_width(path, width):
     """Refuse a CG width far below the smallest bead (one line naming both)."""
-    from .io import open_run
     import warnings
+    import numpy as np
+    from .io import open_run
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # cut files: the command warns itself
         with open_run(path) as run:
@@ -247,8 +248,9 @@ def _guard(fn, a):
     if problem:
         return _err(problem.replace("output folder", "--out folder"))
     try:
-        if getattr(a, "width", None) is not None and hasattr(a, "run"):
-            _check_width(a.run, a.width)
+        w = getattr(a, "cg_width", None)          # the --width option (postproc.cg.config)
+        if w is not None and hasattr(a, "run"):
+            _check_width(a.run, w)
         return fn(a)
     except (SchemaError, ValueError, OSError) as e:
         return _err(str(e))

@@ -12,6 +12,7 @@ from hypothesis import given, settings, strategies as st
 
 from postproc import fitting, rheology
 from postproc.fitting import AT_BOUND, DETERMINED, NOT_IDENTIFIABLE, fit_curve, parameter_status
+from postproc.cg.config import CGConfig
 from postproc.study import ProbeConfig, Study
 
 
@@ -93,7 +94,7 @@ def fake_runs(n_runs=8, n_points=30, run_sd=0.03, point_sd=0.003, seed=4):
 
 
 def test_study_bootstrap_resamples_runs_and_widens_the_interval():
-    st_ = Study(ProbeConfig(width_m=5e-3))
+    st_ = Study(ProbeConfig())                       # fits use z > cg.width (5 mm)
     st_.runs = fake_runs()
     st_._fit_across()
     I, mu, phi = st_.rheology_points
@@ -125,7 +126,7 @@ def test_every_study_law_comes_from_the_law_tables():
 def test_report_and_json_carry_statuses_and_no_placeholder(tmp_path):
     from test_study import make_run
     paths = [make_run(tmp_path / ("r%d.h5" % k), freq=f) for k, f in enumerate((4.0, 8.0, 12.0))]
-    st_ = Study(ProbeConfig(cutoff=3.0, dz_m=1e-3, fit_partition=True)).compute(paths, progress=False)
+    st_ = Study(ProbeConfig(cg=CGConfig(cutoff=3.0), dz_m=1e-3, fit_partition=True)).compute(paths, progress=False)
     rep = open(st_.write_report(str(tmp_path / "rep"))).read()
     assert "t_start_s = -1" not in rep and "t_end_s = -1" not in rep
     assert "t_start_s = second half of the run" in rep
