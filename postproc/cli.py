@@ -51,15 +51,7 @@ def cg_config(a, base=None, **extra):
 
 
 def _window(run, a):
-    t = run.times
-    if len(t) == 0:
-        raise ValueError("%s has no complete frame" % run.path)
-    t0 = a.t0 if a.t0 is not None else 0.5 * (t[0] + t[-1])
-    t1 = a.t1 if a.t1 is not None else t[-1]
-    idx = run.indices(t0, t1, a.stride)
-    if len(idx) == 0:
-        raise ValueError("no frame in %g..%g s (frames span %g..%g s)" % (t0, t1, t[0], t[-1]))
-    return idx
+    return run.window(a.t0, a.t1, a.stride)
 
 
 def _extent(run, idx, a):
@@ -167,9 +159,11 @@ def cmd_study(a):
     from .cg.config import CGConfig
     from .study import ProbeConfig, Study
     xw = tuple(a.x_window) if a.x_window else None
-    probe = ProbeConfig(t_start_s=-1.0 if a.t0 is None else a.t0, t_end_s=-1.0 if a.t1 is None else a.t1,
-                        stride=a.stride, x_window_m=xw, n_x_windows=a.x_windows,
-                        cg=cg_config(a, CGConfig.for_rheology()))
+    given = {"stride": a.stride, "n_x_windows": a.x_windows}
+    # a flag left out keeps ProbeConfig's default (None = "the configured value")
+    probe = ProbeConfig(t_start_s=a.t0, t_end_s=a.t1, x_window_m=xw,
+                        cg=cg_config(a, CGConfig.for_rheology()),
+                        **{k: v for k, v in given.items() if v is not None})
     if a.positions:   # profiles at positions along the screen (postproc.positions)
         from .positions import run_cli
         return run_cli(a, probe)
@@ -220,8 +214,9 @@ def _study_args(s):
     s.add_argument("--out", required=True)
     s.add_argument("--t0", type=float, default=None)
     s.add_argument("--t1", type=float, default=None)
-    s.add_argument("--stride", type=int, default=1)
-    s.add_argument("--x-windows", type=int, default=1, help="probe open (non-periodic) strips in N windows along x")
+    s.add_argument("--stride", type=int, default=None, help="every n-th frame (default ProbeConfig.stride)")
+    s.add_argument("--x-windows", type=int, default=None,
+                   help="probe open (non-periodic) strips in N windows along x (default 1)")
     s.add_argument("--x-window", type=float, nargs=2, default=None, metavar=("X0", "X1"),
                    help="probe window along the flow [m] (default: the whole strip)")
     from .cg.config import CGConfig
@@ -255,6 +250,25 @@ def _positions_args(s):
                         "(comparison.md, issue 11 section 4)")
 
 
+MIN_WIDTH_PER_DIAMETER = 0.25   # w below d/4 resolves single beads: no continuum field
+
+
+def _check_width(path, width):
+    """Refuse a CG width far below the smallest bead (one line naming both)."""
+    import warnings
+    import numpy as np
+    from .io import open_run
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # cut files: the command warns itself
+        with open_run(path) as run:
+            radius = np.asarray(run.species["radius"], float)
+    if radius.size and width < MIN_WIDTH_PER_DIAMETER * 2 * radius.min():
+        raise ValueError("--width %g m is far below the smallest bead (d = %g m): the fields would "
+                         "resolve single beads, not a continuum; use --width >= %g m (d/4; "
+                         "docs/coarse-graining.md)" % (width, 2 * radius.min(),
+                                                       MIN_WIDTH_PER_DIAMETER * 2 * radius.min()))
+
+
 def _guard(fn, a):
     """User errors (bad file, empty window, bad numbers) -> one line, exit 2."""
     from screenlib.schema import SchemaError
@@ -269,7 +283,14 @@ def _guard(fn, a):
     for p in ([a.run] if hasattr(a, "run") else a.runs) + list(getattr(a, "compare_strip", None) or []):
         if not os.path.exists(p):
             return _err("%s does not exist" % p)
+    from screenlib.rundir import check_output_dir
+    problem = check_output_dir(a.out, min_free=0)     # before computing, not after
+    if problem:
+        return _err(problem.replace("output folder", "--out folder"))
     try:
+        w = getattr(a, "cg_width", None)          # the --width option (postproc.cg.config)
+        if w is not None and hasattr(a, "run"):
+            _check_width(a.run, w)
         return fn(a)
     except (SchemaError, ValueError, OSError) as e:
         return _err(str(e))

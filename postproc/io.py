@@ -110,7 +110,7 @@ class Run:
     def _load(self, info):
         a = self._f.attrs
         self.config = json.loads(a["config"])
-        self.status = _text(a["status"])
+        self.status = info["status"]
         self.dt = float(a["dt"])
         self.gravity = np.asarray(a["gravity"], float)
         self.screen_origin = np.asarray(a["screen_origin"], float)
@@ -123,13 +123,17 @@ class Run:
         names = sorted(self._f["frames"].keys())
         self.incomplete_frame = None
         self.lost_frames = list(info["lost_frames"])
+        self._n_passage = info["n_passage"]
+        self.passage_lost = info["passage_lost"]
         if self.cut is not None:
             names = names[:info["n_frames"]]
             self.incomplete_frame = self.lost_frames[0] if self.lost_frames else None
-            warnings.warn("%s: the file is cut short (%d of %d bytes)%s; reading its %d complete "
+            warnings.warn("%s: the file is cut short (%d of %d bytes)%s%s%s; reading its %d complete "
                           "frames up to %s%s" % (
                               self.path, self.cut[0], self.cut[1],
                               ", frames %s lost" % ", ".join(self.lost_frames) if self.lost_frames else "",
+                              ", the last %d passage rows lost" % self.passage_lost if self.passage_lost else "",
+                              ", its status lost" if self.status == schema.STATUS_LOST else "",
                               len(names), names[-1] if names else "(none)",
                               " (t = %.6g s)" % info["last_time"] if names else ""),
                           RuntimeWarning, stacklevel=4)
@@ -146,6 +150,20 @@ class Run:
                           RuntimeWarning, stacklevel=4)
         self._names = names
         self.times = np.array([self._f["frames"][n].attrs["time"] for n in names], float)
+
+    @property
+    def run_config(self):
+        """The stored configuration as a screenlib.config.RunConfig (missing keys at their
+        defaults, not validated: a file may come from an older version)."""
+        from screenlib import config as C
+        return C.from_dict(self.config, validate_now=False)
+
+    @property
+    def plate(self):
+        """(length, width, periodic_x, periodic_y) [m] of the plate the run was built with,
+        read back through the code that built it (screenlib.geometry.plate_extent)."""
+        from screenlib.geometry import plate_extent
+        return plate_extent(self.run_config)
 
     @property
     def n_frames(self):
@@ -173,7 +191,7 @@ class Run:
     def passage(self):
         """The passage log: dict of arrays (time, id, species, radius, pos, kind)."""
         g = self._f["passage"]
-        return {k: g[k][...] for k in schema.PASSAGE_FIELDS}
+        return {k: g[k][:self._n_passage] for k in schema.PASSAGE_FIELDS}
 
     def fed(self, i=-1):
         """Particles fed per species up to frame i (None if the writer did not record it)."""
@@ -189,6 +207,22 @@ class Run:
         if hi < lo:
             raise ValueError("time window: t1 (%g) is before t0 (%g)" % (hi, lo))
         return np.nonzero((self.times >= lo) & (self.times <= hi))[0][::stride]
+
+    def window(self, t0=None, t1=None, stride=1):
+        """Indices of the frames to average over: t0..t1, every stride-th.  The one default
+        of every time-averaged result: t0 None = the second half of the run (its steady
+        part, midway between the first and last frame), t1 None = the last frame.  ValueError
+        naming the frames' span if the window holds none."""
+        t = self.times
+        if len(t) == 0:
+            raise ValueError("%s has no complete frame" % self.path)
+        lo = 0.5 * (t[0] + t[-1]) if t0 is None else float(t0)
+        hi = t[-1] if t1 is None else float(t1)
+        idx = self.indices(lo, hi, stride)
+        if len(idx) == 0:
+            raise ValueError("%s: no frame in %g..%g s (frames span %g..%g s)" % (
+                self.path, lo, hi, t[0], t[-1]))
+        return idx
 
     def frames(self, t0=None, t1=None, stride=1, screen=False):
         """Lazy iteration over the frames in the time window [t0, t1] (each read when reached);

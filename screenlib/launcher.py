@@ -77,13 +77,36 @@ def run_yade_script(script, args=(), threads=1, stream=True, timeout=None, extra
         return 124
 
 
-def run_config(config, out, threads=1, resume=False, overrides=(), timeout=None, stream=True,
+def run_config(config, out, threads=None, resume=False, overrides=(), timeout=None, stream=True,
                die_with_parent=False):
-    """`screenflow run`: the scene entry script on a TOML configuration."""
-    args = [os.path.abspath(config), "--out", os.path.abspath(out), "--threads", str(threads)]
-    if resume:
-        args.append("--resume")
-    for o in overrides:
-        args += ["--set", o]
-    return run_yade_script(RUN_SCRIPT, args, threads=threads, stream=stream, timeout=timeout,
-                           die_with_parent=die_with_parent)
+    """`screenflow run`: the scene entry script on a configuration.
+
+    `config` is a RunConfig already resolved, or a TOML path resolved here (with `overrides`,
+    `--set` strings, and `threads`, None = time.threads of the file) through config.resolve,
+    the one reader.  The child gets the resolved configuration as JSON (a temporary file) and
+    does not parse the TOML again.  A configuration error gives exit code 2 and one line
+    (stderr, or the CompletedProcess's stderr with stream=False), as the child's would."""
+    import tempfile
+    from . import config as cfgmod
+    try:
+        cfg = config if isinstance(config, cfgmod.RunConfig) else cfgmod.resolve(config, overrides, threads)
+    except cfgmod.ConfigError as e:       # as the child would report it: one line, exit 2
+        msg = "screenflow: error: %s" % e
+        if not stream:
+            return subprocess.CompletedProcess([RUN_SCRIPT], 2, "", msg + "\n")
+        print(msg, file=sys.stderr)
+        return 2
+    fd, resolved = tempfile.mkstemp(prefix="screenflow-%s-" % cfg.name, suffix=".resolved.json")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(cfg.to_json())
+        args = [resolved, "--out", os.path.abspath(out)]
+        if resume:
+            args.append("--resume")
+        return run_yade_script(RUN_SCRIPT, args, threads=cfg.time.threads, stream=stream,
+                               timeout=timeout, die_with_parent=die_with_parent)
+    finally:
+        try:
+            os.remove(resolved)
+        except OSError:
+            pass

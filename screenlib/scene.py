@@ -103,21 +103,15 @@ class Layout:
 
 def layout(cfg) -> Layout:
     s, fd, sc = cfg.screen, cfg.feed, cfg.scene
-    a, b = s.aperture_m, s.bar_m
     dl = fd.d_large_m
     box_h = max(2.0 * dl, 0.01)
+    L, W, px, py = geo.plate_extent(cfg)
     if sc.kind == "full":
-        L, W = s.length_m, s.width_m
-        ox, oz, px, py = 0.0, 0.0, False, False
+        ox, oz = 0.0, 0.0
         cell = (0.0, 0.0, 0.0)
         rate = fd.rate_per_s
         back, sides = s.back_wall, s.side_walls
     else:
-        W = geo.periodic_extent(sc.strip_width_m, a, b)
-        L = sc.strip_length_m if sc.strip_length_m > 0 else s.length_m
-        px, py = bool(sc.periodic_flow), True
-        if px:
-            L = geo.periodic_extent(L, a, b)
         rate = fd.rate_per_s * W / s.width_m
         back, sides = (s.back_wall and not px), False
         ox = 0.0 if px else 4.0 * dl
@@ -948,6 +942,19 @@ def checkpoint_json(out_path):
     return os.path.splitext(out_path)[0] + ".ckpt.json"
 
 
+def remove_checkpoints(out_path):
+    """Delete a finished run's checkpoint sidecar, saved scenes and temporaries (nothing is left
+    to resume; the run file holds the result)."""
+    import glob
+    import os
+    stem = os.path.splitext(out_path)[0]
+    for p in glob.glob(glob.escape(stem) + ".ckpt.*"):
+        try:
+            os.remove(p)
+        except OSError:
+            pass
+
+
 def config_difference(old, new):
     """None if two configurations (dicts) may continue one run (only time.duration_s and
     time.threads may differ), else the differing keys in words."""
@@ -955,6 +962,9 @@ def config_difference(old, new):
     # runs made before screen.surface existed were built of facets
     if isinstance(old.get("screen"), dict):
         old["screen"].setdefault("surface", "facets")
+    for d in (old, new):       # what happens after the run finishes is no part of its physics
+        if isinstance(d.get("export"), dict):
+            d["export"].pop("keep_checkpoints", None)
     for d in (old, new):
         d["time"] = {k: v for k, v in d.get("time", {}).items() if k not in ("duration_s", "threads")}
     if old == new:
