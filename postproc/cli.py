@@ -3,8 +3,13 @@
     screenflow post profile RUN.h5 --out DIR   time-averaged CG depth profile (.vtr + .csv)
     screenflow post plane   RUN.h5 --out DIR   x-z plane averaged over the width, per frame (.pvd)
     screenflow post grid    RUN.h5 --out DIR   3D grid, per frame (.pvd) or time-averaged
-    screenflow post particles RUN.h5 --out DIR particles per frame (.vtp + .pvd)
+    screenflow post particles RUN.h5 --out DIR particles + the screen per frame (.vtp + .pvd)
     screenflow post study   RUN.h5 ... --out DIR   the study report (markdown + PNG)
+    screenflow snapshot RUN.h5 --frame -1 --out x.png   a picture: particles, plate, CG slice
+    screenflow xdmf RUN.h5                     RUN.xdmf next to the run: open the raw run in ParaView
+
+Every VTK output is in the screen frame (x down the slope, z depth) unless --frame global;
+arrays, units and component names: docs/outputs.md.
 """
 from __future__ import annotations
 
@@ -26,8 +31,30 @@ def _common(p):
     p.add_argument("--stride", type=int, default=1, help="every n-th frame")
     p.add_argument("--width", type=float, default=5e-3, help="CG kernel width w [m] (default 5 mm)")
     p.add_argument("--cutoff", type=float, default=3.0, help="kernel cut-off in units of w")
-    p.add_argument("--spacing", type=float, default=1e-3, help="grid spacing [m]")
+    p.add_argument("--spacing", type=float, default=None,
+                   help="grid spacing [m] (default: width/5 for profile and plane, width/2 for grid)")
+    _frame_arg(p)
     _cg_rules(p)
+
+
+def _frame_arg(p):
+    p.add_argument("--frame", choices=("screen", "global"), default="screen",
+                   help="coordinates of the VTK output: the screen frame (default; x down the slope, "
+                        "z depth, as the CG) or the run file's global frame (as the .xdmf)")
+
+
+# default grid spacing in units of the kernel width w: a Gaussian of standard deviation w
+# sampled every w/2 keeps its spectrum to exp(-(2 pi)^2 / 2) ~ 3e-9 at the Nyquist frequency
+SPACING_W = {"profile": 0.2, "plane": 0.2, "grid": 0.5}
+GRID_LIMIT_MB = 1000.0    # default --max-size of post grid: the whole output, all frames
+
+
+def _spacing(a, kind):
+    return a.spacing if a.spacing is not None else SPACING_W[kind] * a.width
+
+
+def _to_global(run, a):
+    return (run.screen_axes, run.screen_origin) if a.frame == "global" else None
 
 
 def _cg_rules(p):
@@ -70,46 +97,72 @@ def _extent(run, idx, a):
 def cmd_profile(a):
     from .cg import CGConfig, DepthProfile
     from .io import open_run
-    from .vtkio import write_view
+    from .vtkio import cg_provenance, write_view
     with open_run(a.run) as run:
         idx = _window(run, a)
         lo, hi = _extent(run, idx, a)
-        z = np.arange(0.0, hi[2] + 2 * a.width, a.spacing)
+        z = np.arange(0.0, hi[2] + 2 * a.width, _spacing(a, "profile"))
         view = DepthProfile(z, config=CGConfig(width=a.width, cutoff=a.cutoff, progress=True,
                                                kinetic_reference=a.kinetic_reference, line_rule=a.line_rule))
         view.compute_series((run.frame(int(i)) for i in idx), keep_series=False)
+        prov = cg_provenance(view, run, idx, stride=a.stride, frame=a.frame)
+        species, tg = run.species["name"], _to_global(run, a)
     os.makedirs(a.out, exist_ok=True)
-    paths = write_view(os.path.join(a.out, "profile.vtr"), view)
+    paths = write_view(os.path.join(a.out, "profile.vtr"), view, species=species, provenance=prov,
+                       to_global=tg, at=(0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])))
     print("profile over %d frames (t = %.3g..%.3g s): %s" % (len(view.times), view.times[0], view.times[-1],
                                                              ", ".join(paths)))
     return 0
 
 
+def grid_size_bytes(shape, n_arrays_components, n_frames, itemsize):
+    """Bytes of a grid output: points x components x item size x frames (+ ~1 % XML)."""
+    return int(np.prod(shape, dtype=float) * n_arrays_components * itemsize * n_frames * 1.01)
+
+
 def cmd_fields(a, kind):
     from .cg import CGConfig, Grid3D, PlaneXZ
     from .io import open_run
-    from .vtkio import view_fields, write_grid, write_pvd
-    os.makedirs(a.out, exist_ok=True)
+    from .vtkio import cg_provenance, view_fields, write_grid, write_pvd
+    h = _spacing(a, kind)
+    dtype = np.float64 if (kind == "plane" or getattr(a, "float64", False)) else np.float32
     with open_run(a.run) as run:
         idx = _window(run, a)
         lo, hi = _extent(run, idx, a)
-        ax = [np.arange(lo[k], hi[k] + 0.5 * a.spacing, a.spacing) for k in range(3)]
-        ax[2] = np.arange(0.0, hi[2] + 2 * a.width, a.spacing)
+        ax = [np.arange(lo[k], hi[k] + 0.5 * h, h) for k in range(3)]
+        ax[2] = np.arange(0.0, hi[2] + 2 * a.width, h)
+        if kind == "plane":
+            ax[1] = np.array([0.5 * (lo[1] + hi[1])])    # the plane sits mid-window, in the bed
+        shape = tuple(v.size for v in ax)
+        # components per point: mixture + each species (9 scalars/vectors/tensors, 2 gradients)
+        comps = (1 + len(run.species["name"])) * 52   # CGFields.as_dict: 52 components per constituent
+        est = grid_size_bytes(shape, comps, len(idx), np.dtype(dtype).itemsize)
+        limit = getattr(a, "max_size", None)
+        limit = GRID_LIMIT_MB if limit is None else limit
+        print("%s: %d frames of %s points (spacing %.3g mm, %s) ~ %.0f MB" % (
+            kind, len(idx), " x ".join(map(str, shape)), 1e3 * h, np.dtype(dtype).name, est / 2**20))
+        if kind == "grid" and est > limit * 2**20 and not getattr(a, "force", False):
+            raise ValueError("post grid would write ~%.0f MB (%d frames of %s points at %.3g mm), "
+                             "over --max-size %.0f MB: use a coarser --spacing, fewer frames "
+                             "(--t0/--t1/--stride), a larger --max-size, or --force" % (
+                                 est / 2**20, len(idx), " x ".join(map(str, shape)), 1e3 * h, limit))
+        os.makedirs(a.out, exist_ok=True)
         cfg = CGConfig(width=a.width, cutoff=a.cutoff, kinetic_reference=a.kinetic_reference,
                        line_rule=a.line_rule)
         view = PlaneXZ(ax[0], ax[2], config=cfg) if kind == "plane" else Grid3D(ax[0], ax[1], ax[2], config=cfg)
         entries = []
+        species, tg = run.species["name"], _to_global(run, a)
         from tqdm.auto import tqdm
         for i in tqdm(idx, desc=kind):
             fr = run.frame(int(i))
             view.compute(fr)
-            data = view_fields(view)
+            data = view_fields(view, species=species)
+            prov = cg_provenance(view, run, [i], frame=a.frame, spacing_m=h, dtype=np.dtype(dtype).name)
             name = "%s_%06d.vtr" % (kind, int(i))
+            kw = dict(axes=view.axes, dtype=dtype, to_global=tg, time=fr.time, provenance=prov, species=species)
             if kind == "plane":
                 data = {k: np.asarray(v).reshape((ax[0].size, 1, ax[2].size) + np.shape(v)[1:]) for k, v in data.items()}
-                p = write_grid(os.path.join(a.out, name), ax[0], [0.0], ax[2], data)
-            else:
-                p = write_grid(os.path.join(a.out, name), ax[0], ax[1], ax[2], data)
+            p = write_grid(os.path.join(a.out, name), ax[0], ax[1], ax[2], data, **kw)
             entries.append((fr.time, p))
     pvd = os.path.join(a.out, "%s.pvd" % kind)
     write_pvd(pvd, entries)
@@ -118,33 +171,49 @@ def cmd_fields(a, kind):
 
 
 def cmd_particles(a):
-    """Particles of every frame in the window as .vtp point clouds (radius, species, id, vel,
-    angvel as point data) plus a .pvd series: open in ParaView, glyph with a sphere scaled by
-    radius.  Global coordinates, as in the run file."""
-    import pyvista as pv
+    """Particles of every frame in the window as .vtp point clouds (velocity, angular_velocity,
+    radius, mass, species, id as point data) and the screen (plate + walls, moved by the
+    screen's displacement) as a second part of the same .pvd series: open in ParaView, glyph
+    the particles with a sphere scaled by radius.  Screen frame unless --frame global."""
     from tqdm.auto import tqdm
     from .io import open_run
-    from .vtkio import _atomic, write_pvd
+    from .vtkio import (FRAME_GLOBAL, FRAME_SCREEN, _atomic, particles_polydata, screen_geometry,
+                        screen_polydata, write_pvd)
     os.makedirs(a.out, exist_ok=True)
     entries = []
+    fmode = FRAME_GLOBAL if a.frame == "global" else FRAME_SCREEN
     with open_run(a.run) as run:
         t = run.times
         idx = run.indices(a.t0, a.t1, a.stride)
         if len(idx) == 0:
             raise ValueError("no frame in the time window (frames span %g..%g s)" % (t[0], t[-1]))
+        geom = None
+        if not a.no_screen:
+            try:
+                geom = screen_geometry(run.config)
+            except (ValueError, KeyError, TypeError) as e:
+                print("screenflow: warning: no screen geometry: %s" % e, file=sys.stderr)
+        to_frame = None if a.frame == "global" else (run.screen_axes, run.screen_origin)
+        last = None
         for i in tqdm(idx, desc="particles"):
             fr = run.frame(int(i))
-            p = fr.particles
-            cloud = pv.PolyData(np.asarray(p["pos"], float)) if len(p["id"]) else pv.PolyData()
-            if len(p["id"]):
-                for k in ("radius", "species", "id", "vel", "angvel", "mass"):
-                    cloud.point_data[k] = np.asarray(p[k])
-            name = "particles_%06d.vtp" % int(i)
-            _atomic(os.path.join(a.out, name), lambda tmp, c=cloud: c.save(tmp))
-            entries.append((fr.time, os.path.join(a.out, name)))
+            frm = fr if a.frame == "global" else fr.to_screen()
+            prov = {"run_file": os.path.abspath(run.path), "frame_index": int(i)}
+            cloud = particles_polydata(frm.particles, fr.time, fmode, run.species["name"], prov)
+            name = os.path.join(a.out, "particles_%06d.vtp" % int(i))
+            _atomic(name, lambda tmp, c=cloud: c.save(tmp))
+            entries.append((fr.time, name, 0))
+            if geom is not None:
+                disp = np.asarray(fr.screen["displacement"], float)
+                if last is None or not np.array_equal(disp, last[0]):   # a still screen: one file
+                    sname = os.path.join(a.out, "screen_%06d.vtp" % int(i))
+                    poly = screen_polydata(geom, disp, to_frame, fr.time, fmode, prov)
+                    _atomic(sname, lambda tmp, c=poly: c.save(tmp))
+                    last = (disp, sname)
+                entries.append((fr.time, last[1], 1))
     pvd = os.path.join(a.out, "particles.pvd")
     write_pvd(pvd, entries)
-    print("%d frames -> %s" % (len(entries), pvd))
+    print("%d frames -> %s" % (len(idx), pvd))
     return 0
 
 
@@ -174,6 +243,12 @@ def add_parser(sub):
         q = ps.add_parser(kind, help="CG fields on an x-z plane / 3D grid per frame -> .pvd series")
         q.add_argument("run")
         _common(q)
+        if kind == "grid":
+            q.add_argument("--max-size", type=float, default=None, metavar="MB",
+                           help="refuse to write more than this [MB] (default %.0f)" % GRID_LIMIT_MB)
+            q.add_argument("--force", action="store_true", help="write whatever the size")
+            q.add_argument("--float64", action="store_true",
+                           help="double precision (default float32: half the size)")
         q.set_defaults(func=lambda a, k=kind: _guard(lambda b: cmd_fields(b, k), a))
     q = ps.add_parser("particles", help="particles per frame -> .vtp + .pvd (ParaView)")
     q.add_argument("run")
@@ -181,6 +256,8 @@ def add_parser(sub):
     q.add_argument("--t0", type=float, default=None)
     q.add_argument("--t1", type=float, default=None)
     q.add_argument("--stride", type=int, default=1)
+    q.add_argument("--no-screen", action="store_true", help="particles only (no plate / walls)")
+    _frame_arg(q)
     q.set_defaults(func=lambda a: _guard(cmd_particles, a))
     _study_args(ps.add_parser("study", help="post-process a sweep into one report"))
 
@@ -208,7 +285,7 @@ def _study_args(s):
 def _guard(fn, a):
     """User errors (bad file, empty window, bad numbers) -> one line, exit 2."""
     from screenlib.schema import SchemaError
-    for k in ("width", "spacing", "cutoff"):
+    for k in ("width", "spacing", "cutoff", "max_size"):
         v = getattr(a, k, None)
         if v is not None and not (np.isfinite(v) and v > 0):
             return _err("--%s must be a positive number, got %r" % (k, v))

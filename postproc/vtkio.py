@@ -1,25 +1,214 @@
-"""Writing coarse-grained fields for ParaView / pyvista, atomically.
+"""Writing coarse-grained fields, particles and the screen for ParaView / pyvista, atomically.
 
 * write_grid(path, x, y, z, fields): .vti (uniform spacing) or .vtr (rectilinear), every field a
-  named point array (vectors 3 components, tensors 9, row-major xx xy xz yx ...); a plane or a
-  profile is a grid with one point along the averaged axes.
-* write_pvd(path, entries): a ParaView collection [(time, file)] for time-resolved output.
+  named point array with ParaView component names (docs/outputs.md): vectors X Y Z, tensors
+  XX XY XZ YX YY YZ ZX ZY ZZ (row-major, ParaView's order), velocity gradients dux_dx ...
+  (component i*3+j = du_i/dx_j), density gradients d_dx d_dy d_dz; a plane or a profile is a
+  grid with one point along the averaged axes (gradients along them are 0: the averaged field
+  does not depend on them).  Field data: coordinate_frame, array_name / array_unit /
+  array_meaning (one row per point array), TimeValue, provenance (JSON).
+* write_pvd(path, entries): a ParaView collection [(time, file[, part])].
 * write_series(folder, stem, times, x, y, z, fields_list): one grid file per time + stem.pvd.
-* write_table(path, columns): profiles as a plain table, .csv or .h5.
+* write_table(path, columns): profiles as a plain table, .csv (one header row, metadata in
+  path-metadata.json, W3C CSVW style) or .h5 (one dataset per column, unit attributes).
 * write_view(path, view): a postproc.cg view (DepthProfile / PlaneXZ / Grid3D) in one call.
+* particles_polydata / screen_polydata: particles and the plate + walls as PolyData.
 
     import pyvista as pv; pv.read("grid.vti").plot(scalars="volume_fraction")
 
 Every file is written under a temporary name in the same folder and moved into place with
-os.replace, so a reader never sees a half-written file.
+os.replace, so a reader never sees a half-written file; it gets the mode of a plain open()
+(0666 minus the umask: 0644 by default).
 """
 from __future__ import annotations
 
+import json
 import os
+import re
 import tempfile
 import xml.sax.saxutils as su
 
 import numpy as np
+
+from screenlib.xdmf import current_umask
+
+# ---------------------------------------------------------------- what every array means
+FRAME_SCREEN = ("screen: x down the slope, y across the width, z normal to the screen into the "
+                "bed; origin on the screen's mean surface at the feed end (the run file's "
+                "screen_origin), not moving with the vibration")
+FRAME_GLOBAL = "global: the run file's frame (YADE's), as stored in the HDF5 file"
+
+# CG fields (postproc.cg) -> (unit, meaning); species fields (name_<species>) share the entry
+CG_ARRAYS = {
+    "density": ("kg/m^3", "CG (partial) mass density rho = sum m psi (thesis eq. 3.4)"),
+    "volume_fraction": ("1", "solid volume fraction phi = sum V psi (eq. 3.8)"),
+    "momentum": ("kg/(m^2 s)", "CG momentum density p = rho u (eq. 3.9)"),
+    "velocity": ("m/s", "CG velocity u = p / rho (eq. 3.10); NaN where rho = 0"),
+    "kinetic_stress": ("Pa", "kinetic stress sum m v'v' psi, compression positive (Weinhart et al. 2012)"),
+    "contact_stress": ("Pa", "contact stress -sum F b L, compression positive (Weinhart et al. 2012 eq. 26)"),
+    "stress": ("Pa", "total stress = kinetic + contact, compression positive"),
+    "temperature": ("m^2/s^2", "granular temperature tr(kinetic_stress) / (3 rho)"),
+    "boundary_force": ("N/m^3", "force density of the screen and walls on the particles (Weinhart et al. 2012 eq. 30)"),
+    "density_gradient": ("kg/m^4", "d rho / dx_j"),
+    "velocity_gradient": ("1/s", "du_i/dx_j, component dui_dxj; dux_dz is the shear rate"),
+    "shear_rate": ("1/s", "du_x/dz, the shear rate"),
+    "stress_divergence": ("N/m^3", "div of the stress"),
+    "pressure": ("Pa", "mean normal stress tr(stress)/3"),
+    "inertial_number": ("1", "inertial number I"),
+    "stress_ratio": ("1", "mu = shear stress / pressure"),
+}
+PARTICLE_ARRAYS = {
+    "velocity": ("m/s", "particle velocity (lab frame)"),
+    "angular_velocity": ("rad/s", "particle angular velocity"),
+    "radius": ("m", "particle radius"),
+    "mass": ("kg", "particle mass"),
+    "species": ("1", "species index (0 small, 1 large; names in species_names)"),
+    "id": ("1", "YADE body id"),
+}
+SCREEN_ARRAYS = {
+    "part": ("1", "0 = plate (boxes or facets), 1 = wall"),
+    "body": ("1", "index of the screen body (box or facet) in the order YADE built them"),
+}
+TABLE_ARRAYS = {"z": ("m", "depth above the screen's mean surface (screen frame)"),
+                "x": ("m", "position down the slope (screen frame)"),
+                "y": ("m", "position across the width (screen frame)")}
+
+VECTOR_COMPONENTS = ("X", "Y", "Z")
+TENSOR_COMPONENTS = ("XX", "XY", "XZ", "YX", "YY", "YZ", "ZX", "ZY", "ZZ")
+GRADIENT_COMPONENTS = tuple("du%s_d%s" % (a, b) for a in "xyz" for b in "xyz")
+SCALAR_GRADIENT_COMPONENTS = ("d_dx", "d_dy", "d_dz")
+# names ParaView derives for components: a real array named like this is ambiguous in the Calculator
+_CLASH = re.compile(r"_(x|y|z|\d+|magnitude|xx|xy|xz|yx|yy|yz|zx|zy|zz)$", re.IGNORECASE)
+
+
+def check_name(name):
+    """Raise ValueError for an array name that clashes with ParaView's component syntax
+    (velocity_1, stress_XZ, ...)."""
+    if _CLASH.search(name):
+        raise ValueError("array name %r ends like a ParaView component name (_X, _0, "
+                         "_Magnitude ...); name species fields by the species" % name)
+    return name
+
+
+def describe(name, table=None):
+    """(unit, meaning) of an output array: its own entry, or its base field's for a species
+    field (velocity_small -> velocity of the small species)."""
+    tabs = [table] if table else [CG_ARRAYS, PARTICLE_ARRAYS, SCREEN_ARRAYS, TABLE_ARRAYS]
+    for t in tabs:
+        if name in t:
+            return t[name]
+    # flattened table columns: velocity_x, stress_xz, velocity_small_x
+    m = re.match(r"(.+)_(x|y|z|xx|xy|xz|yx|yy|yz|zx|zy|zz|c\d+)$", name)
+    if m:
+        unit, meaning = describe(m.group(1), table)
+        if unit != "?":
+            return unit, "%s, component %s" % (meaning, m.group(2))
+    for t in tabs:
+        for base in sorted(t, key=len, reverse=True):
+            if name.startswith(base + "_"):
+                unit, meaning = t[base]
+                return unit, "%s, species %s only" % (meaning, name[len(base) + 1:])
+    return "?", "(no description)"
+
+
+def _pad(a, axes, name):
+    """Gradient arrays with D = len(axes) < 3 derivative columns -> full 3 (zeros along the
+    averaged coordinates, along which the view's field is constant)."""
+    D = len(axes)
+    if D == 3:
+        return a
+    out = np.zeros(a.shape[:-1] + (3,), a.dtype)
+    out[..., list(axes)] = a
+    return out
+
+
+def vtk_components(name, a, axes=(0, 1, 2)):
+    """(array (n, c) or (n,), component names or None) for field `name` of shape (n, ...):
+    gradients get their full 3 (or 3x3) components, tensors flattened row-major."""
+    a = np.asarray(a)
+    base = name
+    for b in ("density_gradient", "velocity_gradient"):
+        if name == b or name.startswith(b + "_"):
+            base = b
+    trail = a.shape[1:]
+    n = a.shape[0]
+    if base == "velocity_gradient" and trail in ((3, len(axes)),):
+        return _pad(a, axes, name).reshape(n, 9), GRADIENT_COMPONENTS
+    if base == "density_gradient" and trail == (len(axes),):
+        return _pad(a, axes, name), SCALAR_GRADIENT_COMPONENTS
+    if trail == ():
+        return a, None
+    if trail == (3,):
+        return a, VECTOR_COMPONENTS
+    if trail == (3, 3):
+        return a.reshape(n, 9), TENSOR_COMPONENTS
+    a2 = a.reshape(n, -1)
+    return a2, tuple("c%d" % k for k in range(a2.shape[1]))
+
+
+def _set_components(dataset_arrays, name, comps):
+    if comps is None:
+        return
+    arr = dataset_arrays.GetArray(name)
+    for k, c in enumerate(comps):
+        arr.SetComponentName(k, c)
+
+
+def annotate(ds, frame=FRAME_SCREEN, time=None, provenance=None, species=None, table=None):
+    """Field data on a dataset: coordinate_frame, one row per point/cell array in array_name,
+    array_unit, array_meaning, TimeValue (time [s]), species_names, provenance (JSON text)."""
+    names, units, meanings = [], [], []
+    for data in (ds.point_data, ds.cell_data):
+        for k in data.keys():
+            u, m = describe(k, table)
+            names.append(k)
+            units.append(u)
+            meanings.append(m)
+    ds.field_data["coordinate_frame"] = np.array([frame])
+    if names:
+        ds.field_data["array_name"] = np.array(names)
+        ds.field_data["array_unit"] = np.array(units)
+        ds.field_data["array_meaning"] = np.array(meanings)
+    if time is not None and np.isfinite(time):
+        ds.field_data["TimeValue"] = np.array([float(time)])
+    if species:
+        ds.field_data["species_names"] = np.array(list(species))
+    if provenance:
+        ds.field_data["provenance"] = np.array([json.dumps(provenance, sort_keys=True, default=_jsonable)])
+    return ds
+
+
+def _jsonable(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, (np.integer, np.floating)):
+        return v.item()
+    return str(v)
+
+
+_CODE_VERSION = None
+
+
+def code_version():
+    """screenflow's version and, in a git checkout, the commit (+ "-dirty" with local changes)."""
+    global _CODE_VERSION
+    if _CODE_VERSION is None:
+        import subprocess
+        try:
+            from importlib.metadata import version
+            v = version("screenflow")
+        except Exception:          # noqa: BLE001
+            v = "unknown"
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        try:
+            out = subprocess.run(["git", "-C", root, "describe", "--always", "--dirty"],
+                                 capture_output=True, text=True, timeout=10)
+            if out.returncode == 0 and out.stdout.strip():
+                v += "+git." + out.stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            pass
+        _CODE_VERSION = v
+    return _CODE_VERSION
 
 
 def _tmp(path):
@@ -35,10 +224,13 @@ def _tmp(path):
 
 
 def _atomic(path, write):
+    """write(tmp) then os.replace(tmp, path); the file gets 0666 minus the umask (mkstemp
+    creates 0600, which would hide outputs from the group)."""
     path = os.fspath(path)
     tmp = _tmp(path)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -60,53 +252,93 @@ def _uniform(v):
     return v.size < 3 or np.ptp(np.diff(v)) <= 1e-9 * max(abs(v[-1] - v[0]), 1e-300)
 
 
-def make_grid(x, y, z, fields):
-    """A pyvista ImageData (uniform) or RectilinearGrid with the fields as point arrays.
-    fields: name -> array of shape (nx, ny, nz, ...) or (nx*ny*nz, ...) in 'ij' order."""
+def _frame_transform(to_global):
+    """(R, o) -> (R, o) arrays, or None: screen -> global is x_g = x_s R + o (rows of R are the
+    screen axes in global coordinates, as the run file's screen_axes)."""
+    if to_global is None:
+        return None
+    R, o = to_global
+    return np.asarray(R, float).reshape(3, 3), np.asarray(o, float).reshape(3)
+
+
+def _rotate_field(name, a, comps, R):
+    """A field's components in the global frame: vectors v R, tensors R^T T R."""
+    if comps in (VECTOR_COMPONENTS, SCALAR_GRADIENT_COMPONENTS):
+        return a @ R
+    if comps in (TENSOR_COMPONENTS, GRADIENT_COMPONENTS):
+        T = a.reshape(-1, 3, 3)
+        return np.einsum("ki,nkl,lj->nij", R, T, R).reshape(-1, 9)
+    return a
+
+
+def make_grid(x, y, z, fields, axes=(0, 1, 2), dtype=np.float64, to_global=None):
+    """A pyvista ImageData (uniform) or RectilinearGrid with the fields as point arrays, with
+    ParaView component names (vtk_components; gradients are with respect to the coordinates
+    `axes`).  fields: name -> array of shape (nx, ny, nz, ...) or (nx*ny*nz, ...) in 'ij'
+    order.  dtype: float64, or float32 (half the size, relative rounding 6e-8).
+    to_global=(R, o): points and components in the run's global frame (a StructuredGrid if
+    the screen axes are not the global ones)."""
     import pyvista as pv
     x, y, z = _coord("x", x), _coord("y", y), _coord("z", z)
     shape = (x.size, y.size, z.size)
     n = x.size * y.size * z.size
+    tg = _frame_transform(to_global)
+    rotated = tg is not None and not np.allclose(tg[0], np.eye(3))
+    off = tg[1] if tg is not None and not rotated else np.zeros(3)
     if _uniform(x) and _uniform(y) and _uniform(z):
         sp = [float(v[1] - v[0]) if v.size > 1 else 1.0 for v in (x, y, z)]
-        g = pv.ImageData(dimensions=shape, spacing=sp, origin=(x[0], y[0], z[0]))
+        g = pv.ImageData(dimensions=shape, spacing=sp, origin=(x[0] + off[0], y[0] + off[1], z[0] + off[2]))
     else:
-        g = pv.RectilinearGrid(x, y, z)
+        g = pv.RectilinearGrid(x + off[0], y + off[1], z + off[2])
+    if rotated:
+        g = g.cast_to_structured_grid()
+        g.points = np.asarray(g.points) @ tg[0] + tg[1]
     for name, a in fields.items():
         if a is None:
             continue
+        check_name(name)
         a = np.asarray(a, float)
-        if a.shape[:3] != shape:
-            if a.shape[0] != n:
-                raise ValueError("fields[%r]: shape %s does not match the grid %s" % (name, a.shape, shape))
-            a = a.reshape(shape + a.shape[1:])
-        comp = int(np.prod(a.shape[3:], dtype=int))
-        # VTK point order: x fastest
-        flat = np.transpose(a, (2, 1, 0) + tuple(range(3, a.ndim))).reshape(n, comp)
-        g.point_data[name] = flat[:, 0] if comp == 1 else flat
+        if a.shape[:3] == shape:
+            # VTK point order: x fastest
+            a = np.transpose(a, (2, 1, 0) + tuple(range(3, a.ndim))).reshape((n,) + a.shape[3:])
+        elif a.shape[0] != n:
+            raise ValueError("fields[%r]: shape %s does not match the grid %s" % (name, a.shape, shape))
+        else:   # flat 'ij' order (x slowest) -> VTK order
+            a = np.moveaxis(a.reshape(shape + a.shape[1:]), (0, 1, 2), (2, 1, 0)).reshape((n,) + a.shape[1:])
+        flat, comps = vtk_components(name, a, axes)
+        if tg is not None:
+            flat = _rotate_field(name, flat, comps, tg[0])
+        g.point_data[name] = np.ascontiguousarray(flat, dtype)
+        _set_components(g.point_data, name, comps)
     return g
 
 
-def write_grid(path, x, y, z, fields):
-    """Write fields on a rectilinear grid to path (.vti for uniform spacing, else .vtr; the
-    extension is corrected to match).  Returns the path written."""
-    g = make_grid(x, y, z, fields)
+def write_grid(path, x, y, z, fields, axes=(0, 1, 2), dtype=np.float64, to_global=None,
+               time=None, provenance=None, species=None):
+    """Write fields on a rectilinear grid to path (.vti for uniform spacing, else .vtr; .vts
+    in a rotated global frame; the extension is corrected to match), annotated (units,
+    frame, provenance in field data).  Returns the path written."""
+    g = make_grid(x, y, z, fields, axes=axes, dtype=dtype, to_global=to_global)
+    annotate(g, FRAME_GLOBAL if to_global is not None else FRAME_SCREEN, time, provenance, species)
     path = os.fspath(path)
     stem, ext = os.path.splitext(path)
-    want = ".vti" if g.__class__.__name__ == "ImageData" else ".vtr"
+    want = {"ImageData": ".vti", "RectilinearGrid": ".vtr"}.get(g.__class__.__name__, ".vts")
     if ext.lower() != want:
         path = stem + want
     return _atomic(path, lambda tmp: g.save(tmp, binary=True))
 
 
 def write_pvd(path, entries):
-    """A ParaView .pvd collection of (time, file) entries (files relative to the .pvd)."""
+    """A ParaView .pvd collection of (time, file) or (time, file, part) entries (files relative
+    to the .pvd; several parts at one time load together as blocks)."""
     lines = ['<?xml version="1.0"?>',
              '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">', '  <Collection>']
     base = os.path.dirname(os.path.abspath(path))
-    for t, f in entries:
+    for e in entries:
+        t, f = e[0], e[1]
+        part = int(e[2]) if len(e) > 2 else 0
         rel = os.path.relpath(os.path.abspath(f), base)
-        lines.append('    <DataSet timestep="%.17g" group="" part="0" file=%s/>' % (float(t), su.quoteattr(rel)))
+        lines.append('    <DataSet timestep="%.17g" group="" part="%d" file=%s/>' % (float(t), part, su.quoteattr(rel)))
     lines += ["  </Collection>", "</VTKFile>", ""]
     text = "\n".join(lines)
 
@@ -116,7 +348,7 @@ def write_pvd(path, entries):
     return _atomic(path, w)
 
 
-def write_series(folder, stem, times, x, y, z, fields_list):
+def write_series(folder, stem, times, x, y, z, fields_list, **kw):
     """One grid file per time (stem_000000.vti ...) and stem.pvd; returns the .pvd path."""
     os.makedirs(folder, exist_ok=True)
     entries = []
@@ -125,7 +357,7 @@ def write_series(folder, stem, times, x, y, z, fields_list):
     if len(times) != len(fields_list):
         raise ValueError("times: %d entries for %d field sets" % (len(times), len(fields_list)))
     for i, (t, f) in enumerate(zip(times, fields_list)):
-        p = write_grid(os.path.join(folder, "%s_%06d.vti" % (stem, i)), x, y, z, f)
+        p = write_grid(os.path.join(folder, "%s_%06d.vti" % (stem, i)), x, y, z, f, time=t, **kw)
         entries.append((t, p))
     return write_pvd(os.path.join(folder, stem + ".pvd"), entries)
 
@@ -152,29 +384,46 @@ def table_columns(columns):
         else:
             a2 = a.reshape(a.shape[0], -1)
             for k in range(a2.shape[1]):
-                out["%s_%d" % (name, k)] = a2[:, k]
+                out["%s_c%d" % (name, k)] = a2[:, k]
     n = {v.shape[0] for v in out.values()}
     if len(n) > 1:
         raise ValueError("columns: lengths differ %s" % sorted(n))
     return out
 
 
+def csv_metadata_path(path):
+    """The sidecar of a CSV table (W3C CSV on the Web naming): profile.csv -> profile.csv-metadata.json."""
+    return os.fspath(path) + "-metadata.json"
+
+
 def write_table(path, columns, meta=None):
-    """Profiles as a plain table: .csv (header row, one column per component) or .h5 (one
-    dataset per column, meta as attributes).  Returns the path written."""
+    """Profiles as a plain table: .csv (exactly one header row, one column per component; units,
+    meanings and meta in the sidecar path-metadata.json, CSVW layout) or .h5 (one dataset per
+    column with unit / meaning attributes, meta as file attributes).  Returns the path written."""
     cols = table_columns(columns)
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
+    meta = dict(meta or {})
     if ext == ".csv":
         names = list(cols)
         data = np.column_stack([cols[k] for k in names]) if names else np.zeros((0, 0))
 
-        def w(tmp):  # comment lines (# key: value), the names row, then the data
+        def w(tmp):
             with open(tmp, "w") as fh:
-                for kv in (meta or {}).items():
-                    fh.write("# %s: %s\n" % kv)
                 fh.write(",".join(names) + "\n")
                 np.savetxt(fh, data, delimiter=",", fmt="%.10g")
+        side = {"@context": "http://www.w3.org/ns/csvw", "url": os.path.basename(path),
+                "dialect": {"header": True, "headerRowCount": 1, "delimiter": ","},
+                "tableSchema": {"columns": [
+                    {"name": k, "titles": k, "datatype": "double", "unit": describe(k)[0],
+                     "dc:description": describe(k)[1]} for k in names]},
+                "screenflow": meta}
+        text = json.dumps(side, indent=1, sort_keys=False, default=_jsonable) + "\n"
+
+        def ws(tmp):
+            with open(tmp, "w") as fh:
+                fh.write(text)
+        _atomic(csv_metadata_path(path), ws)
         return _atomic(path, w)
     if ext in (".h5", ".hdf5"):
         import h5py
@@ -183,40 +432,154 @@ def write_table(path, columns, meta=None):
             with h5py.File(tmp, "w") as f:
                 for k, v in cols.items():
                     f[k] = v
-                for k, v in (meta or {}).items():
-                    f.attrs[k] = v
+                    f[k].attrs["unit"], f[k].attrs["meaning"] = describe(k)
+                for k, v in meta.items():
+                    f.attrs[k] = v if isinstance(v, (int, float, str)) else json.dumps(v, default=_jsonable)
         return _atomic(path, w)
     raise ValueError("path: the table format is chosen by the extension, .csv or .h5; got %r" % ext)
 
 
-def view_fields(view, fields=None, partial=True):
-    """name -> array of a view's mixture fields, plus each constituent's as name_<species>."""
-    f = fields or view.fields
-    out = dict(f.as_dict())
-    if partial:
-        for g, pf in enumerate(view.partial):
-            for k, v in pf.as_dict().items():
-                out["%s_%d" % (k, g)] = v
+def species_suffixes(n, species=None):
+    """Names for the constituents' fields: the run's species names (velocity_small), or
+    species0, species1 ... when unknown (never a bare _0, ParaView's component syntax)."""
+    names = list(species or [])
+    out = []
+    for g in range(n):
+        s = re.sub(r"[^A-Za-z0-9]+", "", str(names[g])) if g < len(names) else ""
+        out.append(s if s and not s[0].isdigit() else "species%d" % g)
     return out
 
 
-def write_view(path, view, partial=True):
-    """Write a view: Grid3D -> .vti/.vtr; PlaneXZ -> a grid with one point across (y = 0);
-    DepthProfile -> a grid along z (x = y = 0) and the same as a table next to it
-    (path with .csv).  Returns the list of paths written."""
+def view_fields(view, fields=None, partial=True, species=None):
+    """name -> array of a view's mixture fields, plus each constituent's as name_<species>
+    (velocity_small, velocity_large; species names of the run, else species0 ...)."""
+    f = fields or view.fields
+    out = dict(f.as_dict())
+    if partial:
+        suf = species_suffixes(len(view.partial), species)
+        for g, pf in enumerate(view.partial):
+            for k, v in pf.as_dict().items():
+                out["%s_%s" % (k, suf[g])] = v
+    return out
+
+
+def cg_provenance(view, run=None, frames=None, **extra):
+    """What a CG output was computed from: run file, frames and their times, kernel width,
+    cut-off, line rule, kinetic reference, windows, code version."""
+    c = view.config
+    prov = {"what": type(view).__name__, "width_m": c.width, "cutoff_w": c.cutoff,
+            "line_rule": c.line_rule, "kinetic_reference": c.kinetic_reference, "engine": c.engine,
+            "gradients": c.gradients,
+            "windows_m": {"xyz"[a]: list(w) for a, w in getattr(view, "_windows", {}).items() if w is not None},
+            "windows_default": "periodic cell along a periodic coordinate, else the particles' "
+                               "extent (centre +- radius) in each frame",
+            "code_version": code_version()}
+    t = np.asarray(getattr(view, "times", []), float)
+    if t.size:
+        prov["times_s"] = [float(t.min()), float(t.max())]
+        prov["n_frames"] = int(t.size)
+    if run is not None:
+        prov["run_file"] = os.path.abspath(run.path)
+        prov["run_status"] = getattr(run, "status", "")
+        prov["run_name"] = (getattr(run, "config", {}) or {}).get("name", "")
+    if frames is not None:
+        prov["frames"] = [int(i) for i in frames]
+    prov.update(extra)
+    return prov
+
+
+def write_view(path, view, partial=True, species=None, provenance=None, dtype=np.float64,
+               to_global=None, at=(0.0, 0.0)):
+    """Write a view: Grid3D -> .vti/.vtr; PlaneXZ -> a grid with one point across (y = at[1]);
+    DepthProfile -> a grid along z (x, y = at) and the same as a table next to it (path with
+    .csv, plus its -metadata.json).  Returns the list of paths written."""
     from postproc.cg.views import DepthProfile, Grid3D, PlaneXZ
-    data = view_fields(view, partial=partial)
+    data = view_fields(view, partial=partial, species=species)
+    prov = provenance if provenance is not None else cg_provenance(view)
+    t = view.times[0] if len(getattr(view, "times", [])) == 1 else None
+    kw = dict(axes=view.axes, dtype=dtype, to_global=to_global, time=t, provenance=prov,
+              species=species)
     if isinstance(view, Grid3D):
-        return [write_grid(path, view.x, view.y, view.z, data)]
+        return [write_grid(path, view.x, view.y, view.z, data, **kw)]
     if isinstance(view, PlaneXZ):
         d = {k: np.asarray(v).reshape((view.x.size, 1, view.z.size) + np.shape(v)[1:]) for k, v in data.items()}
-        return [write_grid(path, view.x, [0.0], view.z, d)]
+        return [write_grid(path, view.x, [float(at[1])], view.z, d, **kw)]
     if isinstance(view, DepthProfile):
         d = {k: np.asarray(v).reshape((1, 1, view.z.size) + np.shape(v)[1:]) for k, v in data.items()}
-        p1 = write_grid(path, [0.0], [0.0], view.z, d)
+        p1 = write_grid(path, [float(at[0])], [float(at[1])], view.z, d, **kw)
         cols = {"z": view.z}
-        cols.update({k: v for k, v in data.items() if not k.endswith("_gradient") and "gradient_" not in k})
-        p2 = write_table(os.path.splitext(os.fspath(path))[0] + ".csv", cols,
-                         meta={"width_m": view.config.width, "cutoff_w": view.config.cutoff})
+        cols.update({k: v for k, v in data.items() if "_gradient" not in k})
+        p2 = write_table(os.path.splitext(os.fspath(path))[0] + ".csv", cols, meta=prov)
         return [p1, p2]
     raise ValueError("view: expected a DepthProfile, PlaneXZ or Grid3D")
+
+
+# ---------------------------------------------------------------- particles and the screen
+def particles_polydata(particles, time=None, frame=FRAME_SCREEN, species=None, provenance=None):
+    """Particles (schema names: pos, vel, angvel, radius, mass, species, id) as a point cloud
+    with velocity, angular_velocity, radius, mass, species, id (glyph by radius in ParaView)."""
+    import pyvista as pv
+    p = particles
+    n = len(p["id"])
+    cloud = pv.PolyData(np.asarray(p["pos"], float)) if n else pv.PolyData()
+    if n:
+        for src, dst in (("vel", "velocity"), ("angvel", "angular_velocity"), ("radius", "radius"),
+                         ("mass", "mass"), ("species", "species"), ("id", "id")):
+            cloud.point_data[dst] = np.asarray(p[src])
+            if np.ndim(p[src]) == 2:
+                _set_components(cloud.point_data, dst, VECTOR_COMPONENTS)
+    return annotate(cloud, frame, time, provenance, species)
+
+
+def _box_faces(c, h):
+    """Quads (6 per box) of axis-aligned boxes: points (8n, 3), faces (pyvista layout)."""
+    c, h = np.asarray(c, float).reshape(-1, 3), np.asarray(h, float).reshape(-1, 3)
+    s = np.array([[i, j, k] for k in (-1, 1) for j in (-1, 1) for i in (-1, 1)], float)  # 8 corners
+    pts = (c[:, None, :] + s[None, :, :] * h[:, None, :]).reshape(-1, 3)
+    quads = np.array([[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]])
+    idx = (np.arange(len(c))[:, None, None] * 8 + quads[None]).reshape(-1, 4)
+    return pts, np.c_[np.full(len(idx), 4), idx].ravel()
+
+
+def screen_geometry(config):
+    """The screen of a run, built by the same code that built the YADE scene (screenlib.scene
+    layout + screen_boxes / screen_triangles over screenlib.geometry), from the run's stored
+    configuration (a dict).  Returns (points (P, 3), faces (pyvista layout), part (cells,),
+    body (cells,)) in the global frame at rest."""
+    from screenlib import config as C
+    from screenlib import scene
+    d = json.loads(json.dumps(config))
+    if isinstance(d.get("screen"), dict):
+        d["screen"].setdefault("surface", "facets")     # runs made before boxes existed
+    try:
+        cfg = C.from_dict(d, validate_now=False)
+    except C.ConfigError as e:
+        raise ValueError("the run's stored configuration cannot rebuild the screen: %s" % e) from None
+    lay = scene.layout(cfg)
+    if cfg.screen.surface == "boxes":
+        c, h, n_plate = scene.screen_boxes(cfg, lay)
+        pts, faces = _box_faces(c, h)
+        body = np.repeat(np.arange(len(c)), 6)
+    else:
+        tris, n_plate = scene.screen_triangles(cfg, lay)
+        pts = tris.reshape(-1, 3)
+        faces = np.c_[np.full(len(tris), 3), np.arange(3 * len(tris)).reshape(-1, 3)].ravel()
+        body = np.arange(len(tris))
+    part = (body >= n_plate).astype(np.int64)
+    return pts, faces, part, body
+
+
+def screen_polydata(geometry, displacement=(0.0, 0.0, 0.0), to_frame=None, time=None,
+                    frame=FRAME_SCREEN, provenance=None):
+    """The screen (screen_geometry) displaced by the screen's rigid motion, as PolyData with
+    cell arrays part and body; to_frame=(R, o): into the screen frame x_s = (x_g - o) R^T."""
+    import pyvista as pv
+    pts, faces, part, body = geometry
+    p = np.asarray(pts, float) + np.asarray(displacement, float)
+    if to_frame is not None:
+        R, o = _frame_transform(to_frame)
+        p = (p - o) @ R.T
+    poly = pv.PolyData(p, faces)
+    poly.cell_data["part"] = part
+    poly.cell_data["body"] = body
+    return annotate(poly, frame, time, provenance)

@@ -134,7 +134,8 @@ def build_parser():
 
 # subcommands living in other modules: (name, module exposing add_parser(subparsers))
 _EXTRA_COMMANDS = [("batch", "screenlib.batch", "add_parser"), ("post", "postproc.cli", "add_parser"),
-                   ("study", "postproc.cli", "add_study_parser")]
+                   ("study", "postproc.cli", "add_study_parser"), ("xdmf", "screenlib.xdmf", "add_parser"),
+                   ("snapshot", "postproc.snapshot", "add_parser")]
 
 
 def main(argv=None):

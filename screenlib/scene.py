@@ -926,7 +926,7 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
         writer = schema.RunWriter(
             out_path, config=cfg.to_json(), yade_version=getattr(yade.config, "version", ""), dt=dt,
             gravity=sess.g0, screen_origin=(lay.ox, 0.0, lay.oz), screen_axes=np.eye(3),
-            species=sess.species, cell=lay.cell_physical, mode=mode)
+            species=sess.species, cell=lay.cell_physical, mode=mode, xdmf=True)
     sess.writer = writer
     if mode == "w":
         import os
@@ -992,7 +992,7 @@ def resume(cfg, out_path, yade, quiet=False):
         raise ConfigError("--resume: the configuration differs from the run's in %s; only "
                           "time.duration_s and time.threads may change" % diff)
     try:
-        w = schema.RunWriter(out_path, mode="a")
+        w = schema.RunWriter(out_path, mode="a", xdmf=True)
     except (OSError, schema.SchemaError, KeyError) as e:
         raise ConfigError("--resume: the run file %s cannot be continued: %s; move it away and "
                           "run again without --resume" % (out_path, str(e).splitlines()[0])) from None

@@ -115,14 +115,19 @@ class RunWriter:
 
     mode "w" creates (refuses to overwrite unless overwrite=True); mode "a" appends to an
     existing file (resume): the frame numbering continues after the last complete frame and
-    an incomplete last frame is deleted.
+    an incomplete last frame is deleted.  xdmf=True keeps an XDMF index (screenlib.xdmf,
+    RUN.xdmf next to the file) up to date: rewritten as frames arrive (every frame at first,
+    then every ~5 % more frames, so the total cost stays linear) and on close.
     """
 
     def __init__(self, path, *, config=None, yade_version="", dt=None, gravity=None,
                  screen_origin=None, screen_axes=None, species=None, cell=(0.0, 0.0, 0.0),
-                 mode="w", overwrite=False):
+                 mode="w", overwrite=False, xdmf=False):
         import h5py
         self.path = os.fspath(path)
+        self.xdmf = bool(xdmf)
+        self._xdmf_entries = None
+        self._xdmf_written = -1
         if mode == "a":
             self.f = h5py.File(self.path, "a")
             if self.f.attrs.get("schema") != SCHEMA:
@@ -136,6 +141,7 @@ class RunWriter:
             self.next_index = int(names[-1]) + 1 if names else 0
             self.f.attrs["status"] = "running"
             self.f.flush()
+            self._xdmf_reset()
             return
         if mode != "w":
             raise ValueError("mode must be 'w' or 'a', got %r" % (mode,))
@@ -165,6 +171,28 @@ class RunWriter:
                               chunks=(1024,) + shp)
         self.next_index = 0
         self.f.flush()
+        self._xdmf_reset()
+
+    # ---- the XDMF index (optional)
+    def _xdmf_reset(self):
+        if self.xdmf:
+            from . import xdmf
+            self._xdmf_entries = xdmf.frame_entries(self.f)
+            self._xdmf_write()
+
+    def _xdmf_write(self, force=True):
+        if not self.xdmf or self._xdmf_entries is None:
+            return
+        n = len(self._xdmf_entries)
+        if not force and n - self._xdmf_written < max(1, n // 20):
+            return
+        from . import xdmf
+        try:
+            xdmf.write_text_atomic(xdmf.xdmf_path(self.path), xdmf.xdmf_text(
+                os.path.basename(self.path), self._xdmf_entries, xdmf.species_names(self.f)))
+            self._xdmf_written = n
+        except OSError:        # the index is a convenience: never stop a run for it
+            pass
 
     def write_frame(self, time, iteration, particles, contacts, screen=None, fed=None):
         """Write one frame; returns its index.  Arrays are checked against the contract first."""
@@ -188,6 +216,10 @@ class RunWriter:
         g.attrs["complete"] = 1
         self.f.flush()
         self.next_index += 1
+        if self.xdmf:
+            from . import xdmf
+            self._xdmf_entries.append(xdmf.entry(g.name.rsplit("/", 1)[-1], g))
+            self._xdmf_write(force=False)
         return self.next_index - 1
 
     def append_passage(self, rows):
@@ -220,6 +252,7 @@ class RunWriter:
         names = sorted(frames.keys())
         self.next_index = int(names[-1]) + 1 if names else 0
         self.f.flush()
+        self._xdmf_reset()
 
     def set_status(self, status):
         self.f.attrs["status"] = str(status)
@@ -227,6 +260,7 @@ class RunWriter:
 
     def close(self):
         if self.f.id.valid:
+            self._xdmf_write()
             self.f.close()
 
     def __enter__(self):
