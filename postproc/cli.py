@@ -139,7 +139,7 @@ def cmd_fields(a, kind):
         est = grid_size_bytes(shape, comps, len(idx), np.dtype(dtype).itemsize)
         limit = getattr(a, "max_size", None)
         limit = GRID_LIMIT_MB if limit is None else limit
-        print("%s: %d frames of %s points (spacing %.3g mm, %s) ~ %.0f MB" % (
+        print("%s: %d frames of %s points (spacing %.3g mm, %s): up to %.4g MB" % (
             kind, len(idx), " x ".join(map(str, shape)), 1e3 * h, np.dtype(dtype).name, est / 2**20))
         if kind == "grid" and est > limit * 2**20 and not getattr(a, "force", False):
             raise ValueError("post grid would write ~%.0f MB (%d frames of %s points at %.3g mm), "
