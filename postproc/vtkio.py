@@ -53,9 +53,6 @@ CG_ARRAYS = {
     "velocity_gradient": ("1/s", "du_i/dx_j, component dui_dxj; dux_dz is the shear rate"),
     "shear_rate": ("1/s", "du_x/dz, the shear rate"),
     "stress_divergence": ("N/m^3", "div of the stress"),
-    "pressure": ("Pa", "mean normal stress tr(stress)/3"),
-    "inertial_number": ("1", "inertial number I"),
-    "stress_ratio": ("1", "mu = shear stress / pressure"),
 }
 PARTICLE_ARRAYS = {
     "velocity": ("m/s", "particle velocity (lab frame)"),

@@ -211,3 +211,19 @@ def test_snapshot_draws_particles_plate_and_a_field(tmp_path):
     assert len(colours) > 50                                    # shaded spheres + a colour map
     r = cli("snapshot", path, "--out", tmp_path / "x.png", "--frame", "7")
     assert r.returncode == 2 and "--frame 7" in r.stderr
+
+
+def test_docs_list_every_array():
+    from postproc import vtkio
+    text = open(os.path.join(ROOT, "docs", "outputs.md")).read()
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and cells[0].startswith("`"):
+            rows.setdefault(cells[0].strip("`"), set()).add(cells[1])
+    tables = [vtkio.CG_ARRAYS, vtkio.PARTICLE_ARRAYS, vtkio.SCREEN_ARRAYS]
+    tables.append({k: (u, m) for k, (_, u, m) in xdmf.CONTACT_ARRAYS.items()})
+    tables.append({k: (u, m) for k, (_, u, m) in xdmf.PARTICLE_ARRAYS.items()})
+    for t in tables:
+        for name, (unit, _) in t.items():
+            assert unit in rows.get(name, set()), "docs/outputs.md: %s [%s] missing" % (name, unit)
