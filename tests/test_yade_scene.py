@@ -233,6 +233,23 @@ def test_box_strip_runs_and_validates(box_strip_run):
     assert json.loads(attrs["config"])["screen"]["surface"] == "boxes"
 
 
+def test_box_strip_run_keeps_an_xdmf_index(box_strip_run):
+    # the YADE side writes RUN.xdmf (stdlib + h5py); VTK's XDMF reader sees every frame
+    from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as S
+    from vtkmodules.vtkIOXdmf2 import vtkXdmfReader
+    p, path = box_strip_run
+    x = os.path.splitext(str(path))[0] + ".xdmf"
+    assert os.path.exists(x) and os.stat(x).st_mode & 0o777 == os.stat(path).st_mode & 0o777
+    r = vtkXdmfReader()
+    r.SetFileName(x)
+    r.UpdateInformation()
+    times = r.GetOutputInformation(0).Get(S.TIME_STEPS())
+    with h5py.File(path, "r") as f:
+        stored = sorted(float(g.attrs["time"]) for g in f["frames"].values()
+                        if len(g["particles"]["id"]))
+    assert np.allclose(times, stored)
+
+
 def test_box_strip_mass_conservation_exact(box_strip_run):
     p, path = box_strip_run
     fr, passage, _ = frames(path)
