@@ -227,3 +227,33 @@ def test_docs_list_every_array():
     for t in tables:
         for name, (unit, _) in t.items():
             assert unit in rows.get(name, set()), "docs/outputs.md: %s [%s] missing" % (name, unit)
+
+
+def test_xdmf_text_for_any_frame_counts():
+    """Edge inputs (no frame, empty frames, one particle, contacts only in some frames): the
+    index is well-formed XML with one grid per non-empty frame in each series."""
+    import xml.etree.ElementTree as ET
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    types = {"particles/%s" % k: ("f", 8, (3,) if k in ("pos", "vel", "angvel") else ())
+             for k in ("pos", "vel", "angvel", "radius", "mass")}
+    types.update({"particles/id": ("i", 8, ()), "particles/species": ("i", 8, ()),
+                  "contacts/point": ("f", 8, (3,)), "contacts/force": ("f", 8, (3,))})
+
+    @settings(max_examples=40, deadline=None)
+    @given(st.lists(st.tuples(st.integers(0, 3), st.integers(0, 2)), max_size=6))
+    def check(counts):
+        entries = [("%06d" % k, 0.1 * k, n, m, types) for k, (n, m) in enumerate(counts)]
+        root = ET.fromstring(xdmf.xdmf_text("a & b.h5", entries, ["small", "large"]))
+        series = {g.get("Name"): g for g in root.iter("Grid") if g.get("GridType") == "Collection"}
+        assert len(series["particles"].findall("Grid")) == sum(n > 0 for n, _ in counts)
+        if any(m > 0 for _, m in counts):
+            assert len(series["contacts"].findall("Grid")) == sum(m > 0 for _, m in counts)
+        else:
+            assert "contacts" not in series
+        for g in series["particles"].findall("Grid"):
+            n = int(g.find("Topology").get("NumberOfElements"))
+            assert g.find("Geometry/DataItem").get("Dimensions") == "%d 3" % n
+            assert g.find("Geometry/DataItem").text.startswith("a & b.h5:/frames/")
+    check()
