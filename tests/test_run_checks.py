@@ -31,7 +31,7 @@ def one_line_error(r, *words, code=2):
 def _capture_child(monkeypatch):
     seen = {}
 
-    def fake(script, args, threads=1, stream=True, timeout=None, extra_env=None, cwd=None):
+    def fake(script, args, threads=1, stream=True, timeout=None, extra_env=None, cwd=None, **kw):
         seen["threads"], seen["args"] = threads, list(args)
         with open(args[0]) as fh:          # the resolved configuration the child would read
             seen["config"] = json.load(fh)
