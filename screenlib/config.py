@@ -18,6 +18,10 @@ from typing import Optional
 
 
 SURFACES = ("facets", "boxes")   # how the plate (and walls) are built, see screenlib/scene.py
+# rolling resistance: "mindlin" = YADE's Law2_ScGeom_MindlinPhys_Mindlin moment (elastic-plastic on
+# the pair's relative rotation, |M| <= eta R_mean |F_n|); "cdt" = EDEM's constant directional torque
+# on each particle's own spin, T_i = -mu_r R_i |F_n| w_i/|w_i| per contact (Ai et al. 2011, model A)
+ROLLING_MODELS = ("mindlin", "cdt")
 
 
 class ConfigError(ValueError):
@@ -52,8 +56,10 @@ class MaterialConfig:
     restitution_ps: float = 0.2
     friction_pp: float = 0.545
     friction_ps: float = 0.5
-    rolling_friction: float = 0.01          # YADE's eta (one value for all pairs)
-    rolling_stiffness: float = 1e-4         # YADE's krot (large values are unstable)
+    rolling_friction: float = 0.01          # mindlin: YADE's eta; cdt: EDEM's mu_r (all pairs)
+    rolling_stiffness: float = 1e-4         # YADE's krot (large values are unstable); mindlin only
+    rolling_model: str = "mindlin"          # mindlin | cdt, see ROLLING_MODELS and docs/scene.md
+    rolling_every_steps: int = 10           # cdt only: steps between torque updates
 
 
 @dataclass
@@ -308,6 +314,10 @@ def validate(cfg: RunConfig):
         _need(0 < getattr(m, k) <= 1, "material." + k, getattr(m, k), "0 < e <= 1")
     for k in ("friction_pp", "friction_ps", "rolling_friction", "rolling_stiffness"):
         _need(getattr(m, k) >= 0, "material." + k, getattr(m, k), ">= 0")
+    _need(m.rolling_model in ROLLING_MODELS, "material.rolling_model", m.rolling_model,
+          "one of " + ", ".join(ROLLING_MODELS))
+    _need(1 <= m.rolling_every_steps <= 1000, "material.rolling_every_steps",
+          m.rolling_every_steps, "1..1000")
     _need(fd.d_small_m > 0, "feed.d_small_m", fd.d_small_m, "> 0")
     _need(fd.d_large_m > fd.d_small_m, "feed.d_large_m", fd.d_large_m,
           "> feed.d_small_m (%g)" % fd.d_small_m)

@@ -48,6 +48,21 @@ TICK_CMD = "import screenlib.scene as _s; _s.HOOKS.tick()"
 EXPORT_CMD = "import screenlib.scene as _s; _s.HOOKS.export()"
 GRAVITY_CMD = "import screenlib.scene as _s; _s.HOOKS.gravity()"
 SPEED_CMD = "import screenlib.scene as _s; _s.HOOKS.speed_check()"
+ROLLING_CMD = "import screenlib.scene as _s; _s.HOOKS.rolling()"
+
+
+def cdt_torques(mu_r, radius, fn_sum, angvel, inertia, t_update):
+    """EDEM's constant directional torque (Ai et al. 2011, Powder Technol. 206, model A), summed
+    over a particle's contacts: T = -mu_r R sum|F_n| w/|w|, capped at I |w| / t_update so that a
+    torque held for t_update stops a spin but never reverses it (the static limit).  Arrays:
+    radius, fn_sum, inertia (N,), angvel (N, 3); returns (N, 3) torques [N m]."""
+    w = np.asarray(angvel, float).reshape(-1, 3)
+    wn = np.linalg.norm(w, axis=1)
+    mag = np.minimum(mu_r * np.asarray(radius, float) * np.asarray(fn_sum, float),
+                     np.asarray(inertia, float) * wn / t_update)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit = np.where(wn[:, None] > 0, w / np.where(wn > 0, wn, 1.0)[:, None], 0.0)
+    return -mag[:, None] * unit
 
 
 class GuardStop(RuntimeError):
@@ -354,6 +369,43 @@ class Session:
         t0 = time.perf_counter()
         self._guarded(self._export)
         self.hook_time += time.perf_counter() - t0
+
+    def rolling(self):
+        """cdt rolling resistance: permanent torques from this step's contacts and spins,
+        held for material.rolling_every_steps steps (cdt_torques)."""
+        self._guarded(self._rolling)
+
+    def _rolling(self):
+        O = self.O
+        m = self.cfg.material
+        fn = {}
+        for i in O.interactions:
+            if not i.isReal:
+                continue
+            f = i.phys.normalForce.norm()
+            if f > 0:
+                fn[i.id1] = fn.get(i.id1, 0.0) + f
+                fn[i.id2] = fn.get(i.id2, 0.0) + f
+        Sphere = self.yade.wrapper.Sphere
+        ids, rad, fs, ws, ins = [], [], [], [], []
+        for bid, f in fn.items():
+            b = O.bodies[bid]
+            if b is None or b.shape.__class__ is not Sphere:
+                continue
+            w = b.state.angVel
+            ids.append(bid); rad.append(b.shape.radius); fs.append(f)
+            ws.append((w[0], w[1], w[2])); ins.append(b.state.inertia[0])
+        T = cdt_torques(m.rolling_friction, rad, fs, np.array(ws, float).reshape(-1, 3), ins,
+                        m.rolling_every_steps * O.dt) if ids else np.zeros((0, 3))
+        prev = getattr(self, "_cdt_ids", None)
+        if prev is None:       # first call (also after a resume): clear every sphere's torque
+            prev = {b.id for b in O.bodies if b is not None and b.shape.__class__ is Sphere}
+        for bid in prev.difference(ids):            # no contact any more: no torque
+            if bid < len(O.bodies) and O.bodies[bid] is not None:
+                O.forces.setPermT(bid, (0.0, 0.0, 0.0))
+        for bid, t in zip(ids, T):
+            O.forces.setPermT(bid, (float(t[0]), float(t[1]), float(t[2])))
+        self._cdt_ids = set(ids)
 
     def gravity(self):
         """method = "frame": g(t) = g0 + a w^2 sin(w t) d (the inertial force of the screen's
@@ -823,6 +875,15 @@ def materials(cfg, yade):
     return mp, ms, ip2
 
 
+def mindlin_moment(m):
+    """Whether YADE's Mindlin moment is on.  Off for rolling_model = cdt (Session.rolling makes
+    the torques) and for eta = 0: YADE skips the plastic limit when maxBendPl = eta R = 0
+    (HertzMindlin.cpp: `if (MomentMax > 0)`), so eta = 0 is an unbounded elastic rolling
+    spring, not "no rolling resistance" (measured: a bead rolling at 0.05 m/s rocked to rest
+    within 0.3 mm; tests/yade_drivers/rolling.py)."""
+    return m.rolling_model == "mindlin" and m.rolling_friction > 0
+
+
 def contact_engines(cfg, yade, ip2, verlet):
     W = yade.wrapper
     # both screen surfaces' functors, whichever the scene holds (a functor is dispatched only for
@@ -833,7 +894,8 @@ def contact_engines(cfg, yade, ip2, verlet):
     collider.avoidSelfInteractionMask = AVOID_SELF_MASK
     loop = W.InteractionLoop([W.Ig2_Sphere_Sphere_ScGeom(), W.Ig2_Facet_Sphere_ScGeom(),
                               W.Ig2_Box_Sphere_ScGeom()], [ip2],
-                             [W.Law2_ScGeom_MindlinPhys_Mindlin(includeMoment=True, label="law")],
+                             [W.Law2_ScGeom_MindlinPhys_Mindlin(includeMoment=mindlin_moment(cfg.material),
+                                                                label="law")],
                              label="iloop")
     return collider, loop
 
@@ -890,6 +952,9 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
     if v.method == "frame" and v.amplitude_m > 0:
         engines.append(W.PyRunner(iterPeriod=sess.gravity_period, initRun=True, command=GRAVITY_CMD,
                                   label="sf_gravity"))
+    if cfg.material.rolling_model == "cdt" and cfg.material.rolling_friction > 0:
+        engines.append(W.PyRunner(iterPeriod=cfg.material.rolling_every_steps, command=ROLLING_CMD,
+                                  label="sf_rolling"))
     engines.append(W.PyRunner(iterPeriod=cfg.guard.check_every_steps, command=TICK_CMD, label="sf_tick"))
     if cfg.guard.check_every_steps > cfg.guard.speed_check_steps:
         engines.append(W.PyRunner(iterPeriod=cfg.guard.speed_check_steps, command=SPEED_CMD,

@@ -73,6 +73,8 @@ def test_overrides_on_load(tmp_path):
     ({"restitution_ps": 1.2}, "material.restitution_ps"),
     ({"friction_pp": -0.1}, "material.friction_pp"),
     ({"rolling_friction": -0.01}, "material.rolling_friction"),
+    ({"rolling_model": "edem"}, "material.rolling_model"),
+    ({"rolling_every_steps": 0}, "material.rolling_every_steps"),
     ({"d_small_m": 0.0}, "feed.d_small_m"),
     ({"d_small_m": 3.6e-3, "d_large_m": 6e-3}, "feed.d_small_m"),     # small >= aperture
     ({"d_large_m": 3.4e-3, "d_small_m": 3e-3}, "feed.d_large_m"),     # large <= aperture

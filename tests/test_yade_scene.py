@@ -457,3 +457,20 @@ def test_full_screen_short_run(tmp_path):
     assert np.allclose(d, 1e-3 * np.sin(2 * math.pi * 4.0 * t)[:, None] * up, atol=1e-9)
     rows = [json.loads(ln) for ln in open(tmp_path / "full_screen.perf.jsonl")]
     assert len(rows) == len(fr) and rows[-1]["beads"] == n
+
+
+# ---------------------------------------------------------------- rolling resistance
+@pytest.mark.parametrize("mu_r", [0.05, 0.0])
+def test_rolling_bead_stops_where_the_torque_says(tmp_path, mu_r):
+    """A bead rolling without slip on a flat deck against a torque mu_r R m g decelerates at
+    (5/7) mu_r g: it stops after v0^2 / (2 a), with both rolling models (on a fixed deck the
+    pair's relative spin is the bead's own, so YADE's Mindlin moment and EDEM's CDT agree);
+    with mu_r = 0 it keeps rolling (10 mm in 0.2 s; YADE's own eta = 0 would rock it to rest)."""
+    res = driver("rolling.py", str(tmp_path), str(mu_r), timeout=300)
+    for model in ("mindlin", "cdt"):
+        r = res[model]
+        if mu_r > 0:
+            assert r["distance"] == pytest.approx(r["expected"], rel=0.05), (model, r)
+            assert r["speed_end"] < 0.05 * r["v0"], (model, r)   # mindlin: krot rocking
+        else:
+            assert r["distance"] > 0.9 * r["v0"] * 0.2, (model, r)
