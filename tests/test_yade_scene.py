@@ -474,3 +474,39 @@ def test_rolling_bead_stops_where_the_torque_says(tmp_path, mu_r):
             assert r["speed_end"] < 0.05 * r["v0"], (model, r)   # mindlin: krot rocking
         else:
             assert r["distance"] > 0.9 * r["v0"] * 0.2, (model, r)
+
+
+# ---------------------------------------------------------------- a thrown bed (Gamma > 1)
+def test_thrown_bed_runs_guard_clear_and_coarse_grains(tmp_path):
+    """25 Hz / 2 mm vertical (Gamma = a w^2 / g = 5.0): the deck's downward acceleration exceeds
+    g for part of every cycle, so the bed leaves it; the run must finish with the guard clear,
+    an exact mass balance, frames where no bead touches the screen (or a wall), and such a frame
+    must coarse-grain (no screen contacts at all) to finite density and stress fields."""
+    from postproc import io as pio
+    from postproc.bedprofile import BedProfile
+    from postproc.cg import coarse_grain
+    p = run_screen(SMALL, tmp_path, "frequency_hz=25", "amplitude_m=0.002", "duration_s=0.12",
+                   "every_s=0.005", timeout=280)
+    assert p.returncode == 0, p.stderr[-3000:]
+    path = tmp_path / "small_strip.h5"
+    assert schema.validate(str(path))["status"] == "finished"
+    fr, passage, _ = frames(path)
+    assert_mass_balance_exact(fr, passage)
+    b = BedProfile(t0=0.06, n_windows=2).compute(path).results   # the cloud has landed
+    assert b["frames_without_screen_contact"] >= 1, b
+    with pio.open_run(path) as run:
+        for f in run.frames(t0=0.06, screen=True):
+            c = f.contacts
+            if np.any(c["id2"] < 0):
+                continue
+            P = f.particles
+            on = P["pos"][:, 2] > 0
+            z = np.linspace(0.0, 0.03, 31)
+            pts = np.column_stack([np.full_like(z, 0.045), np.full_like(z, 0.01), z])
+            res = coarse_grain(P, c, pts, width=3e-3, cell=f.cell, cell_origin=f.cell_origin)
+            assert np.all(np.isfinite(res.density)) and res.density.max() > 0
+            assert np.all(np.isfinite(res.stress))
+            assert on.sum() > 0
+            break
+        else:
+            pytest.fail("no airborne frame found to coarse-grain")
