@@ -391,8 +391,9 @@ class PositionStudy:
                 yc = (y0 + 0.5 * (W - cw), y0 + 0.5 * (W + cw))
             else:
                 yc = (y0, y1)
-            t1 = times[-1] if pr.t_end_s < 0 else pr.t_end_s
-            t0 = 0.5 * (times[0] + times[-1]) if pr.t_start_s < 0 else pr.t_start_s
+            # the one frame-window default (io.Run.window): None = the second half, the last frame
+            t1 = times[-1] if pr.t_end_s is None or pr.t_end_s < 0 else pr.t_end_s
+            t0 = 0.5 * (times[0] + times[-1]) if pr.t_start_s is None or pr.t_start_s < 0 else pr.t_start_s
             idx_s = run.indices(t0, t1, pr.stride) if t0 <= t1 else []
             if len(idx_s) == 0:
                 raise ValueError("%s: no frame between t0 = %g and t1 = %g s (frames span %g..%g s)" % (
