@@ -769,7 +769,7 @@ def compare_scenes(full: PositionStudy, strip: PositionStudy, n_sigma=2.0):
             diff = float(np.nanmean(vs) - np.nanmean(vf))
             sc = float(math.hypot(sf, ss)) if np.isfinite(sf) and np.isfinite(ss) else float("nan")
             row[key] = {"full": float(np.nanmean(vf)), "strip": float(np.nanmean(vs)), "diff": diff,
-                        "scatter": sc, "verdict": "-" if not np.isfinite(sc) else
+                        "scatter": sc, "verdict": "-" if not np.isfinite(sc + diff) else
                         ("within scatter" if abs(diff) <= n_sigma * sc + 1e-9 * abs(np.nanmean(vf)) else "differs")}
         for fld in ("phi", "u"):
             a, b = _on_common_z(pf[0], ps[0], fld)
