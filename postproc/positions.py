@@ -391,8 +391,8 @@ class PositionStudy:
                 yc = (y0 + 0.5 * (W - cw), y0 + 0.5 * (W + cw))
             else:
                 yc = (y0, y1)
-            t1 = times[-1] if pr.t_end_s < 0 else pr.t_end_s
-            t0 = 0.5 * (times[0] + times[-1]) if pr.t_start_s < 0 else pr.t_start_s
+            t1 = times[-1] if pr.t_end_s is None or pr.t_end_s < 0 else pr.t_end_s
+            t0 = 0.5 * (times[0] + times[-1]) if pr.t_start_s is None or pr.t_start_s < 0 else pr.t_start_s
             idx_s = run.indices(t0, t1, pr.stride) if t0 <= t1 else []
             if len(idx_s) == 0:
                 raise ValueError("%s: no frame between t0 = %g and t1 = %g s (frames span %g..%g s)" % (
@@ -489,7 +489,7 @@ class PositionStudy:
                         x, np.array([r[key] for r in rows]))
                 except (ValueError, RuntimeError) as e:
                     self.fits["scaling_%s_h_part" % name] = e
-        bounds = {"phi_exponential": rheology._PHI_LAWS["exponential"][3], "mu_jop": rheology._MU_LAWS["jop"][3]}
+        bounds = {"phi_exponential": rheology.PHI_LAWS["exponential"].bounds, "mu_jop": rheology.MU_LAWS["jop"].bounds}
         for k, f in self.fits.items():
             if not isinstance(f, Exception):
                 self.fit_status[k] = fit_status(f, bounds.get(k))
