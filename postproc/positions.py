@@ -391,7 +391,6 @@ class PositionStudy:
                 yc = (y0 + 0.5 * (W - cw), y0 + 0.5 * (W + cw))
             else:
                 yc = (y0, y1)
-            # the one frame-window default (io.Run.window): None = the second half, the last frame
             t1 = times[-1] if pr.t_end_s is None or pr.t_end_s < 0 else pr.t_end_s
             t0 = 0.5 * (times[0] + times[-1]) if pr.t_start_s is None or pr.t_start_s < 0 else pr.t_start_s
             idx_s = run.indices(t0, t1, pr.stride) if t0 <= t1 else []
@@ -490,7 +489,7 @@ class PositionStudy:
                         x, np.array([r[key] for r in rows]))
                 except (ValueError, RuntimeError) as e:
                     self.fits["scaling_%s_h_part" % name] = e
-        bounds = {"phi_exponential": rheology._PHI_LAWS["exponential"][3], "mu_jop": rheology._MU_LAWS["jop"][3]}
+        bounds = {"phi_exponential": rheology.PHI_LAWS["exponential"].bounds, "mu_jop": rheology.MU_LAWS["jop"].bounds}
         for k, f in self.fits.items():
             if not isinstance(f, Exception):
                 self.fit_status[k] = fit_status(f, bounds.get(k))
@@ -770,7 +769,7 @@ def compare_scenes(full: PositionStudy, strip: PositionStudy, n_sigma=2.0):
             diff = float(np.nanmean(vs) - np.nanmean(vf))
             sc = float(math.hypot(sf, ss)) if np.isfinite(sf) and np.isfinite(ss) else float("nan")
             row[key] = {"full": float(np.nanmean(vf)), "strip": float(np.nanmean(vs)), "diff": diff,
-                        "scatter": sc, "verdict": "-" if not np.isfinite(sc) else
+                        "scatter": sc, "verdict": "-" if not np.isfinite(sc + diff) else
                         ("within scatter" if abs(diff) <= n_sigma * sc + 1e-9 * abs(np.nanmean(vf)) else "differs")}
         for fld in ("phi", "u"):
             a, b = _on_common_z(pf[0], ps[0], fld)
