@@ -95,7 +95,8 @@ def test_engines_and_rules_agree_with_the_pair_sum(frame, ps, width, cutoff, rul
             S = local_contact_scale(frame, axes, pts, windows, width, cutoff)
             err = np.abs(f.contact_stress - r.contact_stress).max(axis=(1, 2))
             rl = fast.line_rule
-            assert np.all(err <= rule_tolerance(rl, cutoff, len(axes)) * S + 1e-12 * S.max() + 1e-300), rl
+            ratio = float(np.max(err / np.maximum(S, 1e-300)))
+            assert np.all(err <= rule_tolerance(rl, cutoff, len(axes)) * S + 1e-12 * S.max() + 1e-300), (rl, ratio)
             empty = f.density == 0
             assert np.all(np.isnan(f.velocity[empty])) and np.all(np.isfinite(f.velocity[~empty]))
             assert np.all(np.isnan(f.temperature[empty]))
