@@ -480,13 +480,12 @@ def test_unwritable_output_folder_fails_at_start(tmp_path):
 
 def test_low_free_space_fails_at_start(tmp_path):
     env = {"SCREENFLOW_MIN_FREE_MB": "1e12"}
-    t0 = time.time()
     r = screenflow("run", SMALL, "--out", tmp_path / "o", env=env)
     one_clean_error(r, "MB free in", "SCREENFLOW_MIN_FREE_MB")
     one_clean_error(screenflow("run", SMALL, "--out", tmp_path / "o", env={"SCREENFLOW_MIN_FREE_MB": "lots"}),
                     "SCREENFLOW_MIN_FREE_MB", "megabytes")
-    assert time.time() - t0 < 30
-    assert not os.path.exists(tmp_path / "o" / "small_strip.h5")
+    # refused at the start: before the output folder (let alone a run file) was made
+    assert not os.path.exists(tmp_path / "o")
 
 
 @pytest.mark.yade
