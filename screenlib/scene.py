@@ -607,7 +607,6 @@ class Session:
 
     def frame_arrays(self):
         """(particles, contacts, screen) of the current state, as the contract's dicts."""
-        O = self.O
         cfg = self.cfg
         a = self._spheres(full=True)
         n = len(a)
