@@ -25,12 +25,11 @@ from __future__ import annotations
 import json
 import os
 import re
-import tempfile
 import xml.sax.saxutils as su
 
 import numpy as np
 
-from screenlib.xdmf import current_umask
+from screenlib.xdmf import atomic_write
 
 # ---------------------------------------------------------------- what every array means
 FRAME_SCREEN = ("screen: x down the slope, y across the width, z normal to the screen into the "
@@ -208,32 +207,9 @@ def code_version():
     return _CODE_VERSION
 
 
-def _tmp(path):
-    d = os.path.dirname(os.path.abspath(path)) or "."
-    base = os.path.basename(path)
-    stem, ext = os.path.splitext(base)
-    if ext.lower() == ".gz":
-        stem, e2 = os.path.splitext(stem)
-        ext = e2 + ext
-    fd, tmp = tempfile.mkstemp(prefix="." + stem + ".", suffix=".tmp" + ext, dir=d)
-    os.close(fd)
-    return tmp
-
-
 def _atomic(path, write):
-    """write(tmp) then os.replace(tmp, path); the file gets 0666 minus the umask (mkstemp
-    creates 0600, which would hide outputs from the group)."""
-    path = os.fspath(path)
-    tmp = _tmp(path)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o666 & ~current_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    return path
+    """write(tmp) then os.replace(tmp, path), mode 0666 minus the umask: screenlib.xdmf.atomic_write."""
+    return atomic_write(path, write)
 
 
 def _coord(name, v):

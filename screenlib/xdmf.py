@@ -125,15 +125,21 @@ def xdmf_text(h5name, entries, species=None):
     return "\n".join(L)
 
 
-def write_text_atomic(path, text):
-    """Write text to path via a temporary file in the same folder and os.replace; the file
-    gets the mode a plain open() would (0666 minus the umask)."""
+def atomic_write(path, write):
+    """write(tmp) to a temporary file beside path (same extension, so writers that pick the
+    format by it work), then os.replace; the file gets the mode a plain open() would (0666
+    minus the umask, not mkstemp's 0600).  Nothing is left behind on failure.  The one
+    atomic-write helper of both sides (postproc.vtkio uses it too)."""
     path = os.fspath(path)
     d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=d)
+    stem, ext = os.path.splitext(os.path.basename(path))
+    if ext.lower() == ".gz":
+        stem, e2 = os.path.splitext(stem)
+        ext = e2 + ext
+    fd, tmp = tempfile.mkstemp(prefix="." + stem + ".", suffix=".tmp" + ext, dir=d)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
+        write(tmp)
         os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
     except BaseException:
@@ -141,6 +147,14 @@ def write_text_atomic(path, text):
             os.remove(tmp)
         raise
     return path
+
+
+def write_text_atomic(path, text):
+    """Write text to path atomically (atomic_write)."""
+    def w(tmp):
+        with open(tmp, "w") as fh:
+            fh.write(text)
+    return atomic_write(path, w)
 
 
 def current_umask():
