@@ -122,12 +122,14 @@ def rel_l2(a, b, mask):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("runs", nargs="+", help="REF FAST [REPLICA]")
+    ap.add_argument("runs", nargs="+", help="REF FAST [REPLICA [OTHER ...]]: each compared with REF; "
+                    "the scatter is REPLICA against FAST")
     ap.add_argument("--t0", type=float, default=1.5)
-    ap.add_argument("--labels", default="reference,fast,fast (seed 2)")
+    ap.add_argument("--labels", default="reference,fast,fast (seed 2),grid + dt 0.85")
     ap.add_argument("--x-profiles", default="0.0675,0.1575,0.2475")
     ap.add_argument("--out", default=os.path.join(ROOT, "docs", "full-screen-accuracy.md"))
     a = ap.parse_args()
+    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     labels = a.labels.split(",")[:len(a.runs)]
     xs = [float(v) for v in a.x_profiles.split(",")]
     t_start = time.time()
@@ -143,7 +145,8 @@ def main():
             r["wall_min"] = rows[-1]["wall_s"] / 60
             r["threads"] = rows[-1].get("threads")
         r["config"] = {"method": run.config["vibration"]["method"], "dt": float(run.dt) if hasattr(run, "dt") else None,
-                       "dt_safety": run.config["time"]["dt_safety"], "seed": run.config["feed"]["seed"]}
+                       "dt_safety": run.config["time"]["dt_safety"], "seed": run.config["feed"]["seed"],
+                       "box_layout": run.config["screen"].get("box_layout", "pieces")}
         res.append(r)
         run.close()
     ref = res[0]
@@ -156,11 +159,12 @@ def main():
                  "Windows of 45 mm along x, central 200 mm of the width, frames with t >= %g s; h = solid "
                  "volume / (area x 0.55), d = 4 mm; profiles: CG w = 3 mm.  Relative L2 differences over the "
                  "windows with a bed (h/d > 0.05)." % a.t0), "",
-             "| run | method | dt / PWave | seed | wall [min] | frames | present at end | fines through (all t) | large through |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| run | method | plate boxes | dt / PWave | seed | threads | wall [min] | frames | present at end | fines through (all t) | large through |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in res:
-        lines.append("| %s | %s | %.2f | %s | %s | %d | %d | %d | %d |" % (
-            r["label"], r["config"]["method"], r["config"]["dt_safety"], r["config"]["seed"],
+        lines.append("| %s | %s | %s | %.2f | %s | %s | %s | %d | %d | %d | %d |" % (
+            r["label"], r["config"]["method"], r["config"]["box_layout"], r["config"]["dt_safety"],
+            r["config"]["seed"], r.get("threads", "-"),
             "%.1f" % r["wall_min"] if "wall_min" in r else "-", r["frames"], r["present"],
             r["passed_small_total"], r["passed_large_total"]))
     lines += ["", "| x [mm] | " + " | ".join("h/d %s" % r["label"] for r in res) + " | " +
@@ -182,7 +186,7 @@ def main():
             d["phi@" + key] = rel_l2(pf["phi"], pr["phi"], m)
             d["u@" + key] = rel_l2(pf["u_x"], pr["u_x"], m)
         cmp_rows.append(d)
-    if len(res) == 3:   # the scatter: replica against fast
+    if len(res) >= 3:   # the scatter: replica against fast
         f, rp = res[1], res[2]
         d = {"label": "scatter: %s vs %s" % (rp["label"], f["label"]),
              "h": rel_l2(rp["h_over_d"], f["h_over_d"], bed), "V": rel_l2(rp["V"], f["V"], bed),
@@ -221,7 +225,8 @@ def main():
             q.grid(alpha=0.3)
         ax[0].legend(fontsize=7)
         fig.tight_layout()
-        png = os.path.join(os.path.dirname(a.out), "full_screen_accuracy.png")
+        png = os.path.join(os.path.dirname(a.out),
+                           os.path.basename(os.path.splitext(a.out)[0]).replace("-", "_") + ".png")
         fig.savefig(png, dpi=110)
         lines += ["", "![fast vs reference](%s)" % os.path.basename(png)]
     except ImportError:

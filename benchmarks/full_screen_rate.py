@@ -43,6 +43,17 @@ VARIANTS = [
     ("fast + verlet 0.1", {"method": "frame", "dt_safety": 0.7, "check_every_steps": 2000,
                            "speed_check_steps": 50, "verlet_fraction": 0.1}),
 ]
+# round 2 (--variants round2): from the fast configuration, the plate's body count
+# (screen.box_layout "grid": 169 long boxes instead of 6869 pieces) and a larger dt
+_FAST = {"method": "frame", "dt_safety": 0.7, "check_every_steps": 2000, "speed_check_steps": 50}
+ROUND2 = [
+    ("fast (pieces, dt 0.7)", dict(_FAST)),
+    ("fast + grid plate", dict(_FAST, box_layout="grid")),
+    ("fast + dt 0.85", dict(_FAST, dt_safety=0.85)),
+    ("fast + grid + dt 0.85", dict(_FAST, box_layout="grid", dt_safety=0.85)),
+    ("fast + grid + dt 1.0", dict(_FAST, box_layout="grid", dt_safety=1.0)),
+]
+VARIANT_SETS = {"levers": VARIANTS, "round2": ROUND2}
 
 
 def load_bed(run_path, t_want):
@@ -81,7 +92,7 @@ def interaction_census(O, sphere_cls, n_plate_ids):
             "screen_real": sw_real, "screen_potential": sw_pot, "long_bar_potential": long_pot}
 
 
-def child(threads, run_path, t_want, steps, warm, repeats):
+def child(threads, run_path, t_want, steps, warm, repeats, variants="levers"):
     sys.path.insert(0, ROOT)
     import numpy as np
     from screenlib import config as C
@@ -93,7 +104,7 @@ def child(threads, run_path, t_want, steps, warm, repeats):
     t_bed, P, disp, svel, cfg0 = load_bed(run_path, t_want)
     out = {"threads": threads, "t_bed": t_bed, "beads": int(len(P["radius"])), "variants": []}
     for rep in range(repeats):
-        for label, over in VARIANTS:
+        for label, over in VARIANT_SETS[variants]:
             flat = {"kind": "full", "surface": "boxes", "rate_per_s": 0.0, "initial_particles": 0,
                     "duration_s": 100.0, "progress_every_s": 1e9, "threads": threads,
                     "checkpoint_every_frames": 0, "every_s": 1e3, "perf_log": False}
@@ -154,7 +165,8 @@ def levers(a):
         env = {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", "/tmp"), "PYTHONPATH": ROOT,
                "OMP_NUM_THREADS": str(th), "PYTHONNOUSERSITE": "1"}
         cmd = ["/usr/bin/python3", "-s", os.path.abspath(__file__), "child", "--threads", str(th),
-               "--run", a.run, "--steps", str(a.steps), "--warm", str(a.warm), "--repeats", str(a.repeats)]
+               "--run", a.run, "--steps", str(a.steps), "--warm", str(a.warm), "--repeats", str(a.repeats),
+               "--variants", a.variants]
         if a.t is not None:
             cmd += ["--t", str(a.t)]
         p = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, text=True, timeout=7200)
@@ -165,11 +177,11 @@ def levers(a):
     meta = {"date": time.strftime("%Y-%m-%d %H:%M"), "host": platform.node(), "cpus": os.cpu_count(),
             "minutes": (time.time() - t_start) / 60, "load_start": load0, "load_end": os.getloadavg()[0],
             "run": os.path.relpath(a.run, ROOT) if a.run.startswith(ROOT) else a.run,
-            "steps": a.steps, "warm": a.warm, "repeats": a.repeats}
-    js = os.path.join(ROOT, "docs", "full_screen_levers.json")
+            "steps": a.steps, "warm": a.warm, "repeats": a.repeats, "variants": a.variants}
+    js = os.path.join(ROOT, "docs", "full_screen_levers%s.json" % ("" if a.variants == "levers" else "_" + a.variants))
     with open(js, "w") as fh:
         json.dump({"meta": meta, "results": results}, fh, indent=1)
-    print(render_levers(meta, results))
+    print(render_levers(meta, results, VARIANT_SETS[a.variants]))
     return 0
 
 
@@ -179,7 +191,7 @@ def _median(xs):
     return xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
 
 
-def render_levers(meta, results):
+def render_levers(meta, results, variants=VARIANTS):
     lines = ["## Levers (one bed, fresh scenes, ratios within one process)", "",
              "`benchmarks/full_screen_rate.py levers --run %s`, %s, %s (%s CPUs), %.0f min; load average "
              "%.1f at the start, %.1f at the end.  Bed: the frame at t = %.2f s of that run (%d beads), "
@@ -196,8 +208,8 @@ def render_levers(meta, results):
         by = {}
         for r in res["variants"]:
             by.setdefault(r["label"], []).append(r)
-        base = _median([r["cost_per_sim_s"] for r in by[VARIANTS[0][0]]])
-        for label, _ in VARIANTS:
+        base = _median([r["cost_per_sim_s"] for r in by[variants[0][0]]])
+        for label, _ in variants:
             rs = by[label]
             r0 = [r for r in rs if "census" in r][0]
             e = {k: _median([r["engines_per_step"].get(k, 0.0) for r in rs]) for k in rs[0]["engines_per_step"]}
@@ -355,12 +367,15 @@ def main():
         p.add_argument("--steps", type=int, default=2000)
         p.add_argument("--warm", type=int, default=1000)
         p.add_argument("--repeats", type=int, default=2)
+        p.add_argument("--variants", choices=sorted(VARIANT_SETS), default="levers",
+                       help="levers: each lever of examples/full_screen.toml alone (docs table 1); "
+                            "round2: the grid plate and dt 0.85-1.0 on top of it")
     p = sub.add_parser("along")
     p.add_argument("perf", nargs="+")
     p.add_argument("--window", type=float, default=0.25)
     a = ap.parse_args()
     if a.cmd == "child":
-        return child(int(a.threads), a.run, a.t, a.steps, a.warm, a.repeats)
+        return child(int(a.threads), a.run, a.t, a.steps, a.warm, a.repeats, a.variants)
     if a.cmd == "levers":
         return levers(a)
     return along(a)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields
 from typing import Optional
 
 
+BOX_LAYOUTS = ("pieces", "grid")   # screen.box_layout: geometry.plate_boxes / plate_grid_boxes
 SURFACES = ("facets", "boxes")   # how the plate (and walls) are built, see screenlib/scene.py
 # rolling resistance: "mindlin" = YADE's Law2_ScGeom_MindlinPhys_Mindlin moment (elastic-plastic on
 # the pair's relative rotation, |M| <= eta R_mean |F_n|); "cdt" = EDEM's constant directional torque
@@ -41,6 +42,8 @@ class ScreenConfig:
     wall_height_m: float = 0.04
     expect_screening: bool = True  # then the small diameter must be below the aperture
     surface: str = "boxes"         # boxes: Box bodies; facets: triangles (diagonal artefact), docs/scene.md
+    box_layout: str = "pieces"     # boxes: "pieces" (disjoint) or "grid" (long bars, 40x fewer bodies), docs/scene.md
+    grid_step_m: float = 1e-4      # grid: the cross bars' top this far below the rows' (hides the crossings)
 
 
 @dataclass
@@ -332,6 +335,9 @@ def validate(cfg: RunConfig):
     _need(0 <= s.inclination_deg < 90, "screen.inclination_deg", s.inclination_deg, "0 <= x < 90")
     _need(s.wall_height_m > 0, "screen.wall_height_m", s.wall_height_m, "> 0")
     _need(s.surface in SURFACES, "screen.surface", s.surface, "one of " + ", ".join(SURFACES))
+    _need(s.box_layout in BOX_LAYOUTS, "screen.box_layout", s.box_layout, "one of " + ", ".join(BOX_LAYOUTS))
+    _need(0 < s.grid_step_m < s.bar_m, "screen.grid_step_m", s.grid_step_m,
+          "0 < x < screen.bar_m (the plate is one bar width thick)")
     for k in ("particle_shear_modulus_pa", "screen_shear_modulus_pa",
               "particle_density_kg_m3", "screen_density_kg_m3"):
         _need(getattr(m, k) > 0, "material." + k, getattr(m, k), "> 0")

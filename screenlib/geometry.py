@@ -206,6 +206,85 @@ def plate_boxes(length, width, aperture, bar, thickness, periodic_x=False, perio
     return c, h
 
 
+def plate_grid_rects(length, width, aperture, bar, periodic_x=False, periodic_y=False,
+                     max_x=math.inf, max_y=math.inf):
+    """The plate as a grid of long bars, (rows, cross): the full-length bar rows along x of
+    plate_box_rects (cut at mid-hole positions only where max_x demands), and one full-width
+    cross bar along y per bar interval along x.  The two sets overlap at every crossing
+    (bar x bar); plate_grid_boxes puts the cross bars' top a small step below the rows' so
+    the crossings are the rows' alone.  A cross bar is cut (where max_y demands) only inside
+    a row band, where the cut is hidden under the row's top.  On the thesis's plate: 169
+    boxes instead of 6869."""
+    bx, hx = hole_layout(length, aperture, bar, periodic_x)
+    by, hy = hole_layout(width, aperture, bar, periodic_y)
+    mids = [0.5 * (h0 + h1) for h0, h1 in hx]
+    if periodic_x:
+        xs = _cut_points(mids[0], mids[0] + length, mids + [m + length for m in mids], max_x)
+    else:
+        xs = _cut_points(0.0, length, mids, max_x)
+    rows = []
+    for y0, y1 in by:
+        ys = _cut_points(y0, y1, [], max_y)
+        for xa, xb in zip(xs[:-1], xs[1:]):
+            for ya, yb in zip(ys[:-1], ys[1:]):
+                rows.append((xa, ya, xb, yb))
+    rmids = [0.5 * (y0 + y1) for y0, y1 in by]
+    if periodic_y:       # a ring across the width: start inside the first row band
+        ys = _cut_points(rmids[0], rmids[0] + width, rmids + [m + width for m in rmids], max_y)
+    else:
+        ys = _cut_points(0.0, width, rmids, max_y)
+    cross = []
+    for x0, x1 in bx:
+        xp = _cut_points(x0, x1, [], max_x)
+        for xa, xb in zip(xp[:-1], xp[1:]):
+            for ya, yb in zip(ys[:-1], ys[1:]):
+                cross.append((xa, ya, xb, yb))
+    return np.array(rows, float).reshape(-1, 4), np.array(cross, float).reshape(-1, 4)
+
+
+def plate_grid_boxes(length, width, aperture, bar, thickness, step, periodic_x=False,
+                     periodic_y=False, max_x=math.inf, max_y=math.inf):
+    """Boxes (centres (n, 3), half-extents (n, 3)) of the grid plate (plate_grid_rects): rows
+    with their top at z = 0 and `thickness` below it, then the cross bars with their top at
+    z = -step (0 < step < thickness) and the same bottom.  A sphere resting on a crossing
+    touches the row only while its overlap stays below `step` (Hertz overlaps here are
+    1e-6-5e-5 m; step 1e-4 m), so a crossing carries one contact, as in the disjoint layout."""
+    if not 0 < step < thickness:
+        raise ValueError("grid step %g must be > 0 and below the plate thickness %g" % (step, thickness))
+    rows, cross = plate_grid_rects(length, width, aperture, bar, periodic_x, periodic_y, max_x, max_y)
+    cs, hs = [], []
+    for r, top in ((rows, 0.0), (cross, -step)):
+        hz = 0.5 * (thickness + top)
+        cs.append(np.c_[0.5 * (r[:, 0] + r[:, 2]), 0.5 * (r[:, 1] + r[:, 3]), np.full(len(r), top - hz)])
+        hs.append(np.c_[0.5 * (r[:, 2] - r[:, 0]), 0.5 * (r[:, 3] - r[:, 1]), np.full(len(r), hz)])
+    return np.concatenate(cs), np.concatenate(hs)
+
+
+def check_grid(rows, cross, holes, length, width, periodic_x=False, periodic_y=False, rtol=1e-9):
+    """Raise AssertionError unless the grid plate's top (rows united with cross bars) is
+    exactly the plate minus the holes: area of the union exact, rows pairwise disjoint, cross
+    bars pairwise disjoint, none over a hole, all inside the plate (modulo periodic axes)."""
+    def unwrap(r):
+        u = _unwrap_rects(r, length if periodic_x else 0.0)
+        if periodic_y:   # the same along y, by swapping the axes
+            u = _unwrap_rects(u[:, [1, 0, 3, 2]], width)[:, [1, 0, 3, 2]]
+        return u
+    R, X = unwrap(rows), unwrap(cross)
+    tol = 1e-12 * max(length, width)
+    for u in (R, X):
+        assert u[:, 0].min() >= -tol and u[:, 2].max() <= length + tol, "outside the plate along x"
+        assert u[:, 1].min() >= -tol and u[:, 3].max() <= width + tol, "outside the plate along y"
+        self_overlap = _overlap_areas(u, u) - (u[:, 2] - u[:, 0]) * (u[:, 3] - u[:, 1])
+        assert np.all(self_overlap <= rtol * length * width), "overlapping rectangles in one set"
+        hole_overlap = _overlap_areas(u, np.asarray(holes, float).reshape(-1, 4))
+        assert np.all(hole_overlap <= rtol * length * width), "a rectangle covers a hole"
+    area = lambda u: float(np.sum((u[:, 2] - u[:, 0]) * (u[:, 3] - u[:, 1])))
+    union = area(R) + area(X) - float(np.sum(_overlap_areas(X, R)))
+    expect = length * width - sum((h[2] - h[0]) * (h[3] - h[1]) for h in holes)
+    assert abs(union - expect) <= rtol * length * width, (union, expect)
+    return True
+
+
 def _unwrap_rects(rects, period_x):
     """Rectangles with any part beyond [0, period_x) along x moved back by a period (split in
     two where a rectangle crosses x = period_x); period_x <= 0: unchanged."""

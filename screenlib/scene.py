@@ -192,7 +192,8 @@ def screen_boxes(cfg, lay: Layout):
     (n, 3), half-extents (n, 3), and the number of plate boxes (they come first).
 
     The plate: geometry.plate_box_rects (full-length bar rows plus the pieces between holes),
-    top face at z = oz, one bar width thick below it.  The walls: slabs of the same thickness
+    top face at z = oz, one bar width thick below it; or, with screen.box_layout = "grid",
+    geometry.plate_grid_boxes (the rows plus full-width cross bars, their top a step lower).  The walls: slabs of the same thickness
     outside the domain, their inner face where the facet walls are.  In a periodic cell (every
     YADE axis is periodic there) each box is capped at 0.4 of the cell along every axis: a
     body wider than half the cell aborts YADE (exit 134)."""
@@ -201,8 +202,12 @@ def screen_boxes(cfg, lay: Layout):
     # contact: YADE pkg/dem/Ig2_Box_Sphere_ScGeom.cpp (closest point of the box to the sphere
     # centre); size limit: InsertionSortCollider refuses bodies over half a periodic cell
     cap = tuple(0.4 * c for c in lay.cell) if lay.kind != "full" else (math.inf,) * 3
-    c, h = geo.plate_boxes(lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m, t,
-                           lay.periodic_x, lay.periodic_y, cap[0], cap[1])
+    if s.box_layout == "grid":     # long rows + full-width cross bars a step lower
+        c, h = geo.plate_grid_boxes(lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m, t,
+                                    s.grid_step_m, lay.periodic_x, lay.periodic_y, cap[0], cap[1])
+    else:
+        c, h = geo.plate_boxes(lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m, t,
+                               lay.periodic_x, lay.periodic_y, cap[0], cap[1])
     cs, hs = [c], [h]
     L, W, H = lay.plate_length, lay.plate_width, s.wall_height_m
     walls = []

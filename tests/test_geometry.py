@@ -230,3 +230,56 @@ def test_box_wall_pieces():
     assert len(c) == 3 and np.all(2 * h[:, 1] <= 0.009 + 1e-12)
     assert np.sum(8 * h.prod(axis=1)) == pytest.approx(1e-3 * 0.0225 * 0.04)
     assert np.allclose(c[:, 0] + h[:, 0], 0.0)                       # inner face at x = 0
+
+
+# ---------------------------------------------------------------- the plate as a grid of long boxes
+@pytest.mark.parametrize("L,W,a,b,px,py,mx,my", [
+    (0.450, 0.308, 3.5e-3, 1e-3, False, False, math.inf, math.inf),   # thesis screen
+    (0.100, 0.0225, 3.5e-3, 1e-3, False, True, 0.06, 0.009),          # open strip
+    (0.045, 0.0225, 3.5e-3, 1e-3, True, True, 0.018, 0.009),          # fully periodic
+    (0.0301, 0.0177, 2.0e-3, 0.7e-3, False, False, 0.01, 0.004),
+])
+def test_grid_plate_exact(L, W, a, b, px, py, mx, my):
+    rows, cross = g.plate_grid_rects(L, W, a, b, px, py, mx, my)
+    holes = g.hole_rectangles(L, W, a, b, px, py)
+    assert g.check_grid(rows, cross, holes, L, W, px, py)
+    for r in (rows, cross):
+        ext = r[:, 2:] - r[:, :2]
+        assert ext[:, 0].max() <= mx * (1 + 1e-9) and ext[:, 1].max() <= my * (1 + 1e-9)
+    # a cross bar is cut only inside a row band (the cut lies under a row's top)
+    by, _ = g.hole_layout(W, a, b, py)
+    for y in np.r_[cross[:, 1], cross[:, 3]]:
+        yw = y - W * math.floor(y / W + 1e-12) if py else y
+        on_edge = (not py) and (abs(yw) < 1e-12 or abs(yw - W) < 1e-12)
+        assert on_edge or any(y0 - 1e-12 <= yw <= y1 + 1e-12 for y0, y1 in by), y
+    # far fewer bodies than the disjoint pieces
+    if mx >= L and my >= W:
+        assert len(rows) + len(cross) < 0.05 * len(g.plate_box_rects(L, W, a, b, px, py))
+    # boxes: rows' top at z = 0, cross bars' top at -step, the same bottom
+    step = 0.1 * b
+    c, h = g.plate_grid_boxes(L, W, a, b, b, step, px, py, mx, my)
+    n = len(rows)
+    assert np.allclose(c[:n, 2] + h[:n, 2], 0.0) and np.allclose(c[n:, 2] + h[n:, 2], -step)
+    assert np.allclose(c[:, 2] - h[:, 2], -b)
+    assert np.allclose(np.c_[c[:, :2] - h[:, :2], c[:, :2] + h[:, :2]], np.r_[rows, cross])
+
+
+def test_grid_thesis_counts_and_checker_can_fail():
+    L, W, a, b = 0.450, 0.308, 3.5e-3, 1e-3
+    rows, cross = g.plate_grid_rects(L, W, a, b)
+    bx, hx = g.hole_layout(L, a, b)
+    by, hy = g.hole_layout(W, a, b)
+    assert (len(rows), len(cross)) == (len(by), len(bx)) == (69, 100)
+    holes = g.hole_rectangles(L, W, a, b)
+    with pytest.raises(AssertionError):            # one cross bar missing: the area is short
+        g.check_grid(rows, cross[1:], holes, L, W)
+    wide = cross.copy()
+    wide[5, 2] += 0.5 * a                          # a cross bar reaching into the holes
+    with pytest.raises(AssertionError):
+        g.check_grid(rows, wide, holes, L, W)
+
+
+@pytest.mark.parametrize("step", [0.0, -1e-4, 1e-3, 2e-3])
+def test_grid_step_must_lie_inside_the_plate(step):
+    with pytest.raises(ValueError, match="grid step"):
+        g.plate_grid_boxes(0.05, 0.05, 3.5e-3, 1e-3, 1e-3, step)

@@ -101,6 +101,18 @@ def test_boxes_residual_seam_artefact(restitution):
     assert restitution["boxes_seam_offset_mm"]["0.3"] == pytest.approx(bx["bar"]["e"], rel=0.02)
 
 
+def test_grid_plate_has_one_contact_everywhere(restitution):
+    # screen.box_layout = "grid": the crossings lie under a row's top (the cross bar's top is
+    # grid_step_m lower), so an impact on a crossing, on a cross bar and on a row gives one
+    # contact and the target restitution; where a cross bar meets a row's edge the impact
+    # touches the row's edge only (no coplanar seam: the pieces layout has two contacts there)
+    gr = restitution["surfaces"]["grid"]
+    for point in ("bar", "crossing", "cross", "edge"):
+        assert gr[point]["contacts"] == 1, point
+    for point in ("bar", "crossing", "cross"):
+        assert gr[point]["e"] == pytest.approx(restitution["surfaces"]["boxes"]["bar"]["e"], rel=0.02), point
+
+
 # ---------------------------------------------------------------- screen contacts in the export
 @pytest.fixture(scope="module")
 def resting(tmp_path_factory):

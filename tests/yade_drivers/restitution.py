@@ -3,7 +3,8 @@
 Usage: restitution.py [DT_SAFETY (default 0.5)] -> prints one JSON line:
   {"wall_bar": e, "wall_bar_contacts": n, "wall_diagonal": e, "wall_diagonal_contacts": n,
    "wall_offset_mm": {...}, "pp": e, "dt_safety": ...,                    (facets, as before)
-   "surfaces": {"facets" | "boxes": {"bar" | "diagonal" | "seam": {"e": e, "contacts": n}}},
+   "surfaces": {"facets" | "boxes": {"bar" | "diagonal" | "seam": {"e": e, "contacts": n}},
+                "grid": {"bar" | "crossing" | "cross" | "edge": {...}}},
    "boxes_seam_offset_mm": {...}}
 A 3 mm sphere hits the perforated plate at 1 m/s (no gravity), built either of facets
 (geometry.perforated_plate) or of boxes (geometry.plate_boxes), at three points of one interior
@@ -57,8 +58,11 @@ def wall(xy, v=1.0, surface="facets"):
     mp, ms = setup()
     a, b = cfg.screen.aperture_m, cfg.screen.bar_m
     L = 5 * (a + b) + b
-    if surface == "boxes":       # top face at z = 0, one bar thick, as scene.screen_boxes
-        cen, half = geo.plate_boxes(L, L, a, b, b)
+    if surface in ("boxes", "grid"):   # top face at z = 0, one bar thick, as scene.screen_boxes
+        if surface == "grid":          # screen.box_layout = "grid": cross bars a step lower
+            cen, half = geo.plate_grid_boxes(L, L, a, b, b, cfg.screen.grid_step_m)
+        else:
+            cen, half = geo.plate_boxes(L, L, a, b, b)
         O.bodies.append([utils.box(tuple(map(float, c)), tuple(map(float, h)), fixed=True,
                                    material=ms, mask=scene.SCREEN_MASK) for c, h in zip(cen, half)])
     else:
@@ -110,6 +114,14 @@ offs = {}
 for d in (0.1e-3, 0.2e-3, 0.3e-3, 0.4e-3):       # boxes: distance from the seam, into the bar row
     offs["%.1f" % (d * 1e3)] = wall((x0 + b / 2, y0 + b - d), surface="boxes")[0]
 res["boxes_seam_offset_mm"] = offs
+# the grid plate: on a row, on the crossing of a row and a cross bar (the cross bar's top a step
+# below), on a cross bar between two rows, and where a cross bar meets a row's edge
+grid_points = {"bar": points["bar"], "crossing": (x0 + b / 2, y0 + b / 2),
+               "cross": (x0 + b / 2, y0 + b + a / 2), "edge": (x0 + b / 2, y0 + b)}
+res["surfaces"]["grid"] = {}
+for name, xy in grid_points.items():
+    e, n = wall(xy, surface="grid")
+    res["surfaces"]["grid"][name] = {"e": e, "contacts": n}
 res["pp"] = pp()
 print("RESULT " + json.dumps(res), flush=True)
 sys.exit(0)
