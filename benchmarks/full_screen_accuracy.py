@@ -127,6 +127,8 @@ def main():
     ap.add_argument("--t0", type=float, default=1.5)
     ap.add_argument("--labels", default="reference,fast,fast (seed 2),grid + dt 0.85")
     ap.add_argument("--x-profiles", default="0.0675,0.1575,0.2475")
+    ap.add_argument("--pairs", default="", help="more pairs I:J (0-based run indices) to compare "
+                    "with each other, e.g. two seeds of another configuration: 3:4")
     ap.add_argument("--out", default=os.path.join(ROOT, "docs", "full-screen-accuracy.md"))
     a = ap.parse_args()
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
@@ -186,9 +188,11 @@ def main():
             d["phi@" + key] = rel_l2(pf["phi"], pr["phi"], m)
             d["u@" + key] = rel_l2(pf["u_x"], pr["u_x"], m)
         cmp_rows.append(d)
-    if len(res) >= 3:   # the scatter: replica against fast
-        f, rp = res[1], res[2]
-        d = {"label": "scatter: %s vs %s" % (rp["label"], f["label"]),
+    pairs = [(1, 2)] if len(res) >= 3 else []     # the scatter: replica against fast
+    pairs += [tuple(int(v) for v in p.split(":")) for p in a.pairs.split(",") if p.strip()]
+    for i, j in pairs:
+        f, rp = res[i], res[j]
+        d = {"label": "%s vs %s" % (rp["label"], f["label"]),
              "h": rel_l2(rp["h_over_d"], f["h_over_d"], bed), "V": rel_l2(rp["V"], f["V"], bed),
              "passage": rel_l2(rp["passage_rate_small"], f["passage_rate_small"], bed)}
         for key in f["profiles"]:
@@ -197,7 +201,7 @@ def main():
             d["u@" + key] = rel_l2(rp["profiles"][key]["u_x"], f["profiles"][key]["u_x"], m)
         cmp_rows.append(d)
     keys = [k for k in cmp_rows[0] if k != "label"] if cmp_rows else []
-    lines += ["", "Relative L2 differences against %s:" % ref["label"], "",
+    lines += ["", "Relative L2 differences against %s (rows \"A vs B\": the two runs against each other):" % ref["label"], "",
               "| compared | " + " | ".join(keys) + " |", "|---" * (1 + len(keys)) + "|"]
     for d in cmp_rows:
         lines.append("| %s | " % d["label"] + " | ".join("%.3f" % d[k] for k in keys) + " |")

@@ -43,7 +43,7 @@ class ScreenConfig:
     expect_screening: bool = True  # then the small diameter must be below the aperture
     surface: str = "boxes"         # boxes: Box bodies; facets: triangles (diagonal artefact), docs/scene.md
     box_layout: str = "pieces"     # boxes: "pieces" (disjoint) or "grid" (long bars, 40x fewer bodies), docs/scene.md
-    grid_step_m: float = 1e-4      # grid: the cross bars' top this far below the rows' (hides the crossings)
+    grid_step_m: float = 2e-5      # grid: the cross bars' top this far below the rows' (hides the crossings)
 
 
 @dataclass

@@ -246,9 +246,12 @@ def plate_grid_boxes(length, width, aperture, bar, thickness, step, periodic_x=F
                      periodic_y=False, max_x=math.inf, max_y=math.inf):
     """Boxes (centres (n, 3), half-extents (n, 3)) of the grid plate (plate_grid_rects): rows
     with their top at z = 0 and `thickness` below it, then the cross bars with their top at
-    z = -step (0 < step < thickness) and the same bottom.  A sphere resting on a crossing
-    touches the row only while its overlap stays below `step` (Hertz overlaps here are
-    1e-6-5e-5 m; step 1e-4 m), so a crossing carries one contact, as in the disjoint layout."""
+    z = -step (0 < step < thickness) and the same bottom.  A sphere on a crossing touches the
+    row only while its overlap stays below `step` (Hertz overlaps here: ~1e-6 m at rest,
+    1e-5-5e-5 m in impacts of 0.2-1 m/s), so a crossing carries one contact, as in the disjoint
+    layout.  The step lowers the hole's edges across the flow: 1e-4 m sped the full-screen bed
+    up by 10 %, 2e-5 m (the default, screen.grid_step_m) is within the run-to-run scatter
+    (docs/full-screen-accuracy.md)."""
     if not 0 < step < thickness:
         raise ValueError("grid step %g must be > 0 and below the plate thickness %g" % (step, thickness))
     rows, cross = plate_grid_rects(length, width, aperture, bar, periodic_x, periodic_y, max_x, max_y)

@@ -4,7 +4,7 @@ Usage: restitution.py [DT_SAFETY (default 0.5)] -> prints one JSON line:
   {"wall_bar": e, "wall_bar_contacts": n, "wall_diagonal": e, "wall_diagonal_contacts": n,
    "wall_offset_mm": {...}, "pp": e, "dt_safety": ...,                    (facets, as before)
    "surfaces": {"facets" | "boxes": {"bar" | "diagonal" | "seam": {"e": e, "contacts": n}},
-                "grid": {"bar" | "crossing" | "cross" | "edge": {...}}},
+                "grid": {"bar" | "crossing" | "cross" | "edge" | "bar_slow" | "crossing_slow": {...}}},
    "boxes_seam_offset_mm": {...}}
 A 3 mm sphere hits the perforated plate at 1 m/s (no gravity), built either of facets
 (geometry.perforated_plate) or of boxes (geometry.plate_boxes), at three points of one interior
@@ -122,6 +122,9 @@ res["surfaces"]["grid"] = {}
 for name, xy in grid_points.items():
     e, n = wall(xy, surface="grid")
     res["surfaces"]["grid"][name] = {"e": e, "contacts": n}
+for name in ("bar", "crossing"):      # a gentle impact (0.2 m/s): the overlap stays below the step
+    e, n = wall(grid_points[name], v=0.2, surface="grid")
+    res["surfaces"]["grid"][name + "_slow"] = {"e": e, "contacts": n}
 res["pp"] = pp()
 print("RESULT " + json.dumps(res), flush=True)
 sys.exit(0)
