@@ -60,13 +60,20 @@ def local_contact_scale(frame, axes, pts, windows, width, cutoff):
     return (near * T[None]).sum(1) * N1 ** len(axes) * A
 
 
-def rule_tolerance(rule, cutoff, nd):
-    """Documented accuracy of a line rule on the local contact scale (docs/coarse-graining.md)."""
+def rule_tolerance(rule, cutoff, nd, lw=0.0):
+    """Accuracy of a line rule on the local contact scale (docs/coarse-graining.md); lw = the
+    longest contact line (|b1| + |b2|) over the kernel width."""
     if rule in ("exact",):
         return 1e-9
     if rule == "split":
         return 1e-5                      # 1e-7 in the cut; ~4e-6 where the window fraction kinks
-    return math.exp(-0.5 * cutoff ** 2)  # gaussN: the kernel's jump at the cut-off per segment
+    # gaussN: the kernel's jump at the cut-off per segment, plus the Gauss-Legendre remainder
+    # on [0, 1], (n!)^4 / ((2n + 1) ((2n)!)^3) max|f^(2n)|, with f(s) = a Gaussian of width w
+    # along a line of length l: |f^(2n)| <= (l / w)^(2n) max|He_2n| = (l/w)^(2n) (2n-1)!!
+    n = int(rule[5:])
+    rem = math.factorial(n) ** 4 / ((2 * n + 1) * math.factorial(2 * n) ** 3)
+    he = math.prod(range(1, 2 * n, 2))
+    return math.exp(-0.5 * cutoff ** 2) + rem * he * lw ** (2 * n)
 
 
 @given(frame=frames(), ps=point_sets(), width=WIDTHS, cutoff=st.sampled_from([3.0, 4.0]),
@@ -96,7 +103,10 @@ def test_engines_and_rules_agree_with_the_pair_sum(frame, ps, width, cutoff, rul
             err = np.abs(f.contact_stress - r.contact_stress).max(axis=(1, 2))
             rl = fast.line_rule
             ratio = float(np.max(err / np.maximum(S, 1e-300)))
-            assert np.all(err <= rule_tolerance(rl, cutoff, len(axes)) * S + 1e-12 * S.max() + 1e-300), (rl, ratio)
+            C = frame[1]
+            lw = 0.0 if C is None else float(np.max(
+                np.linalg.norm(C["branch1"], axis=1) + np.linalg.norm(C["branch2"], axis=1), initial=0.0)) / width
+            assert np.all(err <= rule_tolerance(rl, cutoff, len(axes), lw) * S + 1e-12 * S.max() + 1e-300), (rl, ratio)
             empty = f.density == 0
             assert np.all(np.isnan(f.velocity[empty])) and np.all(np.isfinite(f.velocity[~empty]))
             assert np.all(np.isnan(f.temperature[empty]))
@@ -221,3 +231,24 @@ def test_views_record_what_they_were_computed_from():
     pv = v.compute_series([(P, C), (P, C)]).provenance
     assert pv["width_m"] == 3e-3 and pv["kinetic_reference"] == "point" and pv["line_rule"] == "split"
     assert pv["n_frames"] == 2 and set(pv["windows"]) == {"x", "y"} and pv["axes"] == "z"
+
+
+@given(frame=frames(), ps=point_sets(), wr=st.floats(0.5, 0.7))
+@settings(**SETTINGS)
+def test_gauss2_stays_within_its_quadrature_bound_on_narrow_kernels(frame, ps, wr):
+    # the regime where the cut-off jump alone (exp(-8) at cut-off 4) is not the bound: kernels
+    # narrower than the contact lines (w/d 0.5-0.7); a targeted search found errors 7.8x that
+    # jump and 0.6x the Gauss-Legendre remainder that rule_tolerance adds
+    axes, pts, windows = ps
+    width, cutoff = wr * 2.86e-3, 4.0
+    C = frame[1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fast = _compute(frame, axes, pts, windows, width, cutoff, line_rule="gauss2", kinetic_reference="view")
+        ref = _compute(frame, axes, pts, windows, width, cutoff, engine="pairs", line_rule="exact",
+                       kinetic_reference="view")
+    S = local_contact_scale(frame, axes, pts, windows, width, cutoff)
+    lw = 0.0 if C is None else float(np.max(
+        np.linalg.norm(C["branch1"], axis=1) + np.linalg.norm(C["branch2"], axis=1), initial=0.0)) / width
+    err = np.abs(fast.fields.contact_stress - ref.fields.contact_stress).max(axis=(1, 2))
+    assert np.all(err <= rule_tolerance("gauss2", cutoff, len(axes), lw) * S + 1e-12 * S.max(initial=0) + 1e-300)
