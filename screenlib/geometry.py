@@ -490,22 +490,30 @@ def place_spheres(rng, radii, lo, hi, others_pos=None, others_r=None, period=(0,
         if np.any(b < a):
             continue
         c = a + rng.random((tries, 3)) * (b - a)
+        p = None
         if len(orr):
             # only the others that can touch a candidate (within r + r_other of the box),
-            # squared distances (no sqrt), minimum image only along periodic axes
+            # squared distances (no sqrt), minimum image only along periodic axes; the
+            # candidates are tried in order, a few at a time (the first free one wins, as if
+            # all were tested at once: same result, same random stream, ~10x less work when
+            # the box is mostly empty)
             reach = r + (orr.max() if len(orr) else 0.0)
             near = np.all((op > a - reach) & (op < b + reach), axis=1) if not any(period) else slice(None)
-            dd = c[:, None, :] - op[None, near, :]
-            if any(period):
-                dd = min_image(dd, period)
-            d2 = np.einsum("ijk,ijk->ij", dd, dd)
-            good = np.all(d2 > ((orr[None, near] + r) * 1.0001) ** 2, axis=1)
+            onear, rnear = op[near], ((orr[near] + r) * 1.0001) ** 2
+            for j0, j1 in ((0, 4), (4, 16), (16, tries)):
+                cc = c[j0:j1]
+                dd = cc[:, None, :] - onear[None, :, :]
+                if any(period):
+                    dd = min_image(dd, period)
+                d2 = np.einsum("ijk,ijk->ij", dd, dd)
+                idx = np.flatnonzero(np.all(d2 > rnear[None, :], axis=1))
+                if len(idx):
+                    p = cc[idx[0]]
+                    break
         else:
-            good = np.ones(tries, bool)
-        idx = np.flatnonzero(good)
-        if len(idx) == 0:
+            p = c[0]
+        if p is None:
             continue
-        p = c[idx[0]]
         out.append(p)
         ok[k] = True
         op = np.vstack([op, p])

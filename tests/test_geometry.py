@@ -283,3 +283,26 @@ def test_grid_thesis_counts_and_checker_can_fail():
 def test_grid_step_must_lie_inside_the_plate(step):
     with pytest.raises(ValueError, match="grid step"):
         g.plate_grid_boxes(0.05, 0.05, 3.5e-3, 1e-3, 1e-3, step)
+
+
+@pytest.mark.parametrize("n_others", [0, 40, 400])
+def test_place_spheres_takes_the_first_free_candidate(n_others):
+    # the candidates are tested a few at a time; the result must be the plain rule: per sphere,
+    # the first of its `tries` random candidates that overlaps nothing placed so far
+    lo, hi, tries = np.array([0.0, 0.0, 0.0]), np.array([0.03, 0.05, 0.012]), 60
+    rng = np.random.default_rng(3)
+    others = lo + rng.random((n_others, 3)) * (hi - lo)
+    orad = np.full(n_others, 2e-3)
+    radii = np.where(rng.random(120) < 0.7, 1.5e-3, 2.5e-3)
+    pos, ok = g.place_spheres(np.random.default_rng(9), radii, lo, hi, others, orad, tries=tries)
+    ref_rng, op, orr, ref = np.random.default_rng(9), others.copy(), orad.copy(), []
+    for r in radii:
+        a, b = lo + r, hi - r
+        c = a + ref_rng.random((tries, 3)) * (b - a)
+        free = [k for k in range(tries)
+                if np.all(np.sum((op - c[k]) ** 2, axis=1) > ((orr + r) * 1.0001) ** 2)]
+        if free:
+            ref.append(c[free[0]])
+            op, orr = np.vstack([op, c[free[0]]]), np.append(orr, r)
+    assert ok.sum() == len(ref) and 0 < len(ref) < len(radii) + 1
+    assert np.array_equal(pos, np.array(ref).reshape(-1, 3))
