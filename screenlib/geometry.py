@@ -164,6 +164,28 @@ def _cut_points(x0, x1, candidates, cap):
     return cuts
 
 
+def _span_cuts(extent, inner, periodic, cap):
+    """Cut points along one axis, taken from `inner` where a cut is needed (_cut_points): from
+    0 to extent, or around a ring starting at inner[0] when the axis is periodic (the last
+    piece may reach past `extent`: it wraps)."""
+    if periodic:
+        return _cut_points(inner[0], inner[0] + extent, inner + [m + extent for m in inner], cap)
+    return _cut_points(0.0, extent, inner, cap)
+
+
+def _tiles(xs, ys):
+    """The rectangles between consecutive cut points along x and along y."""
+    return [(xa, ya, xb, yb) for xa, xb in zip(xs[:-1], xs[1:]) for ya, yb in zip(ys[:-1], ys[1:])]
+
+
+def _bar_rows(length, aperture, bar, periodic_x, by, max_x, max_y):
+    """Full-length bar rows along x, one per bar interval `by` across the width, cut at
+    mid-hole positions only where max_x demands."""
+    _, hx = hole_layout(length, aperture, bar, periodic_x)
+    xs = _span_cuts(length, [0.5 * (h0 + h1) for h0, h1 in hx], periodic_x, max_x)
+    return [t for y0, y1 in by for t in _tiles(xs, _cut_points(y0, y1, [], max_y))]
+
+
 def plate_box_rects(length, width, aperture, bar, periodic_x=False, periodic_y=False,
                     max_x=math.inf, max_y=math.inf):
     """The solid part of the plate as few, large, disjoint rectangles (x0, y0, x1, y1), for a
@@ -173,26 +195,13 @@ def plate_box_rects(length, width, aperture, bar, periodic_x=False, periodic_y=F
     longer than max_x along x or max_y along y: YADE aborts on a body wider than half a
     periodic cell.  Along a periodic x the rows form rings: the pieces tile the period exactly
     and one of them may reach past x = length (it wraps; positions are modulo the period)."""
-    bx, hx = hole_layout(length, aperture, bar, periodic_x)
+    bx, _ = hole_layout(length, aperture, bar, periodic_x)
     by, hy = hole_layout(width, aperture, bar, periodic_y)
-    mids = [0.5 * (h0 + h1) for h0, h1 in hx]
-    if periodic_x:       # a ring: start at the first mid-hole, end there one period later
-        xs = _cut_points(mids[0], mids[0] + length, mids + [m + length for m in mids], max_x)
-    else:
-        xs = _cut_points(0.0, length, mids, max_x)
-    rects = []
-    for y0, y1 in by:                                  # bar rows along x
-        ys = _cut_points(y0, y1, [], max_y)
-        for xa, xb in zip(xs[:-1], xs[1:]):
-            for ya, yb in zip(ys[:-1], ys[1:]):
-                rects.append((xa, ya, xb, yb))
+    rects = _bar_rows(length, aperture, bar, periodic_x, by, max_x, max_y)
     for y0, y1 in hy:                                  # pieces between the holes of a hole row
         ys = _cut_points(y0, y1, [], max_y)
         for x0, x1 in bx:
-            xp = _cut_points(x0, x1, [], max_x)
-            for xa, xb in zip(xp[:-1], xp[1:]):
-                for ya, yb in zip(ys[:-1], ys[1:]):
-                    rects.append((xa, ya, xb, yb))
+            rects += _tiles(_cut_points(x0, x1, [], max_x), ys)
     return np.array(rects, float).reshape(-1, 4)
 
 
@@ -215,30 +224,11 @@ def plate_grid_rects(length, width, aperture, bar, periodic_x=False, periodic_y=
     the crossings are the rows' alone.  A cross bar is cut (where max_y demands) only inside
     a row band, where the cut is hidden under the row's top.  On the thesis's plate: 169
     boxes instead of 6869."""
-    bx, hx = hole_layout(length, aperture, bar, periodic_x)
-    by, hy = hole_layout(width, aperture, bar, periodic_y)
-    mids = [0.5 * (h0 + h1) for h0, h1 in hx]
-    if periodic_x:
-        xs = _cut_points(mids[0], mids[0] + length, mids + [m + length for m in mids], max_x)
-    else:
-        xs = _cut_points(0.0, length, mids, max_x)
-    rows = []
-    for y0, y1 in by:
-        ys = _cut_points(y0, y1, [], max_y)
-        for xa, xb in zip(xs[:-1], xs[1:]):
-            for ya, yb in zip(ys[:-1], ys[1:]):
-                rows.append((xa, ya, xb, yb))
-    rmids = [0.5 * (y0 + y1) for y0, y1 in by]
-    if periodic_y:       # a ring across the width: start inside the first row band
-        ys = _cut_points(rmids[0], rmids[0] + width, rmids + [m + width for m in rmids], max_y)
-    else:
-        ys = _cut_points(0.0, width, rmids, max_y)
-    cross = []
-    for x0, x1 in bx:
-        xp = _cut_points(x0, x1, [], max_x)
-        for xa, xb in zip(xp[:-1], xp[1:]):
-            for ya, yb in zip(ys[:-1], ys[1:]):
-                cross.append((xa, ya, xb, yb))
+    bx, _ = hole_layout(length, aperture, bar, periodic_x)
+    by, _ = hole_layout(width, aperture, bar, periodic_y)
+    rows = _bar_rows(length, aperture, bar, periodic_x, by, max_x, max_y)
+    ys = _span_cuts(width, [0.5 * (y0 + y1) for y0, y1 in by], periodic_y, max_y)   # inside row bands
+    cross = [t for x0, x1 in bx for t in _tiles(_cut_points(x0, x1, [], max_x), ys)]
     return np.array(rows, float).reshape(-1, 4), np.array(cross, float).reshape(-1, 4)
 
 
