@@ -177,29 +177,22 @@ def main():
         lines.append("| %.0f | " % (1e3 * x[i]) + " | ".join("%.2f" % r["h_over_d"][i] for r in res) + " | " +
                      " | ".join("%.3f" % r["V"][i] for r in res) + " | " +
                      " | ".join("%.3g" % r["passage_rate_small"][i] for r in res) + " |")
-    cmp_rows = []
-    for r in res[1:]:
-        d = {"label": r["label"],
-             "h": rel_l2(r["h_over_d"], ref["h_over_d"], bed), "V": rel_l2(r["V"], ref["V"], bed),
-             "passage": rel_l2(r["passage_rate_small"], ref["passage_rate_small"], bed)}
-        for key in ref["profiles"]:
-            pr, pf = ref["profiles"][key], r["profiles"][key]
-            m = np.array(pr["phi"]) > 0.05
-            d["phi@" + key] = rel_l2(pf["phi"], pr["phi"], m)
-            d["u@" + key] = rel_l2(pf["u_x"], pr["u_x"], m)
-        cmp_rows.append(d)
+    def differences(r, base, label):
+        """Relative L2 of r against base along x (windows with a bed in the reference) and
+        over each profile (where base's phi > 0.05)."""
+        d = {"label": label, "h": rel_l2(r["h_over_d"], base["h_over_d"], bed), "V": rel_l2(r["V"], base["V"], bed),
+             "passage": rel_l2(r["passage_rate_small"], base["passage_rate_small"], bed)}
+        for key in base["profiles"]:
+            pb, pr = base["profiles"][key], r["profiles"][key]
+            m = np.array(pb["phi"]) > 0.05
+            d["phi@" + key] = rel_l2(pr["phi"], pb["phi"], m)
+            d["u@" + key] = rel_l2(pr["u_x"], pb["u_x"], m)
+        return d
+
+    cmp_rows = [differences(r, ref, r["label"]) for r in res[1:]]
     pairs = [(1, 2)] if len(res) >= 3 else []     # the scatter: replica against fast
     pairs += [tuple(int(v) for v in p.split(":")) for p in a.pairs.split(",") if p.strip()]
-    for i, j in pairs:
-        f, rp = res[i], res[j]
-        d = {"label": "%s vs %s" % (rp["label"], f["label"]),
-             "h": rel_l2(rp["h_over_d"], f["h_over_d"], bed), "V": rel_l2(rp["V"], f["V"], bed),
-             "passage": rel_l2(rp["passage_rate_small"], f["passage_rate_small"], bed)}
-        for key in f["profiles"]:
-            m = np.array(f["profiles"][key]["phi"]) > 0.05
-            d["phi@" + key] = rel_l2(rp["profiles"][key]["phi"], f["profiles"][key]["phi"], m)
-            d["u@" + key] = rel_l2(rp["profiles"][key]["u_x"], f["profiles"][key]["u_x"], m)
-        cmp_rows.append(d)
+    cmp_rows += [differences(res[j], res[i], "%s vs %s" % (res[j]["label"], res[i]["label"])) for i, j in pairs]
     keys = [k for k in cmp_rows[0] if k != "label"] if cmp_rows else []
     lines += ["", "Relative L2 differences against %s (rows \"A vs B\": the two runs against each other):" % ref["label"], "",
               "| compared | " + " | ".join(keys) + " |", "|---" * (1 + len(keys)) + "|"]

@@ -209,9 +209,15 @@ def plate_boxes(length, width, aperture, bar, thickness, periodic_x=False, perio
                 max_x=math.inf, max_y=math.inf):
     """Boxes (centres (n, 3), half-extents (n, 3)) of the solid plate with their top face at
     z = 0 and `thickness` below it (see plate_box_rects for the layout)."""
-    r = plate_box_rects(length, width, aperture, bar, periodic_x, periodic_y, max_x, max_y)
-    c = np.c_[0.5 * (r[:, 0] + r[:, 2]), 0.5 * (r[:, 1] + r[:, 3]), np.full(len(r), -0.5 * thickness)]
-    h = np.c_[0.5 * (r[:, 2] - r[:, 0]), 0.5 * (r[:, 3] - r[:, 1]), np.full(len(r), 0.5 * thickness)]
+    return _slabs(plate_box_rects(length, width, aperture, bar, periodic_x, periodic_y, max_x, max_y),
+                  0.0, -thickness)
+
+
+def _slabs(r, top, bottom):
+    """Boxes (centres, half-extents) over rectangles r (x0, y0, x1, y1) from z = bottom to top."""
+    n = len(r)
+    c = np.c_[0.5 * (r[:, 0] + r[:, 2]), 0.5 * (r[:, 1] + r[:, 3]), np.full(n, 0.5 * (top + bottom))]
+    h = np.c_[0.5 * (r[:, 2] - r[:, 0]), 0.5 * (r[:, 3] - r[:, 1]), np.full(n, 0.5 * (top - bottom))]
     return c, h
 
 
@@ -245,12 +251,8 @@ def plate_grid_boxes(length, width, aperture, bar, thickness, step, periodic_x=F
     if not 0 < step < thickness:
         raise ValueError("grid step %g must be > 0 and below the plate thickness %g" % (step, thickness))
     rows, cross = plate_grid_rects(length, width, aperture, bar, periodic_x, periodic_y, max_x, max_y)
-    cs, hs = [], []
-    for r, top in ((rows, 0.0), (cross, -step)):
-        hz = 0.5 * (thickness + top)
-        cs.append(np.c_[0.5 * (r[:, 0] + r[:, 2]), 0.5 * (r[:, 1] + r[:, 3]), np.full(len(r), top - hz)])
-        hs.append(np.c_[0.5 * (r[:, 2] - r[:, 0]), 0.5 * (r[:, 3] - r[:, 1]), np.full(len(r), hz)])
-    return np.concatenate(cs), np.concatenate(hs)
+    (cr, hr), (cc, hc) = _slabs(rows, 0.0, -thickness), _slabs(cross, -step, -thickness)
+    return np.concatenate([cr, cc]), np.concatenate([hr, hc])
 
 
 def check_grid(rows, cross, holes, length, width, periodic_x=False, periodic_y=False, rtol=1e-9):
