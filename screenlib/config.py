@@ -23,6 +23,9 @@ SURFACES = ("facets", "boxes")   # how the plate (and walls) are built, see scre
 # the pair's relative rotation, |M| <= eta R_mean |F_n|); "cdt" = EDEM's constant directional torque
 # on each particle's own spin, T_i = -mu_r R_i |F_n| w_i/|w_i| per contact (Ai et al. 2011, model A)
 ROLLING_MODELS = ("mindlin", "cdt")
+# the DEM engine that runs the scene: YADE (the reference, default) or LIGGGHTS (the fast engine,
+# driven in-process through libliggghts.so.3); one scene description, docs/engines.md
+ENGINES = ("yade", "liggghts")
 
 
 class ConfigError(ValueError):
@@ -107,7 +110,8 @@ class TimeConfig:
     dt_s: float = 0.0                       # 0: dt_safety * PWaveTimeStep
     dt_safety: float = 0.5                  # 0.7 biases e_pp to 0.090 (target 0.1); see docs/stability.md
     force_dt: bool = False                  # accept a dt above the stability limit
-    threads: int = 1
+    threads: int = 1                        # YADE: OpenMP threads
+    ranks: int = 1                          # LIGGGHTS: MPI ranks (screenflow run --ranks N)
     verlet_fraction: float = 0.25           # collider verletDist / d_small (docs/dem-performance.md)
 
 
@@ -135,8 +139,17 @@ class GuardConfig:
 
 
 @dataclass
+class LiggghtsConfig:
+    """Settings of the LIGGGHTS engine alone (engine = "liggghts"); docs/engines.md."""
+    mesh_max_pitches: int = 25              # plate mesh: no triangle longer than this many pitches
+    curvature_tolerant: bool = False        # fix mesh/surface curvature_tolerant (coplanar plate: not needed)
+    library: str = "libliggghts.so.3"       # the shared library (Debian libliggghts3)
+
+
+@dataclass
 class RunConfig:
     name: str = "run"
+    engine: str = "yade"                    # yade | liggghts (ENGINES)
     screen: ScreenConfig = field(default_factory=ScreenConfig)
     material: MaterialConfig = field(default_factory=MaterialConfig)
     feed: FeedConfig = field(default_factory=FeedConfig)
@@ -145,6 +158,7 @@ class RunConfig:
     time: TimeConfig = field(default_factory=TimeConfig)
     export: ExportConfig = field(default_factory=ExportConfig)
     guard: GuardConfig = field(default_factory=GuardConfig)
+    liggghts: LiggghtsConfig = field(default_factory=LiggghtsConfig)
 
     # ---- conversion ----
     def to_dict(self):
@@ -159,8 +173,9 @@ class RunConfig:
         return self
 
 
-SECTIONS = {f.name: f.type for f in fields(RunConfig) if f.name != "name"}
-_SECTION_CLASSES = {f.name: f.default_factory for f in fields(RunConfig) if f.name != "name"}
+TOP_KEYS = ("name", "engine")    # plain keys at the top of the file (not sections)
+SECTIONS = {f.name: f.type for f in fields(RunConfig) if f.name not in TOP_KEYS}
+_SECTION_CLASSES = {f.name: f.default_factory for f in fields(RunConfig) if f.name not in TOP_KEYS}
 
 
 def _leaf_index():
@@ -223,11 +238,12 @@ def from_dict(d, base: Optional[RunConfig] = None, validate_now=True) -> RunConf
     if not isinstance(d, dict):
         raise ConfigError("configuration must be a table of sections, got %r" % type(d).__name__)
     for key, val in d.items():
-        if key == "name":
-            cfg.name = _coerce("name", val, "")
+        if key in TOP_KEYS:
+            setattr(cfg, key, _coerce(key, val, ""))
             continue
         if key not in _SECTION_CLASSES:
-            raise ConfigError("unknown key %r (sections: name, %s)" % (key, ", ".join(_SECTION_CLASSES)))
+            raise ConfigError("unknown key %r (allowed: %s, sections %s)" % (
+                key, ", ".join(TOP_KEYS), ", ".join(_SECTION_CLASSES)))
         if not isinstance(val, dict):
             raise ConfigError("[%s] must be a table, got %r" % (key, val))
         sec = getattr(cfg, key)
@@ -250,6 +266,9 @@ def from_flat(params, base: Optional[RunConfig] = None, validate_now=True) -> Ru
         key = str(key).strip()
         if key in ("name", "description"):
             nested["name"] = str(val)
+            continue
+        if key == "engine":
+            nested["engine"] = str(val).strip()
             continue
         if "." in key:
             sec, leaf = key.split(".", 1)
@@ -324,6 +343,7 @@ def validate(cfg: RunConfig):
             v = getattr(obj, f.name)
             if isinstance(v, float):
                 _finite("%s.%s" % (sec, f.name), v)
+    _need(cfg.engine in ENGINES, "engine", cfg.engine, "one of " + ", ".join(ENGINES))
     s, m, fd, v, sc, t, e, g = (cfg.screen, cfg.material, cfg.feed, cfg.vibration, cfg.scene,
                                 cfg.time, cfg.export, cfg.guard)
     _need(s.aperture_m > 0, "screen.aperture_m", s.aperture_m, "> 0")
@@ -386,6 +406,11 @@ def validate(cfg: RunConfig):
     _need(t.dt_s >= 0, "time.dt_s", t.dt_s, ">= 0 (0 = automatic)")
     _need(0 < t.dt_safety <= 4, "time.dt_safety", t.dt_safety, "0 < x <= 4")
     _need(1 <= t.threads <= 256, "time.threads", t.threads, "1..256")
+    _need(1 <= t.ranks <= 4096, "time.ranks", t.ranks, "1..4096")
+    _need(t.ranks == 1 or cfg.engine == "liggghts", "time.ranks", t.ranks,
+          "1 with engine = \"yade\" (MPI ranks are LIGGGHTS's; YADE uses time.threads)")
+    lg = cfg.liggghts
+    _need(1 <= lg.mesh_max_pitches <= 10000, "liggghts.mesh_max_pitches", lg.mesh_max_pitches, "1..10000")
     _need(0 < t.verlet_fraction <= 2, "time.verlet_fraction", t.verlet_fraction, "0 < x <= 2")
     _need(e.every_s >= 0 and e.every_steps >= 0 and (e.every_s > 0 or e.every_steps > 0),
           "export.every_s", e.every_s, "> 0 (or export.every_steps > 0)")
@@ -410,7 +435,7 @@ def dump_toml(cfg: RunConfig) -> str:
         if isinstance(v, str):
             return json.dumps(v)
         return repr(v)
-    lines = ["name = %s" % fmt(cfg.name)]
+    lines = ["name = %s" % fmt(cfg.name), "engine = %s" % fmt(cfg.engine)]
     for sec in _SECTION_CLASSES:
         lines.append("\n[%s]" % sec)
         obj = getattr(cfg, sec)

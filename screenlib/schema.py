@@ -13,6 +13,9 @@ root attributes
                     screen pointing into the bed
     cell            (3,) periodic cell lengths along the global axes [m], 0 = not periodic
     status          "running", "finished" or "failed: <reason>"
+    engine          optional: "yade" or "liggghts", the engine that wrote the file (absent in
+                    files written before it was added: they are YADE's)
+    engine_version  optional: the engine's version string
 /species            name (S,) str, radius (S,) [m], density (S,) [kg/m^3]; a particle's
                     `species` is the row index
 /frames/<6-digit index>
@@ -46,6 +49,8 @@ ROOT_ATTRS = {  # name -> shape (None = scalar or text)
     "schema": None, "config": None, "yade_version": None, "dt": None,
     "gravity": (3,), "screen_origin": (3,), "screen_axes": (3, 3), "cell": (3,), "status": None,
 }
+# optional root attributes (added within screenflow/1: readers default them when absent)
+OPTIONAL_ROOT_ATTRS = {"engine": "yade", "engine_version": ""}
 # name -> (dtype kind, trailing shape); leading dimension N (particles) / M (contacts) / K (rows)
 PARTICLE_FIELDS = {
     "id": ("i", ()), "species": ("i", ()), "radius": ("f", ()), "mass": ("f", ()),
@@ -122,7 +127,7 @@ class RunWriter:
 
     def __init__(self, path, *, config=None, yade_version="", dt=None, gravity=None,
                  screen_origin=None, screen_axes=None, species=None, cell=(0.0, 0.0, 0.0),
-                 mode="w", overwrite=False, xdmf=False):
+                 mode="w", overwrite=False, xdmf=False, engine="yade", engine_version=None):
         import h5py
         self.path = os.fspath(path)
         self.xdmf = bool(xdmf)
@@ -154,6 +159,8 @@ class RunWriter:
         a["schema"] = SCHEMA
         a["config"] = config if isinstance(config, str) else json.dumps(config or {}, sort_keys=True)
         a["yade_version"] = str(yade_version)
+        a["engine"] = str(engine)
+        a["engine_version"] = str(yade_version if engine_version is None else engine_version)
         a["dt"] = float(dt)
         a["gravity"] = np.asarray(gravity if gravity is not None else (0, 0, -9.81), float)
         a["screen_origin"] = np.asarray(screen_origin if screen_origin is not None else (0, 0, 0), float)
@@ -424,6 +431,9 @@ def _validate(f, cut, allow_incomplete_last):
     schema = schema.decode() if isinstance(schema, bytes) else str(schema)
     if schema != SCHEMA:
         raise SchemaError("root attribute 'schema' is %r, expected %r" % (schema, SCHEMA))
+    eng = read_engine(f)[0]
+    if eng not in ("yade", "liggghts"):
+        raise SchemaError("root attribute 'engine' is %r, expected 'yade' or 'liggghts'" % eng)
     try:
         json.loads(f.attrs["config"])
     except (TypeError, ValueError) as e:
@@ -558,6 +568,15 @@ def _check_frame(f, name, ns, last_time, cut):
             if sp.min() < 0 or sp.max() >= ns:
                 raise SchemaError("%s/particles/species: index out of range 0..%d" % (where, ns - 1))
     return None
+
+
+def read_engine(f):
+    """(engine, engine_version) of an open run file (YADE for files older than the attribute)."""
+    a = f.attrs
+    eng = a.get("engine", OPTIONAL_ROOT_ATTRS["engine"])
+    ver = a.get("engine_version", a.get("yade_version", ""))
+    dec = (lambda v: v.decode() if isinstance(v, bytes) else str(v))
+    return dec(eng), dec(ver)
 
 
 def read_config(path):

@@ -88,6 +88,8 @@ def main(argv=None):
         restart_without_checkpoint(cfg, path)
         a.resume = False
 
+    if cfg.engine == "liggghts":
+        return run_liggghts(cfg, a, path)
     from screenlib.yadeenv import import_yade
     yade = import_yade(threads=cfg.time.threads)
     from screenlib import scene
@@ -133,6 +135,60 @@ def main(argv=None):
         return 0 if mb["ok"] else 1
     finally:
         sess.writer.close()
+
+
+def run_liggghts(cfg, a, path):
+    """The same run on LIGGGHTS (screenlib.liggghts): same file, same exit codes."""
+    from screenlib import config as C
+    from screenlib import scene_spec
+    from screenlib.liggghts import lib as L
+    from screenlib.liggghts.session import Session
+    t0 = time.time()
+    sess = Session(cfg, path, quiet=a.quiet)
+    try:
+        try:
+            if a.resume:
+                sess.resume()
+            else:
+                sess.build()
+        except C.ConfigError as e:
+            fail(str(e))
+        except L.LiggghtsError as e:
+            fail(str(e))
+        try:
+            sess.run()
+        except KeyboardInterrupt:
+            sess._flush_passage()
+            sess.writer.set_status("failed: interrupted at t = %.6g s" % sess.time)
+            print("run_screen: interrupted at t = %.6g s; frames so far are kept in %s" % (
+                sess.time, path), file=sys.stderr)
+            return 130
+        except scene_spec.GuardStop as e:
+            sess._flush_passage()
+            sess.writer.set_status("failed: " + str(e))
+            print("run_screen: " + str(e), file=sys.stderr, flush=True)
+            print("run_screen: frames up to t = %.6g s are kept in %s" % (
+                sess.state.last_frame_time, path), file=sys.stderr, flush=True)
+            return 3
+        except BaseException as e:
+            if sess.writer is not None:
+                sess.writer.set_status("failed: %s: %s" % (type(e).__name__, str(e).splitlines()[0] if str(e) else ""))
+            raise
+        mb = sess.mass_balance()
+        sess.writer.set_status("finished")
+        if not cfg.export.keep_checkpoints:
+            scene_spec.remove_checkpoints(path)
+        with open(os.path.join(a.out, os.path.splitext(cfg.export.file_name)[0] + ".state.json"), "w") as fh:
+            fh.write(sess.state.to_json())
+        wall = time.time() - t0
+        print("done: %d frames, fed %s, passed %s, discharged %s, present %d, mass balance %s, "
+              "wall %.1f s, export %.1f%% and tick %.1f%% of the wall time (LIGGGHTS, %d rank) -> %s" % (
+                  sess.state.frames, mb["fed"], mb["passed"], mb["discharged"], mb["present"],
+                  "ok" if mb["ok"] else "VIOLATED", wall, 100 * sess.hook_time / max(wall, 1e-9),
+                  100 * sess.tick_time / max(wall, 1e-9), cfg.time.ranks, path), flush=True)
+        return 0 if mb["ok"] else 1
+    finally:
+        sess.close()
 
 
 if __name__ == "__main__":

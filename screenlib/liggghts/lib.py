@@ -1,0 +1,147 @@
+"""LIGGGHTS's C library (libliggghts.so.3, the LAMMPS library interface) through ctypes.
+
+LIGGGHTS reports an input error by printing "ERROR: ..." to its screen file and exiting the
+process (error->all calls exit / MPI_Abort): an error cannot be caught in Python.  So the
+scene is validated before it is built (screenlib.config), the screen output goes to a file
+(`screen`), and the launcher reads the last ERROR line from it when the child dies.  Passing
+"-screen none" crashes LIGGGHTS 3.8 when it reads an STL (meshtrifile writes to the screen).
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+
+import numpy as np
+
+DEFAULT_LIBRARY = "libliggghts.so.3"
+
+
+class LiggghtsError(RuntimeError):
+    """The library cannot be loaded, or it returned no data where data was expected."""
+
+
+class Liggghts:
+    """One LIGGGHTS instance in this process.  `screen`: file that receives LIGGGHTS's own
+    output (errors, warnings, timing breakdowns)."""
+
+    def __init__(self, screen, library=DEFAULT_LIBRARY, log="none"):
+        try:
+            self.lib = ctypes.CDLL(library, mode=ctypes.RTLD_GLOBAL)
+        except OSError as e:
+            raise LiggghtsError("cannot load the LIGGGHTS library %s (%s): install Debian's "
+                                "libliggghts3 (./setup.sh)" % (library, e)) from None
+        L = self.lib
+        L.lammps_open_no_mpi.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_char_p),
+                                         ctypes.POINTER(ctypes.c_void_p)]
+        L.lammps_command.argtypes = [ctypes.c_void_p, ctypes.c_char_p]
+        L.lammps_command.restype = ctypes.c_char_p
+        L.lammps_extract_atom.argtypes = [ctypes.c_void_p, ctypes.c_char_p]
+        L.lammps_extract_atom.restype = ctypes.c_void_p
+        L.lammps_extract_global.argtypes = [ctypes.c_void_p, ctypes.c_char_p]
+        L.lammps_extract_global.restype = ctypes.c_void_p
+        L.lammps_extract_compute.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_int]
+        L.lammps_extract_compute.restype = ctypes.c_void_p
+        L.lammps_get_natoms.argtypes = [ctypes.c_void_p]
+        L.lammps_get_natoms.restype = ctypes.c_int
+        L.lammps_close.argtypes = [ctypes.c_void_p]
+        self.screen = os.path.abspath(screen)
+        args = [b"liggghts", b"-log", log.encode(), b"-screen", self.screen.encode()]
+        argv = (ctypes.c_char_p * len(args))(*args)
+        self.h = ctypes.c_void_p()
+        L.lammps_open_no_mpi(len(args), argv, ctypes.byref(self.h))
+        self.commands_issued = 0
+
+    # ---- input
+    def command(self, line):
+        self.commands_issued += 1
+        self.lib.lammps_command(self.h, line.encode())
+
+    def commands(self, lines):
+        for ln in lines:
+            ln = ln.strip()
+            if ln and not ln.startswith("#"):
+                self.command(ln)
+
+    # ---- output
+    def _global_int(self, name):
+        p = self.lib.lammps_extract_global(self.h, name.encode())
+        if not p:
+            raise LiggghtsError("no global %r" % name)
+        return ctypes.cast(p, ctypes.POINTER(ctypes.c_int))[0]
+
+    def nlocal(self):
+        return self._global_int("nlocal")
+
+    def ntimestep(self):
+        p = self.lib.lammps_extract_global(self.h, b"ntimestep")
+        return int(ctypes.cast(p, ctypes.POINTER(ctypes.c_int64))[0]) if p else -1
+
+    def atom_vector(self, name, ctype=ctypes.c_double):
+        """A per-atom vector (nlocal,) copied to numpy (radius, rmass, tag, type, ...)."""
+        n = self.nlocal()
+        p = self.lib.lammps_extract_atom(self.h, name.encode())
+        if n == 0:
+            return np.zeros(0, np.float64 if ctype is ctypes.c_double else np.int64)
+        if not p:
+            raise LiggghtsError("no per-atom vector %r" % name)
+        a = np.ctypeslib.as_array(ctypes.cast(p, ctypes.POINTER(ctype)), shape=(n,))
+        return a.astype(np.float64 if ctype is ctypes.c_double else np.int64)
+
+    def atom_array(self, name, cols=3):
+        """A per-atom array (nlocal, cols) of doubles (x, v, omega, f) copied to numpy."""
+        n = self.nlocal()
+        if n == 0:
+            return np.zeros((0, cols))
+        p = self.lib.lammps_extract_atom(self.h, name.encode())
+        if not p:
+            raise LiggghtsError("no per-atom array %r" % name)
+        rows = ctypes.cast(p, ctypes.POINTER(ctypes.POINTER(ctypes.c_double)))
+        # LAMMPS allocates 2-d per-atom arrays contiguously (memory->create): one block
+        return np.ctypeslib.as_array(rows[0], shape=(n, cols)).copy()
+
+    def compute_scalar(self, cid):
+        p = self.lib.lammps_extract_compute(self.h, cid.encode(), 0, 0)
+        if not p:
+            raise LiggghtsError("compute %r has no global scalar" % cid)
+        return ctypes.cast(p, ctypes.POINTER(ctypes.c_double))[0]
+
+    def compute_local(self, cid, rows, cols):
+        """The local array of compute `cid`, its first `rows` rows (the caller knows the row
+        count: LIGGGHTS 3.8's library does not return it)."""
+        p = self.lib.lammps_extract_compute(self.h, cid.encode(), 2, 2)
+        if rows <= 0:
+            return np.zeros((0, cols))
+        if not p:
+            raise LiggghtsError("compute %r has no local array" % cid)
+        rp = ctypes.cast(p, ctypes.POINTER(ctypes.POINTER(ctypes.c_double)))
+        return np.ctypeslib.as_array(rp[0], shape=(rows, cols)).copy()
+
+    def close(self):
+        if self.h:
+            self.lib.lammps_close(self.h)
+            self.h = ctypes.c_void_p()
+
+
+def version(library=DEFAULT_LIBRARY):
+    """The LIGGGHTS version string, e.g. "LIGGGHTS (Version LIGGGHTS-PUBLIC 3.8.0, ...)": from
+    the Debian package when dpkg knows it, else from the library's file name."""
+    import subprocess
+    try:
+        out = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "libliggghts3"],
+                             capture_output=True, text=True, timeout=10)
+        if out.returncode == 0 and out.stdout.strip():
+            return "LIGGGHTS-PUBLIC %s (Debian libliggghts3)" % out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return "LIGGGHTS (%s)" % library
+
+
+def last_error(screen_path):
+    """The last "ERROR" line of a LIGGGHTS screen file, or None."""
+    try:
+        with open(screen_path, errors="replace") as fh:
+            lines = fh.read().splitlines()
+    except OSError:
+        return None
+    errs = [ln.strip() for ln in lines if ln.strip().startswith("ERROR")]
+    return errs[-1] if errs else None

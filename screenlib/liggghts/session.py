@@ -1,0 +1,696 @@
+"""One run of the screen on LIGGGHTS: the scene of screenlib.scene_spec built as LIGGGHTS input
+commands, advanced in segments of guard.check_every_steps steps from Python, exported frame by
+frame through schema.RunWriter into the same screenflow/1 file a YADE run writes.
+
+Mapping (docs/engines.md):
+* atom type 1 = particles (both sizes: the species is the radius), type 2 = the screen (the
+  mesh walls); Young's moduli E = 2 G (1 + nu) per type, restitution, friction and rolling
+  friction per type pair (Table 3.1: p-p and p-s; s-s is never in contact).
+* `pair_style gran model hertz tangential history` (Hertz-Mindlin, no slip, with LIGGGHTS's
+  restitution damping as in EDEM), rolling resistance `rolling_friction cdt` (EDEM's constant
+  directional torque) for material.rolling_model = "cdt" and `epsd2` (elastic-plastic spring,
+  the nearest to YADE's Mindlin moment) for "mindlin".
+* the plate and the walls: two meshes (liggghts/mesh.py) in one `fix wall/gran` (so that one
+  `compute wall/gran/local` sees every screen contact); vibration.method "moving": both meshes
+  move with `fix move/mesh ... wiggle` (x = a sin(w t) d, as YADE's HarmonicMotionEngine);
+  "frame": the meshes stay still and gravity is g(t) = g0 + a w^2 sin(w t) d, evaluated every
+  step (equal-style variables).
+* the feed: `fix insert/rate/region` in the scene's feed box with a
+  `particledistribution/discrete` of the two sizes by mass (= by volume: one density), at the
+  scene's rate, a pulse every guard.check_every_steps steps (as the YADE feeder), initial
+  velocity feed.feed_velocity_m_s along gravity.  The initial bed (feed.initial_particles) is
+  placed by geometry.place_spheres, as on YADE, with create_atoms.
+* removal, passage rows, the run guard: scene_spec.gone_from_deck / guard_reason, applied every
+  segment from Python, particles deleted with delete_atoms (compress no: ids stay unique).
+* contacts: compute pair/gran/local (ids, force) and wall/gran/local (contact point, ids,
+  force); LIGGGHTS's library does not return a local compute's row count, so two
+  `compute reduce` (sum and mean of the id column) give it.  Branch vectors and sphere-sphere
+  contact points are computed here from the positions (the middle of the overlap, as YADE's
+  ScGeom), with the minimum image across periodic axes.
+* checkpoints: LIGGGHTS restart files (write_restart: atoms, contact histories, the mesh
+  motion's time, the insertion's state) plus the RunState JSON; resume re-issues the input
+  after read_restart.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import time
+
+import numpy as np
+
+from .. import geometry as geo
+from .. import schema
+from .. import timestep as ts
+from ..scene_spec import (LARGE, SMALL, GuardStop, RunState, checkpoint_json, config_difference,
+                          gone_from_deck, guard_message, guard_reason, layout, species_table,
+                          wrap_shift)
+from . import lib as L
+from . import mesh
+
+PARTICLE_TYPE, SCREEN_TYPE = 1, 2
+PAIR_COLS = 6      # compute pair/gran/local id force: tag i, tag j, periodic flag, f (3) on i
+WALL_COLS = 12     # compute wall/gran/local pos id force: contact (3), x_i (3), mesh, tri, tag, f (3)
+
+
+def prime_at_least(n):
+    """The smallest prime >= n (LIGGGHTS wants its random seeds prime and > 10000)."""
+    n = max(int(n), 10007)
+    while True:
+        if n % 2 and all(n % k for k in range(3, int(n ** 0.5) + 1, 2)):
+            return n
+        n += 1
+
+
+def seeds(seed):
+    """Four distinct prime seeds from feed.seed (templates, distribution, insertion)."""
+    base = 15485863 + 7919 * int(seed)
+    out = []
+    for k in range(4):
+        p = prime_at_least(base + 1000 * k)
+        out.append(p)
+    return out
+
+
+def mass_fractions(cfg):
+    """Fractions of the fed mass per species (small, large): by volume, one density."""
+    f = cfg.feed.small_volume_fraction
+    return f, 1.0 - f
+
+
+class Session:
+    """One LIGGGHTS run (build() or resume(), then run())."""
+
+    def __init__(self, cfg, out_path, quiet=False):
+        self.cfg, self.out_path, self.quiet = cfg, out_path, quiet
+        self.dt, self.est = ts.choose_dt(cfg)
+        self.lay = layout(cfg)
+        self.species = species_table(cfg)
+        self.r_split = 0.5 * (self.species[0]["radius"] + self.species[1]["radius"])
+        self.state = RunState()
+        self.rng = np.random.default_rng(cfg.feed.seed)
+        self.g0 = geo.gravity_vector(cfg.screen.inclination_deg)
+        v = cfg.vibration
+        self.vib_dir = geo.vibration_direction(v.direction, cfg.screen.inclination_deg, v.throw_angle_deg)
+        self.omega = 2 * math.pi * v.frequency_hz
+        self.stem = os.path.splitext(out_path)[0]
+        self.workdir = self.stem + ".liggghts"
+        self.screen_file = os.path.join(self.workdir, "screen.txt")
+        self.passage_buf = []
+        self.writer = None
+        self.lmp = None
+        self.step = 0
+        self.max_tag = 0
+        self.feeding = cfg.feed.rate_per_s > 0
+        self.hook_time = 0.0
+        self.tick_time = 0.0
+        self.timing = {}           # LIGGGHTS's own breakdown since the last perf row [s]
+        self._screen_pos = 0
+        self.n_plate = 0
+        self.n_walls = 0
+
+    # ---- helpers
+    def log(self, msg):
+        if not self.quiet:
+            print(msg, flush=True)
+
+    @property
+    def time(self):
+        return self.step * self.dt
+
+    def screen_motion(self, t=None):
+        v = self.cfg.vibration
+        return geo.screen_motion(self.time if t is None else t, v.amplitude_m, v.frequency_hz, self.vib_dir)
+
+    def cmd(self, line):
+        self.lmp.command(line)
+
+    # ---- the input
+    def _box(self):
+        lay, fd = self.lay, self.cfg.feed
+        t = self.cfg.screen.bar_m
+        margin = 0.02
+        a = self.cfg.vibration.amplitude_m
+        if lay.kind == "full":
+            lo = (lay.ox - t - margin, -t - margin, lay.oz - lay.below_depth - margin)
+            hi = (lay.discharge_x + margin, lay.plate_width + t + margin, lay.oz + lay.top_limit + margin)
+        else:
+            lo = (0.0, 0.0, 0.0)
+            hi = tuple(lay.cell)
+            if not lay.periodic_x:      # open along x: room past the discharge cut
+                hi = (max(hi[0], lay.discharge_x + margin), hi[1], hi[2])
+        del fd, a
+        return lo, hi
+
+    def _mesh_files(self):
+        cfg, lay = self.cfg, self.lay
+        plate = mesh.plate_triangles(cfg, lay)
+        walls = mesh.wall_triangles(cfg, lay)
+        self.n_plate = mesh.write_stl(os.path.join(self.workdir, "plate.stl"), plate, "plate")
+        self.n_walls = (mesh.write_stl(os.path.join(self.workdir, "walls.stl"), walls, "walls")
+                        if len(walls) else 0)
+
+    def _model(self):
+        m = self.cfg.material
+        roll = ""
+        if m.rolling_friction > 0:
+            roll = " rolling_friction " + ("cdt" if m.rolling_model == "cdt" else "epsd2")
+        return "model hertz tangential history" + roll
+
+    def input_lines(self, restart=None):
+        """The LIGGGHTS input of this scene; restart: a restart file to continue from."""
+        cfg, lay, m, fd, v = self.cfg, self.lay, self.cfg.material, self.cfg.feed, self.cfg.vibration
+        Ep = ts.young(m.particle_shear_modulus_pa, m.particle_poisson)
+        Es = ts.young(m.screen_shear_modulus_pa, m.screen_poisson)
+        px = "p" if lay.periodic_x else "f"
+        py = "p" if lay.periodic_y else "f"
+        lo, hi = self._box()
+        out = []
+        if restart is None:
+            out += ["atom_style granular", "atom_modify map array", "boundary %s %s f" % (px, py),
+                    "newton off", "communicate single vel yes", "units si"]
+        if restart is None:
+            if max(Ep, Es) > 1e9:
+                out.append("hard_particles yes")   # LIGGGHTS refuses E > 1e9 Pa without it
+            out += ["region domain block %r %r %r %r %r %r units box" % (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]),
+                    "create_box 2 domain"]
+        else:
+            out.append("read_restart %s" % restart)
+            if max(Ep, Es) > 1e9:
+                out.append("hard_particles yes")
+        skin = cfg.time.verlet_fraction * fd.d_small_m
+        out += ["neighbor %r bin" % skin, "neigh_modify delay 0",
+                "fix m1 all property/global youngsModulus peratomtype %r %r" % (Ep, Es),
+                "fix m2 all property/global poissonsRatio peratomtype %r %r" % (m.particle_poisson, m.screen_poisson),
+                "fix m3 all property/global coefficientRestitution peratomtypepair 2 %r %r %r %r" % (
+                    m.restitution_pp, m.restitution_ps, m.restitution_ps, m.restitution_ps),
+                "fix m4 all property/global coefficientFriction peratomtypepair 2 %r %r %r %r" % (
+                    m.friction_pp, m.friction_ps, m.friction_ps, m.friction_ps)]
+        if m.rolling_friction > 0:
+            r = m.rolling_friction
+            out.append("fix m5 all property/global coefficientRollingFriction peratomtypepair 2 %r %r %r %r" % (r, r, r, r))
+        out += ["pair_style gran %s" % self._model(), "pair_coeff * *", "timestep %r" % self.dt]
+        g = np.asarray(self.g0, float)
+        if v.method == "frame" and v.amplitude_m > 0:
+            # g(t) = g0 + a w^2 sin(w t) d (eq. 5.3 differentiated twice), t = step * dt
+            aw2 = v.amplitude_m * self.omega ** 2
+            for k, c in enumerate("xyz"):
+                out.append("variable g%s equal %r+%r*sin(%r*step*%r)" % (
+                    c, float(g[k]), float(aw2 * self.vib_dir[k]), self.omega, self.dt))
+            out += ["variable gm equal sqrt(v_gx*v_gx+v_gy*v_gy+v_gz*v_gz)",
+                    "fix grav all gravity v_gm vector v_gx v_gy v_gz"]
+        else:
+            gn = float(np.linalg.norm(g))
+            out.append("fix grav all gravity %r vector %r %r %r" % (gn, *(float(c) / gn for c in g)))
+        curv = " curvature_tolerant yes" if cfg.liggghts.curvature_tolerant else ""
+        meshes = ["plate"]
+        out.append("fix plate all mesh/surface file %s type %d%s" % (
+            os.path.join(self.workdir, "plate.stl"), SCREEN_TYPE, curv))
+        if self.n_walls:
+            out.append("fix walls all mesh/surface file %s type %d%s" % (
+                os.path.join(self.workdir, "walls.stl"), SCREEN_TYPE, curv))
+            meshes.append("walls")
+        out.append("fix wall all wall/gran %s mesh n_meshes %d meshes %s" % (
+            self._model(), len(meshes), " ".join(meshes)))
+        if v.method == "moving" and v.amplitude_m > 0:
+            A = v.amplitude_m * np.asarray(self.vib_dir, float)
+            for k, name in enumerate(meshes):
+                out.append("fix mv%d all move/mesh mesh %s wiggle amplitude %r %r %r period %r" % (
+                    k, name, float(A[0]), float(A[1]), float(A[2]), 1.0 / v.frequency_hz))
+        s1, s2, s3, s4 = seeds(fd.seed)
+        if self.feeding:
+            out += self._feed_lines(s1, s2, s3, s4)
+        out += ["fix integr all nve/sphere",
+                "compute pg all pair/gran/local id force",
+                "compute wg all wall/gran/local pos id force",
+                "compute pgs all reduce sum c_pg[1]", "compute pga all reduce ave c_pg[1]",
+                "compute wgs all reduce sum c_wg[9]", "compute wga all reduce ave c_wg[9]",
+                "thermo_style custom step atoms ke cpu", "thermo_modify lost ignore norm no",
+                "thermo 1000000000"]
+        return out
+
+    def _feed_lines(self, s1, s2, s3, s4):
+        cfg, lay, fd, m = self.cfg, self.lay, self.cfg.feed, self.cfg.material
+        fs, fl = mass_fractions(cfg)
+        out = []
+        tmpl = []
+        for k, (frac, sp) in enumerate(((fs, self.species[SMALL]), (fl, self.species[LARGE]))):
+            if frac <= 0:
+                continue
+            out.append("fix pts%d all particletemplate/sphere %d atom_type %d density constant %r "
+                       "radius constant %r" % (k, (s1, s2)[k], PARTICLE_TYPE, m.particle_density_kg_m3,
+                                               sp["radius"]))
+            tmpl.append("pts%d %r" % (k, frac))
+        out.append("fix pdd all particledistribution/discrete %d %d %s" % (s3, len(tmpl), " ".join(tmpl)))
+        lo, hi = lay.feed_lo, lay.feed_hi
+        out.append("region feedbox block %r %r %r %r %r %r units box" % (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
+        v0 = fd.feed_velocity_m_s * np.asarray(self.g0, float) / np.linalg.norm(self.g0)
+        if cfg.vibration.method == "frame":
+            v0 = v0 - self.screen_motion(0.0)[1]   # lab-fixed feed seen from the screen frame (t = 0)
+        every = max(1, int(cfg.guard.check_every_steps))
+        out.append("fix ins all insert/rate/region seed %d distributiontemplate pdd nparticles INF "
+                   "particlerate %r insert_every %d overlapcheck yes vel constant %r %r %r "
+                   "region feedbox ntry_mc 1000" % (s4, lay.rate, every, *map(float, v0)))
+        return out
+
+    # ---- build / resume
+    def open_engine(self):
+        os.makedirs(self.workdir, exist_ok=True)
+        self.lmp = L.Liggghts(self.screen_file, library=self.cfg.liggghts.library)
+
+    def build(self, mode="w"):
+        cfg, lay = self.cfg, self.lay
+        if self.cfg.feed.feed_until_s == 0:
+            self.feeding = False
+        self.open_engine()
+        self._mesh_files()
+        self.lmp.commands(self.input_lines())
+        if cfg.feed.initial_particles > 0:
+            self._initial_bed()
+        self.state.rng_state = self.rng.bit_generator.state
+        self.writer = schema.RunWriter(
+            self.out_path, config=cfg.to_json(), yade_version="", dt=self.dt, gravity=self.g0,
+            screen_origin=(lay.ox, 0.0, lay.oz), screen_axes=np.eye(3), species=self.species,
+            cell=lay.cell_physical, mode=mode, xdmf=True,
+            engine="liggghts", engine_version=L.version(cfg.liggghts.library))
+        if os.path.exists(self.perf_path()):
+            os.remove(self.perf_path())
+        v = cfg.vibration
+        self.log("scene %s on LIGGGHTS: plate %.4g x %.4g m, %d plate + %d wall triangles, feed %.0f /s, "
+                 "dt = %.4g s (%.2f x PWave %.4g s; limit %.2f x for e = %g)%s, vibration %s f = %g Hz "
+                 "a = %g m (%s)" % (
+                     lay.kind, lay.plate_length, lay.plate_width, self.n_plate, self.n_walls, lay.rate,
+                     self.dt, self.dt / self.est["pwave_dt"], self.est["pwave_dt"],
+                     self.est["limit_factor"], self.est["restitution_min"],
+                     " FORCED above the limit" if self.est.get("forced") else "", v.direction,
+                     v.frequency_hz, v.amplitude_m, v.method))
+        return self
+
+    def _initial_bed(self):
+        cfg, lay, fd = self.cfg, self.lay, self.cfg.feed
+        vols = [0.0, 0.0]
+        want = []
+        for _ in range(fd.initial_particles):
+            s = geo.next_species(vols, fd.small_volume_fraction)
+            vols[s] += self.species[s]["radius"] ** 3
+            want.append(s)
+        want.sort(key=lambda s: -self.species[s]["radius"])   # large first, as on YADE
+        radii = np.array([self.species[s]["radius"] for s in want])
+        period = (lay.cell_physical[0], lay.cell_physical[1], 0.0)
+        pos, ok = geo.place_spheres(self.rng, radii, lay.bed_lo, lay.bed_hi, period=period)
+        placed = [want[k] for k in np.flatnonzero(ok)]
+        self.state.placement_failures += int(len(ok) - ok.sum())
+        first = self.max_tag + 1
+        for p in pos:
+            self.cmd("create_atoms %d single %r %r %r units box" % (PARTICLE_TYPE, *map(float, p)))
+        tags = np.arange(first, first + len(placed))
+        rho = cfg.material.particle_density_kg_m3
+        for s in (SMALL, LARGE):
+            sel = tags[np.array(placed, int) == s] if len(placed) else []
+            for lo_, hi_ in _runs(sel):
+                self.cmd("set atom %d*%d diameter %r density %r" % (lo_, hi_, 2 * self.species[s]["radius"], rho))
+            self.state.fed[s] += len(sel)
+            self.state.fed_volume[s] += len(sel) * self.species[s]["radius"] ** 3
+        if cfg.vibration.method == "frame" and len(placed):  # at rest in the lab
+            vr = -self.screen_motion(0.0)[1]
+            self.cmd("velocity all set %r %r %r units box" % tuple(map(float, vr)))
+        self.max_tag = first + len(placed) - 1
+
+    # ---- gathers
+    def gather(self, full=False):
+        """(tag, radius, pos, vel[, mass, angvel]) of the particles, sorted by tag."""
+        lm = self.lmp
+        tag = lm.atom_vector("id", ctypes_int())
+        rad = lm.atom_vector("radius")
+        x = lm.atom_array("x")
+        v = lm.atom_array("v")
+        order = np.argsort(tag, kind="stable")
+        out = [tag[order], rad[order], x[order], v[order]]
+        if full:
+            out += [lm.atom_vector("rmass")[order], lm.atom_array("omega")[order]]
+        return out
+
+    def _count_new(self, tag, rad):
+        """Count the particles the insertion added since the last look (tags above max_tag)."""
+        new = tag > self.max_tag
+        if new.any():
+            sp = (rad[new] > self.r_split).astype(int)
+            for s in (SMALL, LARGE):
+                n = int(np.sum(sp == s))
+                self.state.fed[s] += n
+                self.state.fed_volume[s] += n * self.species[s]["radius"] ** 3
+            self.max_tag = int(tag.max())
+
+    # ---- the segment hooks
+    def tick(self):
+        t0 = time.perf_counter()
+        st, lay, cfg = self.state, self.lay, self.cfg
+        tag, rad, pos, vel = self.gather()
+        self._count_new(tag, rad)
+        deleted = False
+        if len(tag):
+            why = guard_reason(cfg.guard, lay, tag, rad, pos, vel)
+            if why:
+                st.guard_message = guard_message(why, self.time, self.step, self.dt, self.est["pwave_dt"])
+                raise GuardStop(st.guard_message)
+            gone, through = gone_from_deck(lay, pos)
+            if gone.any():
+                idx = np.flatnonzero(gone)
+                disp = self.screen_motion()[0] if cfg.vibration.method == "frame" else np.zeros(3)
+                p = pos[idx] + disp
+                p += wrap_shift(p, lay.cell_physical)
+                sp = (rad[idx] > self.r_split).astype(np.int64)
+                kind = np.where(through[idx], schema.PASSAGE_THROUGH, schema.PASSAGE_DISCHARGE)
+                for s in (SMALL, LARGE):
+                    st.passed[s] += int(np.sum((kind == schema.PASSAGE_THROUGH) & (sp == s)))
+                    st.discharged[s] += int(np.sum((kind == schema.PASSAGE_DISCHARGE) & (sp == s)))
+                self.passage_buf.append({"time": np.full(len(idx), self.time), "id": tag[idx],
+                                         "species": sp, "radius": rad[idx], "pos": p, "kind": kind})
+                self._delete(tag[idx])
+                deleted = True
+        if self.feeding and cfg.feed.feed_until_s > 0 and self.time > cfg.feed.feed_until_s:
+            self.cmd("unfix ins")
+            self.feeding = False
+        self.tick_time += time.perf_counter() - t0
+        return deleted
+
+    def _delete(self, tags):
+        for k in range(0, len(tags), 500):
+            chunk = tags[k:k + 500]
+            self.cmd("group gone id %s" % " ".join(str(int(t)) for t in chunk))
+        self.cmd("delete_atoms group gone compress no")
+        self.cmd("group gone delete")
+
+    def progress_line(self, t_wall0, step0):
+        st = self.state
+        el = max(time.time() - t_wall0, 1e-9)
+        n = sum(st.fed) - sum(st.passed) - sum(st.discharged)
+        return ("t = %.4f / %.4g s  particles %d  fed %d  passed %d (small %d, large %d)  "
+                "discharged %d  %.0f steps/s  frames %d" % (
+                    self.time, self.cfg.time.duration_s, n, sum(st.fed), sum(st.passed), st.passed[0],
+                    st.passed[1], sum(st.discharged), (self.step - step0) / el, st.frames))
+
+    # ---- export
+    def _flush_passage(self):
+        if not self.passage_buf:
+            return
+        rows = {k: np.concatenate([r[k] for r in self.passage_buf]) for k in schema.PASSAGE_FIELDS}
+        self.writer.append_passage(rows)
+        self.passage_buf = []
+
+    def frame_arrays(self):
+        cfg, lay = self.cfg, self.lay
+        tag, rad, x, v, mass, w = self.gather(full=True)
+        disp, svel = self.screen_motion()
+        lab = cfg.vibration.method == "frame"
+        pos = x + (disp if lab else 0.0)
+        vel = v + (svel if lab else 0.0)
+        shift = wrap_shift(pos, lay.cell_physical)
+        pos = pos + shift
+        particles = {"id": tag.astype(np.int64), "species": (rad > self.r_split).astype(np.int64),
+                     "radius": rad, "mass": mass, "pos": pos, "vel": vel, "angvel": w}
+        contacts = schema.empty_contacts(0)
+        if cfg.export.contacts and len(tag):
+            contacts = self._contacts(tag, rad, x, shift, disp if lab else np.zeros(3))
+        return particles, contacts, {"displacement": disp, "velocity": svel}
+
+    def _rows(self, s, a):
+        lm = self.lmp
+        tot, ave = lm.compute_scalar(s), lm.compute_scalar(a)
+        return int(round(tot / ave)) if ave > 0 else 0
+
+    def _contacts(self, tag, rad, x, shift, disp):
+        lm, lay = self.lmp, self.lay
+        n_pair = self._rows("pgs", "pga")
+        n_wall = self._rows("wgs", "wga")
+        P = lm.compute_local("pg", n_pair, PAIR_COLS)
+        Wl = lm.compute_local("wg", n_wall, WALL_COLS)
+        P = P[np.any(P[:, 3:6] != 0, axis=1)]
+        Wl = Wl[np.any(Wl[:, 9:12] != 0, axis=1)]
+        i1 = np.searchsorted(tag, P[:, 0].astype(np.int64))
+        i2 = np.searchsorted(tag, P[:, 1].astype(np.int64))
+        ok = (i1 < len(tag)) & (i2 < len(tag))
+        ok &= (tag[np.minimum(i1, len(tag) - 1)] == P[:, 0]) & (tag[np.minimum(i2, len(tag) - 1)] == P[:, 1])
+        P, i1, i2 = P[ok], i1[ok], i2[ok]
+        period = (lay.plate_length if lay.periodic_x else 0.0, lay.plate_width if lay.periodic_y else 0.0, 0.0)
+        d = geo.min_image(x[i2] - x[i1], period)                 # centre 1 -> centre 2 (image)
+        dist = np.linalg.norm(d, axis=1)
+        nrm = d / np.maximum(dist, 1e-300)[:, None]
+        pen = rad[i1] + rad[i2] - dist
+        b1 = nrm * (rad[i1] - 0.5 * pen)[:, None]                 # ScGeom's contact point
+        b2 = b1 - d
+        m = len(P)
+        j = np.searchsorted(tag, Wl[:, 8].astype(np.int64))
+        okw = (j < len(tag)) & (tag[np.minimum(j, len(tag) - 1)] == Wl[:, 8])
+        Wl, j = Wl[okw], j[okw]
+        k = len(Wl)
+        out = schema.empty_contacts(m + k)
+        out["id1"][:m] = P[:, 0].astype(np.int64)
+        out["id2"][:m] = P[:, 1].astype(np.int64)
+        out["force"][:m] = P[:, 3:6]                              # on i from j (tests/test_liggghts.py)
+        out["branch1"][:m] = b1
+        out["branch2"][:m] = b2
+        out["point"][:m] = x[i1] + b1 + shift[i1] + disp
+        out["id1"][m:] = Wl[:, 8].astype(np.int64)
+        out["id2"][m:] = schema.WALL_ID
+        out["force"][m:] = Wl[:, 9:12]                            # on the particle from the wall
+        out["branch1"][m:] = Wl[:, 0:3] - x[j]
+        out["point"][m:] = Wl[:, 0:3] + shift[j] + disp
+        return out
+
+    def export(self, final=False):
+        t0 = time.perf_counter()
+        st = self.state
+        if st.frames > 0 and self.time <= st.last_frame_time + 0.5 * self.dt:
+            return
+        particles, contacts, screen = self.frame_arrays()
+        if not (np.all(np.isfinite(particles["pos"])) and np.all(np.isfinite(particles["vel"]))
+                and np.all(np.isfinite(contacts["force"]))):
+            if not final:
+                raise GuardStop("non-finite particle state at t = %g s" % self.time)
+            return
+        self._flush_passage()
+        self.writer.write_frame(self.time, self.step, particles, contacts, screen=screen, fed=st.fed)
+        st.frames += 1
+        st.last_frame_time = self.time
+        self.hook_time += time.perf_counter() - t0
+        self._perf_row(len(particles["id"]), len(contacts["id1"]))
+        k = self.cfg.export.checkpoint_every_frames
+        if k > 0 and st.frames % k == 0 and not final and self.step > 0:
+            self.checkpoint()
+
+    # ---- performance log (the same rows as YADE's; engines_s = LIGGGHTS's own breakdown)
+    def perf_path(self):
+        return self.stem + ".perf.jsonl"
+
+    _TIMING = re.compile(r"^(Pair|Neigh|Comm|Outpt|Output|Modify|Other)\s+time \(%\) = ([0-9.eE+-]+)")
+
+    def _read_timing(self):
+        """Add the timing breakdowns LIGGGHTS printed since the last look (one per segment)."""
+        try:
+            with open(self.screen_file, errors="replace") as fh:
+                fh.seek(self._screen_pos)
+                text = fh.read()
+                self._screen_pos = fh.tell()
+        except OSError:
+            return
+        for ln in text.splitlines():
+            mt = self._TIMING.match(ln.strip())
+            if mt:
+                key = mt.group(1).lower()
+                self.timing[key] = self.timing.get(key, 0.0) + float(mt.group(2))
+
+    def _perf_row(self, beads, contacts):
+        if not self.cfg.export.perf_log:
+            return
+        now = time.time()
+        self.state.wall_s += now - self.wall_mark
+        self.wall_mark = now
+        self._read_timing()
+        row = {"t": self.time, "iter": self.step, "wall_s": round(self.state.wall_s, 4), "beads": beads,
+               "contacts": contacts, "ranks": self.cfg.time.ranks, "hook_s": round(self.hook_time, 4),
+               "tick_s": round(self.tick_time, 4), "engine": "liggghts",
+               "engines_s": {k: round(v, 5) for k, v in self.timing.items()}}
+        self.timing = {}
+        with open(self.perf_path(), "a") as fh:
+            fh.write(json.dumps(row) + "\n")
+
+    def _perf_truncate(self, t_max):
+        path = self.perf_path()
+        if not os.path.exists(path):
+            return
+        keep = []
+        with open(path) as fh:
+            for ln in fh:
+                try:
+                    if json.loads(ln)["t"] <= t_max + 1e-12:
+                        keep.append(ln if ln.endswith("\n") else ln + "\n")
+                except (ValueError, KeyError, TypeError):
+                    break
+        with open(path + ".tmp", "w") as fh:
+            fh.writelines(keep)
+        os.replace(path + ".tmp", path)
+
+    # ---- checkpoints
+    def checkpoint(self):
+        """write_restart (new name each time), then atomically point the JSON at it."""
+        jpath = checkpoint_json(self.out_path)
+        rname = os.path.basename(self.stem) + ".ckpt.%d.restart" % self.step
+        rpath = os.path.join(os.path.dirname(jpath), rname)
+        self.cmd("write_restart %s" % (rpath + ".tmp"))
+        os.replace(rpath + ".tmp", rpath)
+        old = None
+        if os.path.exists(jpath):
+            try:
+                with open(jpath) as fh:
+                    old = json.load(fh).get("scene")
+            except (OSError, ValueError):
+                old = None
+        ck = {"scene": rname, "time": self.time, "iteration": self.step, "engine": "liggghts",
+              "max_tag": self.max_tag, "feeding": self.feeding,
+              "state": json.loads(self.state.to_json()), "config": json.loads(self.cfg.to_json())}
+        with open(jpath + ".tmp", "w") as fh:
+            json.dump(ck, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(jpath + ".tmp", jpath)
+        if old and old != rname:
+            try:
+                os.remove(os.path.join(os.path.dirname(jpath), old))
+            except OSError:
+                pass
+
+    def resume(self):
+        from ..config import ConfigError
+        jpath = checkpoint_json(self.out_path)
+        if not os.path.exists(jpath):
+            raise ConfigError("--resume: no checkpoint %s (export.checkpoint_every_frames = %d); "
+                              "the run cannot be continued" % (jpath, self.cfg.export.checkpoint_every_frames))
+        try:
+            with open(jpath) as fh:
+                ck = json.load(fh)
+            rpath = os.path.join(os.path.dirname(jpath), ck["scene"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise ConfigError("--resume: the checkpoint %s is unreadable (%s)" % (jpath, e)) from None
+        if ck.get("engine") != "liggghts":
+            raise ConfigError("--resume: the checkpoint %s was written by another engine (%s); "
+                              "resume it with engine = %s" % (jpath, ck.get("engine", "yade"),
+                                                              ck.get("engine", "yade")))
+        if not os.path.exists(rpath):
+            raise ConfigError("--resume: the checkpoint %s names the restart file %s, which is missing"
+                              % (jpath, rpath))
+        diff = config_difference(ck["config"], json.loads(self.cfg.to_json()))
+        if diff is not None:
+            raise ConfigError("--resume: the configuration differs from the run's in %s; only "
+                              "time.duration_s, time.threads and time.ranks may change" % diff)
+        try:
+            w = schema.RunWriter(self.out_path, mode="a", xdmf=True)
+        except (OSError, schema.SchemaError, KeyError) as e:
+            raise ConfigError("--resume: the run file %s cannot be continued: %s; move it away and "
+                              "run again without --resume" % (self.out_path, str(e).splitlines()[0])) from None
+        w.truncate_frames(ck["time"])
+        w.truncate_passage(ck["time"])
+        self._perf_truncate(ck["time"])
+        times = sorted(float(g.attrs["time"]) for g in w.f["frames"].values())
+        if not times or abs(times[-1] - ck["time"]) > 1e-9:
+            w.close()
+            raise ConfigError("--resume: the run file %s has no frame at the checkpoint time t = %.6g s"
+                              % (self.out_path, ck["time"]))
+        self.state = RunState(**ck["state"])
+        self.max_tag = int(ck["max_tag"])
+        self.feeding = bool(ck["feeding"])
+        self.step = int(ck["iteration"])
+        self.open_engine()
+        self._mesh_files()
+        self.lmp.commands(self.input_lines(restart=rpath))
+        got = self.lmp.ntimestep()
+        if got != self.step:
+            raise ConfigError("--resume: the restart file %s is at step %d, the checkpoint says %d"
+                              % (rpath, got, self.step))
+        self.writer = w
+        self.state.frames = w.next_index
+        self.log("resumed %s at t = %.6g s (step %d) from %s" % (self.out_path, ck["time"], self.step, ck["scene"]))
+        return self
+
+    # ---- run
+    def _segment(self, n, setup):
+        """Advance n steps; setup: LIGGGHTS's set-up first (after atoms were deleted or added)."""
+        self.cmd("run %d pre %s post yes" % (n, "yes" if setup else "no"))
+        self.step += n
+
+    def run(self, duration=None):
+        cfg = self.cfg
+        T = cfg.time.duration_s if duration is None else duration
+        t_wall0 = time.time()
+        self.wall_mark = t_wall0
+        step0 = self.step
+        last_progress = time.time()
+        n_end = int(math.ceil(T / self.dt - 1e-9))
+        e = cfg.export
+        every = e.every_steps if e.every_steps > 0 else max(1, int(round(e.every_s / self.dt)))
+        tick = max(1, int(cfg.guard.check_every_steps))
+        setup = True
+        if self.step == 0 and self.state.frames == 0:
+            self.cmd("run 0")               # forces and contacts of the initial state
+            self.export()
+            setup = False
+        while self.step < n_end:
+            nxt_tick = (self.step // tick + 1) * tick
+            nxt_frame = (self.step // every + 1) * every
+            target = min(nxt_tick, nxt_frame, n_end)
+            self._segment(target - self.step, setup)
+            setup = False
+            if self.step % tick == 0 or self.step == n_end:
+                setup = self.tick() or setup
+            if self.step % every == 0 and self.step < n_end:
+                if setup:                    # deleted atoms: contacts of the new state
+                    self.cmd("run 0 post no")
+                    setup = False
+                self.export()
+            now = time.time()
+            if now - last_progress >= e.progress_every_s:
+                last_progress = now
+                self.log(self.progress_line(t_wall0, step0))
+        self.cmd("run 0 post no")
+        self._flush_passage()
+        self.export(final=True)
+        self.log(self.progress_line(t_wall0, step0))
+        return 0
+
+    def present(self):
+        return int(self.lmp.nlocal())
+
+    def mass_balance(self):
+        st = self.state
+        tag, rad, _, _ = self.gather()
+        self._count_new(tag, rad)
+        present = len(tag)
+        return {"fed": list(st.fed), "passed": list(st.passed), "discharged": list(st.discharged),
+                "present": present,
+                "ok": sum(st.fed) == present + sum(st.passed) + sum(st.discharged)}
+
+    def close(self):
+        if self.writer is not None:
+            self.writer.close()
+        if self.lmp is not None:
+            self.lmp.close()
+            self.lmp = None
+
+
+def ctypes_int():
+    import ctypes
+    return ctypes.c_int
+
+
+def _runs(tags):
+    """Consecutive runs (lo, hi) of a sorted integer array."""
+    tags = [int(t) for t in tags]
+    out = []
+    for t in tags:
+        if out and t == out[-1][1] + 1:
+            out[-1][1] = t
+        else:
+            out.append([t, t])
+    return [tuple(r) for r in out]
