@@ -108,6 +108,7 @@ class Session:
         self.tick_time = 0.0
         self.timing = {}           # LIGGGHTS's own breakdown since the last perf row [s]
         self._screen_pos = 0
+        self.dead = set()           # tags moved out of the box (_bury), until LIGGGHTS drops them
         self.n_plate = 0
         self.n_walls = 0
 
@@ -244,7 +245,13 @@ class Session:
                                                sp["radius"]))
             tmpl.append("pts%d %r" % (k, frac))
         out.append("fix pdd all particledistribution/discrete %d %d %s" % (s3, len(tmpl), " ".join(tmpl)))
-        lo, hi = lay.feed_lo, lay.feed_hi
+        # insert/rate/region places centres anywhere in its region (it has no all_in): the
+        # region is the feed box shrunk by the large radius, so that every bead lies inside the
+        # box as geometry.place_spheres keeps it on YADE (beads inserted across a wall were
+        # shot out of it and tripled the neighbour-list work)
+        rl = self.species[LARGE]["radius"]
+        lo = tuple(c + rl for c in lay.feed_lo)
+        hi = tuple(c - rl for c in lay.feed_hi)
         out.append("region feedbox block %r %r %r %r %r %r units box" % (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
         v0 = fd.feed_velocity_m_s * np.asarray(self.g0, float) / np.linalg.norm(self.g0)
         if cfg.vibration.method == "frame":
@@ -327,6 +334,10 @@ class Session:
         x = lm.atom_array("x")
         v = lm.atom_array("v")
         order = np.argsort(tag, kind="stable")
+        if self.dead:
+            alive = ~np.isin(tag[order], np.fromiter(self.dead, np.int64))
+            self.dead.intersection_update(int(t) for t in tag)      # forget the dropped ones
+            order = order[alive]
         out = [tag[order], rad[order], x[order], v[order]]
         if full:
             out += [lm.atom_vector("rmass")[order], lm.atom_array("omega")[order]]
@@ -368,20 +379,27 @@ class Session:
                     st.discharged[s] += int(np.sum((kind == schema.PASSAGE_DISCHARGE) & (sp == s)))
                 self.passage_buf.append({"time": np.full(len(idx), self.time), "id": tag[idx],
                                          "species": sp, "radius": rad[idx], "pos": p, "kind": kind})
-                self._delete(tag[idx])
-                deleted = True
+                self._bury(tag[idx])
+        changed = False
         if self.feeding and cfg.feed.feed_until_s > 0 and self.time > cfg.feed.feed_until_s:
             self.cmd("unfix ins")
             self.feeding = False
+            changed = True
         self.tick_time += time.perf_counter() - t0
-        return deleted
+        return changed
 
-    def _delete(self, tags):
-        for k in range(0, len(tags), 500):
-            chunk = tags[k:k + 500]
-            self.cmd("group gone id %s" % " ".join(str(int(t)) for t in chunk))
-        self.cmd("delete_atoms group gone compress no")
-        self.cmd("group gone delete")
+    def _bury(self, tags):
+        """Remove particles without a LIGGGHTS set-up: each is moved 1 m below the box (its own
+        spot), and LIGGGHTS drops it as a lost atom at its next neighbour-list build, which the
+        1 m displacement triggers at the next step (thermo_modify lost ignore).  A set-up
+        (run ... pre yes, or delete_atoms, which needs one) recomputes the mesh-wall forces
+        without the mesh's velocity: measured on a bead resting on a vibrating plate, 0.8 mN
+        instead of 2.7 mN for one step."""
+        lo, hi = self._box()
+        for k, t in enumerate(tags):
+            self.cmd("set atom %d x %r y %r z %r" % (int(t), lo[0] + 0.01 * (k % 40) + 0.001,
+                                                     lo[1] + 0.01 * (k // 40 % 40) + 0.001, lo[2] - 1.0))
+            self.dead.add(int(t))
 
     def progress_line(self, t_wall0, step0):
         st = self.state
@@ -633,7 +651,7 @@ class Session:
         tick = max(1, int(cfg.guard.check_every_steps))
         setup = True
         if self.step == 0 and self.state.frames == 0:
-            self.cmd("run 0")               # forces and contacts of the initial state
+            self.cmd("run 0 post no")       # neighbour lists and computes of the initial state
             self.export()
             setup = False
         while self.step < n_end:
@@ -643,17 +661,13 @@ class Session:
             self._segment(target - self.step, setup)
             setup = False
             if self.step % tick == 0 or self.step == n_end:
-                setup = self.tick() or setup
+                setup = self.tick()
             if self.step % every == 0 and self.step < n_end:
-                if setup:                    # deleted atoms: contacts of the new state
-                    self.cmd("run 0 post no")
-                    setup = False
                 self.export()
             now = time.time()
             if now - last_progress >= e.progress_every_s:
                 last_progress = now
                 self.log(self.progress_line(t_wall0, step0))
-        self.cmd("run 0 post no")
         self._flush_passage()
         self.export(final=True)
         self.log(self.progress_line(t_wall0, step0))
