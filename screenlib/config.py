@@ -142,6 +142,8 @@ class GuardConfig:
 class LiggghtsConfig:
     """Settings of the LIGGGHTS engine alone (engine = "liggghts"); docs/engines.md."""
     mesh_max_pitches: int = 25              # plate mesh: no triangle longer than this many pitches
+    skin_fraction: float = 0.5              # neighbour skin / d_small (YADE's verletDist is time.verlet_fraction)
+    limit_force: bool = False               # hertz limitForce: cut the damped normal force at 0 (breaks e of Table 3.1: docs/engines.md)
     curvature_tolerant: bool = False        # fix mesh/surface curvature_tolerant (coplanar plate: not needed)
     library: str = "libliggghts.so.3"       # the shared library (Debian libliggghts3)
 
@@ -411,6 +413,7 @@ def validate(cfg: RunConfig):
           "1 with engine = \"yade\" (MPI ranks are LIGGGHTS's; YADE uses time.threads)")
     lg = cfg.liggghts
     _need(1 <= lg.mesh_max_pitches <= 10000, "liggghts.mesh_max_pitches", lg.mesh_max_pitches, "1..10000")
+    _need(0 < lg.skin_fraction <= 2, "liggghts.skin_fraction", lg.skin_fraction, "0 < x <= 2")
     _need(0 < t.verlet_fraction <= 2, "time.verlet_fraction", t.verlet_fraction, "0 < x <= 2")
     _need(e.every_s >= 0 and e.every_steps >= 0 and (e.every_s > 0 or e.every_steps > 0),
           "export.every_s", e.every_s, "> 0 (or export.every_steps > 0)")

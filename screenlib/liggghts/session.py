@@ -80,6 +80,46 @@ def mass_fractions(cfg):
     return f, 1.0 - f
 
 
+def contact_model(cfg):
+    """The granular model keywords of pair_style gran and fix wall/gran (Hertz-Mindlin with
+    tangential history; rolling resistance: cdt = EDEM's, epsd2 for YADE's Mindlin moment)."""
+    m = cfg.material
+    roll = ""
+    if m.rolling_friction > 0:
+        roll = " rolling_friction " + ("cdt" if m.rolling_model == "cdt" else "epsd2")
+    return "model hertz tangential history" + roll
+
+
+def model_settings(cfg):
+    """limitForce (liggghts.limit_force, off by default): cut the damped normal force at zero.
+    LIGGGHTS's (and EDEM's) default lets it pull while a contact unloads (7-16 % of the
+    sphere-sphere contacts of a flowing strip at a frame), and its restitution-to-damping map
+    assumes so: with the cut, e measured 0.24 sphere-sphere and 0.32 sphere-plate for Table 3.1's
+    0.1 and 0.2 (probes.py).  Contact-model settings: after the model keywords of pair_style, at the end of fix
+    wall/gran (LIGGGHTS refuses them before its `mesh` keyword)."""
+    return " limitForce on" if cfg.liggghts.limit_force else ""
+
+
+def material_lines(cfg, dt):
+    """Table 3.1 as LIGGGHTS input: per-type E = 2 G (1 + nu) and nu (type 1 particles, 2 the
+    screen), per-pair restitution, friction and rolling friction, the pair style, the step."""
+    m = cfg.material
+    Ep = ts.young(m.particle_shear_modulus_pa, m.particle_poisson)
+    Es = ts.young(m.screen_shear_modulus_pa, m.screen_poisson)
+    out = ["fix m1 all property/global youngsModulus peratomtype %r %r" % (Ep, Es),
+           "fix m2 all property/global poissonsRatio peratomtype %r %r" % (m.particle_poisson, m.screen_poisson),
+           "fix m3 all property/global coefficientRestitution peratomtypepair 2 %r %r %r %r" % (
+               m.restitution_pp, m.restitution_ps, m.restitution_ps, m.restitution_ps),
+           "fix m4 all property/global coefficientFriction peratomtypepair 2 %r %r %r %r" % (
+               m.friction_pp, m.friction_ps, m.friction_ps, m.friction_ps)]
+    if m.rolling_friction > 0:
+        r = m.rolling_friction
+        out.append("fix m5 all property/global coefficientRollingFriction peratomtypepair 2 %r %r %r %r" % (r, r, r, r))
+    out += ["pair_style gran %s%s" % (contact_model(cfg), model_settings(cfg)), "pair_coeff * *",
+            "timestep %r" % dt]
+    return out
+
+
 class Session:
     """One LIGGGHTS run (build() or resume(), then run())."""
 
@@ -102,7 +142,7 @@ class Session:
         self.writer = None
         self.lmp = None
         self.step = 0
-        self.max_tag = 0
+        self.known = np.zeros(0, np.int64)   # live tags counted as fed (_count_new)
         self.feeding = cfg.feed.rate_per_s > 0
         self.hook_time = 0.0
         self.tick_time = 0.0
@@ -134,12 +174,13 @@ class Session:
         t = self.cfg.screen.bar_m
         margin = 0.02
         a = self.cfg.vibration.amplitude_m
+        top = max(lay.feed_hi[2], lay.bed_hi[2], lay.oz + self.cfg.screen.wall_height_m) + margin
         if lay.kind == "full":
             lo = (lay.ox - t - margin, -t - margin, lay.oz - lay.below_depth - margin)
-            hi = (lay.discharge_x + margin, lay.plate_width + t + margin, lay.oz + lay.top_limit + margin)
+            hi = (lay.discharge_x + margin, lay.plate_width + t + margin, top)
         else:
             lo = (0.0, 0.0, 0.0)
-            hi = tuple(lay.cell)
+            hi = (lay.cell[0], lay.cell[1], top)
             if not lay.periodic_x:      # open along x: room past the discharge cut
                 hi = (max(hi[0], lay.discharge_x + margin), hi[1], hi[2])
         del fd, a
@@ -154,11 +195,7 @@ class Session:
                         if len(walls) else 0)
 
     def _model(self):
-        m = self.cfg.material
-        roll = ""
-        if m.rolling_friction > 0:
-            roll = " rolling_friction " + ("cdt" if m.rolling_model == "cdt" else "epsd2")
-        return "model hertz tangential history" + roll
+        return contact_model(self.cfg)
 
     def input_lines(self, restart=None):
         """The LIGGGHTS input of this scene; restart: a restart file to continue from."""
@@ -170,7 +207,10 @@ class Session:
         lo, hi = self._box()
         out = []
         if restart is None:
-            out += ["atom_style granular", "atom_modify map array", "boundary %s %s f" % (px, py),
+            # z shrink-wraps (m): the box grows if a bead flies high, and the neighbour bins
+            # cover only the occupied height (the bins' memset and binning were 18 % of a step
+            # with the box up to the guard's 0.2 m)
+            out += ["atom_style granular", "atom_modify map array", "boundary %s %s %s" % (px, py, "f" if lay.periodic_x else "m"),
                     "newton off", "communicate single vel yes", "units si"]
         if restart is None:
             if max(Ep, Es) > 1e9:
@@ -181,18 +221,9 @@ class Session:
             out.append("read_restart %s" % restart)
             if max(Ep, Es) > 1e9:
                 out.append("hard_particles yes")
-        skin = cfg.time.verlet_fraction * fd.d_small_m
-        out += ["neighbor %r bin" % skin, "neigh_modify delay 0",
-                "fix m1 all property/global youngsModulus peratomtype %r %r" % (Ep, Es),
-                "fix m2 all property/global poissonsRatio peratomtype %r %r" % (m.particle_poisson, m.screen_poisson),
-                "fix m3 all property/global coefficientRestitution peratomtypepair 2 %r %r %r %r" % (
-                    m.restitution_pp, m.restitution_ps, m.restitution_ps, m.restitution_ps),
-                "fix m4 all property/global coefficientFriction peratomtypepair 2 %r %r %r %r" % (
-                    m.friction_pp, m.friction_ps, m.friction_ps, m.friction_ps)]
-        if m.rolling_friction > 0:
-            r = m.rolling_friction
-            out.append("fix m5 all property/global coefficientRollingFriction peratomtypepair 2 %r %r %r %r" % (r, r, r, r))
-        out += ["pair_style gran %s" % self._model(), "pair_coeff * *", "timestep %r" % self.dt]
+        skin = cfg.liggghts.skin_fraction * fd.d_small_m
+        out += ["neighbor %r bin" % skin, "neigh_modify delay 0"]
+        out += material_lines(cfg, self.dt)
         g = np.asarray(self.g0, float)
         if v.method == "frame" and v.amplitude_m > 0:
             # g(t) = g0 + a w^2 sin(w t) d (eq. 5.3 differentiated twice), t = step * dt
@@ -213,8 +244,8 @@ class Session:
             out.append("fix walls all mesh/surface file %s type %d%s" % (
                 os.path.join(self.workdir, "walls.stl"), SCREEN_TYPE, curv))
             meshes.append("walls")
-        out.append("fix wall all wall/gran %s mesh n_meshes %d meshes %s" % (
-            self._model(), len(meshes), " ".join(meshes)))
+        out.append("fix wall all wall/gran %s mesh n_meshes %d meshes %s%s" % (
+            self._model(), len(meshes), " ".join(meshes), model_settings(cfg)))
         if v.method == "moving" and v.amplitude_m > 0:
             A = v.amplitude_m * np.asarray(self.vib_dir, float)
             for k, name in enumerate(meshes):
@@ -309,7 +340,7 @@ class Session:
         pos, ok = geo.place_spheres(self.rng, radii, lay.bed_lo, lay.bed_hi, period=period)
         placed = [want[k] for k in np.flatnonzero(ok)]
         self.state.placement_failures += int(len(ok) - ok.sum())
-        first = self.max_tag + 1
+        first = 1
         for p in pos:
             self.cmd("create_atoms %d single %r %r %r units box" % (PARTICLE_TYPE, *map(float, p)))
         tags = np.arange(first, first + len(placed))
@@ -323,7 +354,7 @@ class Session:
         if cfg.vibration.method == "frame" and len(placed):  # at rest in the lab
             vr = -self.screen_motion(0.0)[1]
             self.cmd("velocity all set %r %r %r units box" % tuple(map(float, vr)))
-        self.max_tag = first + len(placed) - 1
+        self.known = tags.astype(np.int64)
 
     # ---- gathers
     def gather(self, full=False):
@@ -344,15 +375,17 @@ class Session:
         return out
 
     def _count_new(self, tag, rad):
-        """Count the particles the insertion added since the last look (tags above max_tag)."""
-        new = tag > self.max_tag
+        """Count the particles the insertion added since the last look: tags not seen alive
+        before (LIGGGHTS gives a new atom the largest live tag + 1, so a tag freed by a lost
+        atom can come back: the set of live tags, not the largest one, tells what is new)."""
+        new = ~np.isin(tag, self.known, assume_unique=True)
         if new.any():
             sp = (rad[new] > self.r_split).astype(int)
             for s in (SMALL, LARGE):
                 n = int(np.sum(sp == s))
                 self.state.fed[s] += n
                 self.state.fed_volume[s] += n * self.species[s]["radius"] ** 3
-            self.max_tag = int(tag.max())
+        self.known = np.array(tag, np.int64)
 
     # ---- the segment hooks
     def tick(self):
@@ -380,6 +413,12 @@ class Session:
                 self.passage_buf.append({"time": np.full(len(idx), self.time), "id": tag[idx],
                                          "species": sp, "radius": rad[idx], "pos": p, "kind": kind})
                 self._bury(tag[idx])
+                if lay.periodic_x:
+                    for s_ in (SMALL, LARGE):
+                        st.refeed[s_] += int(np.sum((kind == schema.PASSAGE_THROUGH) & (sp == s_)))
+        if lay.periodic_x and any(st.refeed):
+            keep = ~np.isin(tag, np.fromiter(self.dead, np.int64)) if self.dead else np.ones(len(tag), bool)
+            self._refeed(rad[keep], pos[keep])
         changed = False
         if self.feeding and cfg.feed.feed_until_s > 0 and self.time > cfg.feed.feed_until_s:
             self.cmd("unfix ins")
@@ -388,18 +427,64 @@ class Session:
         self.tick_time += time.perf_counter() - t0
         return changed
 
+    def _refeed(self, rad, pos):
+        """Periodic flow: the beads that passed are placed again above the bed (the feed box
+        lifted to the bed's 90th-percentile top plus a large diameter, as on YADE), with
+        geometry.place_spheres and create_atoms; unplaced ones stay queued."""
+        cfg, st, lay, fd = self.cfg, self.state, self.lay, self.cfg.feed
+        want = [SMALL] * st.refeed[SMALL] + [LARGE] * st.refeed[LARGE]
+        lo, hi = np.array(lay.feed_lo, float), np.array(lay.feed_hi, float)
+        v_new = fd.feed_velocity_m_s * np.asarray(self.g0, float) / np.linalg.norm(self.g0)
+        if cfg.vibration.method == "frame":
+            disp, svel = self.screen_motion()
+            lo, hi, v_new = lo - disp, hi - disp, v_new - svel
+        if len(pos):
+            top = float(np.percentile(pos[:, 2] + rad, 90))
+            shift = max(0.0, top + fd.d_large_m - lo[2])
+            lo[2] += shift
+            hi[2] += shift
+            if hi[2] > lay.oz + lay.top_limit - 0.01:
+                raise GuardStop("the bed is too thick for the periodic cell")
+        near = pos[:, 2] + rad > lo[2] - fd.d_large_m if len(pos) else np.zeros(0, bool)
+        radii = np.array([self.species[s_]["radius"] for s_ in want])
+        period = (lay.plate_length, lay.plate_width if lay.periodic_y else 0.0, 0.0)
+        self.rng.bit_generator.state = st.rng_state or self.rng.bit_generator.state
+        new_pos, ok = geo.place_spheres(self.rng, radii, lo, hi, pos[near] if len(pos) else None,
+                                        rad[near] if len(pos) else None, period=period)
+        st.rng_state = self.rng.bit_generator.state
+        st.placement_failures += int(len(ok) - ok.sum())
+        rho = cfg.material.particle_density_kg_m3
+        placed = [want[k] for k in np.flatnonzero(ok)]
+        import ctypes
+        for s_, p in zip(placed, new_pos):
+            self.cmd("create_atoms %d single %r %r %r units box" % (PARTICLE_TYPE, *map(float, p)))
+            t_new = int(self.lmp.atom_vector("id", ctypes.c_int)[-1])   # appended last
+            r = self.species[s_]["radius"]
+            self.cmd("set atom %d diameter %r density %r vx %r vy %r vz %r" % (
+                t_new, 2 * r, rho, *map(float, v_new)))
+            self.known = np.append(self.known, t_new)
+            st.fed[s_] += 1
+            st.fed_volume[s_] += r ** 3
+            st.refeed[s_] -= 1
+
     def _bury(self, tags):
-        """Remove particles without a LIGGGHTS set-up: each is moved 1 m below the box (its own
-        spot), and LIGGGHTS drops it as a lost atom at its next neighbour-list build, which the
-        1 m displacement triggers at the next step (thermo_modify lost ignore).  A set-up
+        """Remove particles without a LIGGGHTS set-up: each is moved 1 m beyond the box along x
+        (its own spot; z shrink-wraps, so below would only grow the box), and LIGGGHTS drops it
+        as a lost atom at its next neighbour-list build, which the 1 m displacement triggers at
+        the next step (thermo_modify lost ignore).  A set-up
         (run ... pre yes, or delete_atoms, which needs one) recomputes the mesh-wall forces
         without the mesh's velocity: measured on a bead resting on a vibrating plate, 0.8 mN
         instead of 2.7 mN for one step."""
         lo, hi = self._box()
         for k, t in enumerate(tags):
-            self.cmd("set atom %d x %r y %r z %r" % (int(t), lo[0] + 0.01 * (k % 40) + 0.001,
-                                                     lo[1] + 0.01 * (k // 40 % 40) + 0.001, lo[2] - 1.0))
+            a, b = 0.001 + 0.01 * (k % 40), 0.001 + 0.01 * (k // 40 % 40)
+            if self.lay.periodic_x:          # x wraps: below the (fixed) bottom instead
+                xyz = (lo[0] + a, lo[1] + b, lo[2] - 1.0 - 0.01 * (k // 1600))
+            else:
+                xyz = (hi[0] + 1.0 + a, lo[1] + b, lo[2] + 0.001 + 0.01 * (k // 1600))
+            self.cmd("set atom %d x %r y %r z %r" % (int(t), *xyz))
             self.dead.add(int(t))
+        self.known = self.known[~np.isin(self.known, np.asarray(tags, np.int64))]
 
     def progress_line(self, t_wall0, step0):
         st = self.state
@@ -567,7 +652,7 @@ class Session:
             except (OSError, ValueError):
                 old = None
         ck = {"scene": rname, "time": self.time, "iteration": self.step, "engine": "liggghts",
-              "max_tag": self.max_tag, "feeding": self.feeding,
+              "known": [int(t) for t in self.known], "dead": sorted(self.dead), "feeding": self.feeding,
               "state": json.loads(self.state.to_json()), "config": json.loads(self.cfg.to_json())}
         with open(jpath + ".tmp", "w") as fh:
             json.dump(ck, fh)
@@ -617,7 +702,8 @@ class Session:
             raise ConfigError("--resume: the run file %s has no frame at the checkpoint time t = %.6g s"
                               % (self.out_path, ck["time"]))
         self.state = RunState(**ck["state"])
-        self.max_tag = int(ck["max_tag"])
+        self.known = np.array(ck["known"], np.int64)
+        self.dead = set(int(t) for t in ck.get("dead", []))
         self.feeding = bool(ck["feeding"])
         self.step = int(ck["iteration"])
         self.open_engine()

@@ -1,0 +1,188 @@
+"""Single-contact measurements on LIGGGHTS with the scene's own material and contact lines
+(session.material_lines): restitution sphere-sphere and sphere-plate (on a bar, on a crossing
+of the grid plate, on a cross bar), and a rolling bead's stopping distance on a flat plate.
+The YADE counterparts are tests/yade_drivers/restitution.py and rolling.py.
+
+    /usr/bin/python3 -m screenlib.liggghts.probes [--set key=value ...]  -> one JSON line
+
+Each measurement runs in its own LIGGGHTS instance; no gravity for the impacts, the bead starts
+two radii from its target.  e = -v_out / v_in of the normal velocity (Table 3.1 targets: 0.1
+sphere-sphere, 0.2 sphere-plate).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+from .. import config as C
+from .. import geometry as geo
+from .. import timestep as ts
+from . import lib as L
+from . import mesh
+from .session import contact_model, material_lines, model_settings
+
+
+def _instance(cfg, dt, box, plate=None, periodic="f f f"):
+    work = tempfile.mkdtemp(prefix="screenflow-lig-probe-")
+    lm = L.Liggghts(os.path.join(work, "screen.txt"), library=cfg.liggghts.library)
+    lines = ["atom_style granular", "atom_modify map array", "boundary %s" % periodic, "newton off",
+             "communicate single vel yes", "units si", "hard_particles yes",
+             "region domain block %r %r %r %r %r %r units box" % box, "create_box 2 domain",
+             "neighbor %r bin" % (0.25 * cfg.feed.d_small_m), "neigh_modify delay 0"]
+    lines += material_lines(cfg, dt)
+    if plate is not None:
+        path = os.path.join(work, "plate.stl")
+        mesh.write_stl(path, plate)
+        lines += ["fix plate all mesh/surface file %s type 2" % path,
+                  "fix wall all wall/gran %s mesh n_meshes 1 meshes plate%s" % (contact_model(cfg), model_settings(cfg))]
+    lines += ["fix integr all nve/sphere", "thermo_modify lost ignore norm no", "thermo 1000000000"]
+    lm.commands(lines)
+    return lm
+
+
+def _add(lm, pos, radius, density, vel):
+    n0 = lm.nlocal()
+    lm.command("create_atoms 1 single %r %r %r units box" % tuple(map(float, pos)))
+    tag = n0 + 1
+    lm.command("set atom %d diameter %r density %r" % (tag, 2 * radius, density))
+    lm.command("velocity all set %r %r %r units box" % tuple(map(float, vel))) if n0 == 0 else None
+    return tag
+
+
+def _impact(lm, vz_of, n_max=400000, chunk=20):
+    """Run until the normal velocity has reversed and stopped changing; returns its final value."""
+    v_prev, reversed_ = None, False
+    for _ in range(n_max // chunk):
+        lm.command("run %d pre no post no" % chunk)
+        v = vz_of()
+        if v > 0:
+            reversed_ = True
+        if reversed_ and v_prev is not None and abs(v - v_prev) < 1e-9 * max(abs(v), 1e-12):
+            return v
+        v_prev = v
+    return v_prev
+
+
+def restitution_pp(cfg, speed=1.0):
+    """Two small beads head-on at relative speed `speed`."""
+    R = cfg.feed.d_small_m / 2
+    rho = cfg.material.particle_density_kg_m3
+    dt = ts.choose_dt(cfg)[0]
+    lm = _instance(cfg, dt, (-0.02, 0.02, -0.02, 0.02, -0.02, 0.02))
+    lm.command("create_atoms 1 single %r 0 0 units box" % (-1.2 * R))
+    lm.command("create_atoms 1 single %r 0 0 units box" % (1.2 * R))
+    lm.command("set atom 1*2 diameter %r density %r" % (2 * R, rho))
+    lm.command("set atom 1 vx %r" % (0.5 * speed))
+    lm.command("set atom 2 vx %r" % (-0.5 * speed))
+    lm.command("run 0 post no")
+
+    def rel():
+        v = lm.atom_array("v")
+        tag = lm.atom_vector("id", __import__("ctypes").c_int)
+        v = v[np.argsort(tag)]
+        return v[1, 0] - v[0, 0]        # > 0: separating
+    e = _impact(lm, rel) / speed
+    lm.close()
+    return e
+
+
+def plate_points(cfg, n=5):
+    """Impact points (x, y) in the middle of an n x n pitch plate (geometry.hole_layout): on a
+    bar row between two holes ("bar"), on a crossing of a row and a cross bar ("crossing"), on a
+    cross bar between two holes ("cross")."""
+    s = cfg.screen
+    bars, holes = geo.hole_layout(n * (s.aperture_m + s.bar_m), s.aperture_m, s.bar_m)
+    k = n // 2
+    mid = (lambda iv: 0.5 * (iv[0] + iv[1]))
+    return {"bar": (mid(holes[k]), mid(bars[k])), "crossing": (mid(bars[k]), mid(bars[k])),
+            "cross": (mid(bars[k]), mid(holes[k]))}
+
+
+def restitution_plate(cfg, where="bar", speed=0.2, radius=None):
+    """A bead dropped onto the plate (cfg's layout, liggghts/mesh.py) at `speed`."""
+    s = cfg.screen
+    p = s.aperture_m + s.bar_m
+    n = 5
+    R = radius or cfg.feed.d_small_m / 2
+    rho = cfg.material.particle_density_kg_m3
+    dt = ts.choose_dt(cfg)[0]
+
+    class Lay:                  # a 5 x 5 pitch plate at the origin, no walls
+        plate_length = plate_width = n * p
+        periodic_x = periodic_y = False
+        ox = oz = 0.0
+    plate = mesh.plate_triangles(cfg, Lay)
+    lm = _instance(cfg, dt, (-0.005, n * p + 0.005, -0.005, n * p + 0.005, -0.01, 0.02), plate=plate)
+    x, y = plate_points(cfg)[where]
+    lm.command("create_atoms 1 single %r %r %r units box" % (x, y, R + 0.2e-3))
+    lm.command("set atom 1 diameter %r density %r" % (2 * R, rho))
+    lm.command("set atom 1 vz %r" % (-speed))
+    lm.command("run 0 post no")
+    e = _impact(lm, lambda: lm.atom_array("v")[0, 2]) / speed
+    lm.close()
+    return e
+
+
+def rolling_distance(cfg, v0=0.05, t_max=1.5):
+    """A large bead rolling without slip on a flat plate: the distance it rolls before it stops
+    (or in t_max), and the theory for a resisting torque mu_r R m g: v0^2 / (2 (5/7) mu_r g)."""
+    R = cfg.feed.d_large_m / 2
+    rho = cfg.material.particle_density_kg_m3
+    dt = ts.choose_dt(cfg)[0]
+    plate = mesh.rect_triangles([[0.0, 0.0, 0.3, 0.02]])
+    lm = _instance(cfg, dt, (-0.01, 0.31, -0.01, 0.03, -0.01, 0.02), plate=plate)
+    lm.command("fix grav all gravity 9.81 vector 0 0 -1")
+    lm.command("create_atoms 1 single 0.01 0.01 %r units box" % (R - 1e-6))
+    lm.command("set atom 1 diameter %r density %r" % (2 * R, rho))
+    lm.command("run 20000 post no")          # settle on the plate
+    lm.command("set atom 1 vx %r omegay %r" % (v0, v0 / R))   # rolling without slip
+    x0 = lm.atom_array("x")[0, 0]
+    steps = int(t_max / dt)
+    chunk = 500
+    stopped_at = None
+    for k in range(steps // chunk):
+        lm.command("run %d pre no post no" % chunk)
+        if abs(lm.atom_array("v")[0, 0]) < 1e-4 * v0:
+            stopped_at = (k + 1) * chunk * dt
+            break
+    dist = lm.atom_array("x")[0, 0] - x0
+    lm.close()
+    mu = cfg.material.rolling_friction
+    theory = v0 ** 2 / (2 * (5 / 7) * mu * 9.81) if mu > 0 else math.inf
+    return {"distance_m": float(dist), "stopped_s": stopped_at, "v0_m_s": v0,
+            "theory_m": theory if math.isfinite(theory) else None, "model": cfg.material.rolling_model,
+            "mu_r": mu}
+
+
+def main(argv=None):
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--set", action="append", default=[])
+    ap.add_argument("--only", default="", help="comma list of: pp, bar, crossing, cross, rolling")
+    a = ap.parse_args(argv)
+    base = C.from_flat(dict(kv.split("=", 1) for kv in a.set)) if a.set else C.RunConfig()
+    only = set(filter(None, a.only.split(","))) or {"pp", "bar", "crossing", "cross", "rolling"}
+    out = {"engine": "liggghts", "version": L.version(base.liggghts.library)}
+    if "pp" in only:
+        out["pp"] = restitution_pp(base)
+    for where in ("bar", "crossing", "cross"):
+        if where in only:
+            cfg = C.from_flat({"box_layout": "grid", **dict(kv.split("=", 1) for kv in a.set)})
+            out[where] = restitution_plate(cfg, where)
+            out[where + "_1m_s"] = restitution_plate(cfg, where, speed=1.0)
+    if "rolling" in only:
+        out["rolling"] = {}
+        for model in ("cdt", "mindlin"):
+            cfg = C.from_flat({**dict(kv.split("=", 1) for kv in a.set), "rolling_model": model})
+            out["rolling"][model] = rolling_distance(cfg)
+    print("RESULT " + json.dumps(out), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
