@@ -1,4 +1,4 @@
-"""Start the YADE side as a subprocess of the system Python with a clean environment.
+"""Start the engine side (YADE, or LIGGGHTS through its library) as a subprocess of the system Python with a clean environment.
 
 The venv's variables and site-packages never reach YADE (numpy 2 from the venv breaks
 Debian's h5py/scipy under YADE): the child gets PATH, HOME, LANG, TMPDIR, OMP_NUM_THREADS and
@@ -77,6 +77,18 @@ def run_yade_script(script, args=(), threads=1, stream=True, timeout=None, extra
         return 124
 
 
+def liggghts_error(out, cfg):
+    """The last ERROR line LIGGGHTS wrote for a run in `out` (its screen file), or None."""
+    stem = os.path.splitext(cfg.export.file_name)[0]
+    path = os.path.join(out, stem + ".liggghts", "screen.txt")
+    try:
+        with open(path, errors="replace") as fh:
+            errs = [ln.strip() for ln in fh if ln.strip().startswith("ERROR")]
+    except OSError:
+        return None
+    return errs[-1] if errs else None
+
+
 def run_config(config, out, threads=None, resume=False, overrides=(), timeout=None, stream=True,
                die_with_parent=False):
     """`screenflow run`: the scene entry script on a configuration.
@@ -103,8 +115,19 @@ def run_config(config, out, threads=None, resume=False, overrides=(), timeout=No
         args = [resolved, "--out", os.path.abspath(out)]
         if resume:
             args.append("--resume")
-        return run_yade_script(RUN_SCRIPT, args, threads=cfg.time.threads, stream=stream,
-                               timeout=timeout, die_with_parent=die_with_parent)
+        rc = run_yade_script(RUN_SCRIPT, args, threads=cfg.time.threads, stream=stream,
+                             timeout=timeout, die_with_parent=die_with_parent)
+        code = rc if isinstance(rc, int) else rc.returncode
+        if cfg.engine == "liggghts" and code not in (0, 2, 3, 124, 130):
+            why = liggghts_error(out, cfg)
+            if why:          # LIGGGHTS stops the process on an input error: say what it said
+                msg = "screenflow: error: LIGGGHTS stopped the run: %s" % why
+                if stream:
+                    print(msg, file=sys.stderr)
+                else:
+                    rc = subprocess.CompletedProcess(rc.args, rc.returncode, rc.stdout,
+                                                     (rc.stderr or "") + msg + "\n")
+        return rc
     finally:
         try:
             os.remove(resolved)

@@ -1,0 +1,276 @@
+"""YADE and LIGGGHTS on the same scene: the along-x measures and the CG profiles of each engine,
+each difference set beside the seed-to-seed scatter of each engine.
+
+    .venv/bin/python benchmarks/engine_parity.py run --engine liggghts --scenes full,strip7k --seeds 1,2,3
+    .venv/bin/python benchmarks/engine_parity.py run --engine yade --scenes full,strip7k --seeds 1,2,3
+    .venv/bin/python benchmarks/engine_parity.py compare [--t0 1.5]      # -> docs/engines-parity.md
+
+`run` starts one run at a time (1 thread / 1 rank each), skips finished runs and resumes killed
+ones (`screenflow run --resume`), so the command can be repeated after an interruption.
+Scenes: `full` = examples/full_screen.toml (the stated base case, the levers of docs/full-screen-
+rate.md); `strip7k` = examples/base_case_strip.toml with the thesis-depth feed and the same
+levers (yade_scripts/sweeps/thesis_strip_7k.table, f04_a1.0).  Runs go to runs/parity/ENGINE/.
+
+`compare` reads them: h(x), <V>(x) and the passage of fines along x in 45 mm windows over the
+deck's width (the central 200 mm on the full screen, as benchmarks/full_screen_accuracy.py), and
+phi(z), u_x(z) at x = 67.5, 157.5, 247.5 mm (Gaussian CG, w = 3 mm, cut-off 3w), averaged over
+t >= t0.  For each measure: the engines' seed means, the difference of the means, and each
+engine's seed scatter (standard deviation over seeds); the test: |difference| against
+2 sqrt(s_Y^2/n_Y + s_L^2/n_L) (about a 95 % two-sample bound), window by window.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+SCENES = {
+    "full": ("examples/full_screen.toml", ["threads=1"]),
+    "strip7k": ("examples/base_case_strip.toml",
+                ["rate_per_s=14000", "small_volume_fraction=0.17763", "feed_height_m=0.04",
+                 "method=frame", "box_layout=grid", "dt_safety=0.7", "check_every_steps=2000",
+                 "speed_check_steps=50", "threads=1"]),
+}
+DX, BAND, PHI_BULK, D_MEAN = 0.045, 0.200, 0.55, 4e-3
+XS = (0.0675, 0.1575, 0.2475)
+
+
+def run_dir(out, engine, scene, seed):
+    return os.path.join(out, engine, "%s_s%d" % (scene, seed))
+
+
+def cmd_run(a):
+    for scene in a.scenes.split(","):
+        toml, sets = SCENES[scene]
+        for seed in (int(s) for s in a.seeds.split(",")):
+            d = run_dir(a.out, a.engine, scene, seed)
+            stem = os.path.splitext(os.path.basename(toml))[0]
+            h5 = os.path.join(d, stem + ".h5")
+            if os.path.exists(h5):
+                from screenlib.schema import read_status
+                if read_status(h5) == "finished":
+                    print("engine_parity: %s finished, skipped" % h5, flush=True)
+                    continue
+            cmd = [os.path.join(ROOT, ".venv", "bin", "screenflow"), "run", os.path.join(ROOT, toml),
+                   "--out", d, "--set", "engine=%s" % a.engine, "--set", "seed=%d" % seed]
+            for s in sets + list(a.set):
+                cmd += ["--set", s]
+            if os.path.exists(h5):
+                cmd.append("--resume")
+            print("engine_parity: " + " ".join(cmd), flush=True)
+            t = time.time()
+            rc = subprocess.call(cmd)
+            print("engine_parity: rc %d, %.1f min" % (rc, (time.time() - t) / 60), flush=True)
+
+
+def along(run, t0):
+    """h/d, <V>, small-volume share and passage of fines in 45 mm windows (screen frame)."""
+    L, W, px, py = run.plate
+    rho = run.config["material"]["particle_density_kg_m3"]
+    band = min(BAND, W)
+    edges = np.arange(0.0, L + 1e-9, DX)
+    nx = len(edges) - 1
+    vol, mom, mass = np.zeros(nx), np.zeros(nx), np.zeros(nx)
+    n = 0
+    for fr in run.frames(t0=t0, screen=True):
+        P = fr.particles
+        x, y, z = P["pos"][:, 0], P["pos"][:, 1], P["pos"][:, 2]
+        r = P["radius"]
+        v = (4.0 / 3.0) * np.pi * r ** 3
+        keep = (np.abs(y - 0.5 * W) <= 0.5 * band) & (z > -r) & (x >= 0) & (x < L)
+        k = np.clip(np.searchsorted(edges, x[keep], side="right") - 1, 0, nx - 1)
+        vol += np.bincount(k, v[keep], nx)
+        m = rho * v[keep]
+        mass += np.bincount(k, m, nx)
+        mom += np.bincount(k, m * P["vel"][keep, 0], nx)
+        n += 1
+    if n == 0:
+        raise SystemExit("%s: no frame at t >= %g s" % (run.path, t0))
+    h = vol / n / (DX * band * PHI_BULK)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        V = mom / mass
+    pas = run.passage
+    R = np.asarray(run.screen_axes, float)
+    o = np.asarray(run.screen_origin, float)
+    pp = (np.asarray(pas["pos"], float) - o) @ R.T          # lab -> screen frame
+    t_last = float(run.times[-1])
+    m = (pas["kind"] == 0) & (pas["time"] >= t0) & (pas["species"] == 0)
+    kk = np.clip(np.searchsorted(edges, pp[m, 0], side="right") - 1, 0, nx - 1)
+    rate = np.bincount(kk, minlength=nx) / max(t_last - t0, 1e-9) / (DX * W)
+    return {"x": (0.5 * (edges[:-1] + edges[1:])).tolist(), "h_over_d": (h / D_MEAN).tolist(),
+            "V": V.tolist(), "passage_small": rate.tolist(), "frames": n}
+
+
+def profiles(run, t0, width=3e-3):
+    from postproc.cg.views import CGConfig, DepthProfile
+    L, W, _, _ = run.plate
+    band = min(BAND, W)
+    z = np.arange(0.0, 0.03 + 1e-9, 5e-4)
+    cfg = CGConfig(width=width, cutoff=3.0, gradients=False)
+    out = {}
+    for x in XS:
+        prof = DepthProfile(z, x_window=(x - 0.5 * DX, x + 0.5 * DX),
+                            y_window=(0.5 * (W - band), 0.5 * (W + band)), config=cfg)
+        prof.compute_series(run.frames(t0=t0), keep_series=False)
+        f = prof.fields
+        out["%.4f" % x] = {"z": z.tolist(), "phi": np.asarray(f.volume_fraction).tolist(),
+                           "u_x": np.asarray(f.velocity)[:, 0].tolist()}
+    return out
+
+
+def measure(path, t0):
+    from postproc.io import open_run
+    run = open_run(path)
+    try:
+        r = along(run, t0)
+        r["profiles"] = profiles(run, t0)
+        perf = os.path.splitext(path)[0] + ".perf.jsonl"
+        if os.path.exists(perf):
+            rows = [json.loads(ln) for ln in open(perf)]
+            r["wall_min"] = rows[-1]["wall_s"] / 60
+        r["t_last"] = float(run.times[-1])
+        r["seed"] = run.config["feed"]["seed"]
+    finally:
+        run.close()
+    return r
+
+
+def stats(values):
+    a = np.array(values, float)
+    return np.nanmean(a, axis=0), (np.nanstd(a, axis=0, ddof=1) if len(a) > 1 else np.full(a.shape[1:], np.nan))
+
+
+def cmd_compare(a):
+    import glob
+    res = {}
+    for scene in SCENES:
+        for eng in ("yade", "liggghts"):
+            paths = sorted(glob.glob(os.path.join(a.out, eng, scene + "_s*", "*.h5")))
+            done = []
+            for p in paths:
+                from screenlib.schema import read_status
+                if read_status(p) != "finished":
+                    print("engine_parity: %s not finished, left out" % p)
+                    continue
+                done.append(measure(p, a.t0))
+            if done:
+                res[(scene, eng)] = done
+    lines = ["# YADE and LIGGGHTS on the same scene", "",
+             "Written by `benchmarks/engine_parity.py compare --t0 %g` on %s from the runs of "
+             "`benchmarks/engine_parity.py run` (one run at a time, 1 thread / 1 rank).  Frames "
+             "with t >= %g s; 45 mm windows along x; h = solid volume / (area x 0.55), d = 4 mm; "
+             "profiles: Gaussian CG, w = 3 mm.  Mean over seeds; s = seed-to-seed standard "
+             "deviation; a difference is flagged (**) where |mean_Y - mean_L| > 2 sqrt(s_Y^2/n_Y + "
+             "s_L^2/n_L)." % (a.t0, time.strftime("%Y-%m-%d %H:%M"), a.t0), ""]
+    summary = {}
+    for scene in SCENES:
+        Y, Lg = res.get((scene, "yade"), []), res.get((scene, "liggghts"), [])
+        if not Y or not Lg:
+            lines += ["## %s" % scene, "", "Not compared: %d YADE and %d LIGGGHTS finished runs." % (len(Y), len(Lg)), ""]
+            continue
+        x = np.array(Y[0]["x"])
+        lines += ["## %s (YADE: %d seeds, LIGGGHTS: %d seeds)" % (scene, len(Y), len(Lg)), "",
+                  "| engine | seeds | wall [min] each | frames used |", "|---|---|---|---|"]
+        for eng, rr in (("YADE", Y), ("LIGGGHTS", Lg)):
+            lines.append("| %s | %s | %s | %s |" % (eng, ",".join(str(r["seed"]) for r in rr),
+                                                 ", ".join("%.1f" % r.get("wall_min", float("nan")) for r in rr),
+                                                 ", ".join(str(r["frames"]) for r in rr)))
+        sc = {}
+        flagged = {}
+        for key in ("h_over_d", "V", "passage_small"):
+            my, sy = stats([r[key] for r in Y])
+            ml, sl = stats([r[key] for r in Lg])
+            bound = 2 * np.sqrt(sy ** 2 / len(Y) + sl ** 2 / len(Lg))
+            sc[key] = (my, sy, ml, sl, bound)
+            flagged[key] = int(np.sum(np.abs(my - ml) > bound))
+        lines += ["", "| x [mm] | h/d YADE | h/d LIGGGHTS | <V> YADE [m/s] | <V> LIGGGHTS | fines through YADE [1/(s m^2)] | LIGGGHTS |",
+                  "|---|---|---|---|---|---|---|"]
+        for i in range(len(x)):
+            cells = []
+            for key, fmt in (("h_over_d", "%.2f"), ("V", "%.3f"), ("passage_small", "%.3g")):
+                my, sy, ml, sl, bound = sc[key]
+                flag = "**" if abs(my[i] - ml[i]) > bound[i] else ""
+                cells += [(fmt + " +- " + fmt) % (my[i], sy[i]), flag + (fmt + " +- " + fmt) % (ml[i], sl[i]) + flag]
+            lines.append("| %.0f | " % (1e3 * x[i]) + " | ".join(cells) + " |")
+        prof_rows = []
+        for key in Y[0]["profiles"]:
+            for q in ("phi", "u_x"):
+                my, sy = stats([r["profiles"][key][q] for r in Y])
+                ml, sl = stats([r["profiles"][key][q] for r in Lg])
+                m = my > 0.05 if q == "phi" else stats([r["profiles"][key]["phi"] for r in Y])[0] > 0.05
+                bound = 2 * np.sqrt(sy ** 2 / len(Y) + sl ** 2 / len(Lg))
+                rms_d = float(np.sqrt(np.nanmean((my[m] - ml[m]) ** 2))) if m.any() else float("nan")
+                rms_sy = float(np.sqrt(np.nanmean(sy[m] ** 2))) if m.any() else float("nan")
+                rms_sl = float(np.sqrt(np.nanmean(sl[m] ** 2))) if m.any() else float("nan")
+                nflag = int(np.sum(np.abs(my[m] - ml[m]) > bound[m]))
+                prof_rows.append((key, q, rms_d, rms_sy, rms_sl, nflag, int(m.sum())))
+        lines += ["", "Profiles (z points where YADE's phi > 0.05):", "",
+                  "| x [mm] | field | rms difference of the means | rms seed s YADE | rms seed s LIGGGHTS | points beyond the bound |",
+                  "|---|---|---|---|---|---|"]
+        for key, q, d, sy, sl, nf, nm in prof_rows:
+            lines.append("| %.1f | %s | %.4f | %.4f | %.4f | %d of %d |" % (1e3 * float(key), q, d, sy, sl, nf, nm))
+        summary[scene] = {"flagged_windows": flagged, "windows": len(x), "profiles": prof_rows,
+                          "yade": Y, "liggghts": Lg}
+        lines += ["", "Windows beyond the bound: h %d, <V> %d, fines through %d of %d." % (
+            flagged["h_over_d"], flagged["V"], flagged["passage_small"], len(x)), ""]
+        try:
+            import matplotlib
+            matplotlib.use("Agg")
+            import matplotlib.pyplot as plt
+            fig, ax = plt.subplots(1, 4, figsize=(15, 3.6))
+            for rr, lab, c in ((Y, "YADE", "C0"), (Lg, "LIGGGHTS", "C3")):
+                for j, r in enumerate(rr):
+                    kw = dict(color=c, alpha=0.7, label=lab if j == 0 else None)
+                    ax[0].plot(1e3 * x, r["h_over_d"], "o-", ms=3, **kw)
+                    ax[1].plot(1e3 * x, r["V"], "o-", ms=3, **kw)
+                    key = "%.4f" % XS[0]
+                    pz = 1e3 * np.array(r["profiles"][key]["z"])
+                    ax[2].plot(r["profiles"][key]["phi"], pz, **kw)
+                    ax[3].plot(r["profiles"][key]["u_x"], pz, **kw)
+            ax[0].set_ylabel("h / d"); ax[1].set_ylabel("<V> [m/s]")
+            ax[0].set_xlabel("x [mm]"); ax[1].set_xlabel("x [mm]")
+            ax[2].set_xlabel("phi at x = %.1f mm" % (1e3 * XS[0])); ax[3].set_xlabel("u_x [m/s]")
+            ax[2].set_ylabel("z [mm]")
+            for q in ax:
+                q.grid(alpha=0.3)
+            ax[0].legend(fontsize=8)
+            fig.suptitle(scene)
+            fig.tight_layout()
+            png = os.path.join(ROOT, "docs", "engines_parity_%s.png" % scene)
+            fig.savefig(png, dpi=110)
+            plt.close(fig)
+            lines += ["![%s](engines_parity_%s.png)" % (scene, scene), ""]
+        except ImportError:
+            pass
+    out = os.path.join(ROOT, "docs", "engines-parity.md")
+    with open(out, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    with open(os.path.join(ROOT, "docs", "engines-parity.json"), "w") as fh:
+        json.dump(summary, fh, default=float)
+    print("\n".join(lines))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("--engine", choices=("yade", "liggghts"), required=True)
+    r.add_argument("--scenes", default="full,strip7k")
+    r.add_argument("--seeds", default="1,2,3")
+    r.add_argument("--set", action="append", default=[])
+    r.add_argument("--out", default=os.path.join(ROOT, "runs", "parity"))
+    c = sub.add_parser("compare")
+    c.add_argument("--t0", type=float, default=1.5)
+    c.add_argument("--out", default=os.path.join(ROOT, "runs", "parity"))
+    a = ap.parse_args()
+    return cmd_run(a) if a.cmd == "run" else cmd_compare(a)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
