@@ -218,7 +218,7 @@ class Session:
             out += ["region domain block %r %r %r %r %r %r units box" % (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]),
                     "create_box 2 domain"]
         else:
-            out.append("read_restart %s" % restart)
+            out += ["read_restart %s" % restart, "newton off", "communicate single vel yes"]   # not in a restart file
             if max(Ep, Es) > 1e9:
                 out.append("hard_particles yes")
         skin = cfg.liggghts.skin_fraction * fd.d_small_m
