@@ -130,6 +130,7 @@ def grid_size_bytes(shape, n_arrays_components, n_frames, itemsize):
 def cmd_fields(a, kind):
     import numpy as np
     from .cg import Grid3D, PlaneXZ
+    from .cg.fields import components_per_point
     from .io import open_run
     from .vtkio import cg_provenance, view_fields, write_grid, write_pvd
     h = _spacing(a, kind)
@@ -142,8 +143,9 @@ def cmd_fields(a, kind):
         if kind == "plane":
             ax[1] = np.array([0.5 * (lo[1] + hi[1])])    # the plane sits mid-window, in the bed
         shape = tuple(v.size for v in ax)
-        # components per point: mixture + each species (9 scalars/vectors/tensors, 2 gradients)
-        comps = (1 + len(run.species["name"])) * 52   # CGFields.as_dict: 52 components per constituent
+        # components per point: mixture + each species, each what CGFields.as_dict writes (FIELDS)
+        cfg = cg_config(a)
+        comps = (1 + len(run.species["name"])) * components_per_point(cfg.gradients, cfg.stress_divergence)
         est = grid_size_bytes(shape, comps, len(idx), np.dtype(dtype).itemsize)
         limit = getattr(a, "max_size", None)
         limit = GRID_LIMIT_MB if limit is None else limit
@@ -155,7 +157,6 @@ def cmd_fields(a, kind):
                              "(--t0/--t1/--stride), a larger --max-size, or --force" % (
                                  est / 2**20, len(idx), " x ".join(map(str, shape)), 1e3 * h, limit))
         os.makedirs(a.out, exist_ok=True)
-        cfg = cg_config(a)
         view = PlaneXZ(ax[0], ax[2], config=cfg) if kind == "plane" else Grid3D(ax[0], ax[1], ax[2], config=cfg)
         entries = []
         species, tg = run.species["name"], _to_global(run, a)

@@ -31,28 +31,19 @@ import numpy as np
 
 from screenlib.xdmf import atomic_write
 
+from .cg.fields import OUTPUT, OUTPUTS, TENSOR_COMPONENTS, VECTOR_COMPONENTS
+
+_BY_LENGTH = sorted(OUTPUTS, key=lambda o: len(o.name), reverse=True)   # longest name first
+
 # ---------------------------------------------------------------- what every array means
 FRAME_SCREEN = ("screen: x down the slope, y across the width, z normal to the screen into the "
                 "bed; origin on the screen's mean surface at the feed end (the run file's "
                 "screen_origin), not moving with the vibration")
 FRAME_GLOBAL = "global: the run file's frame (YADE's), as stored in the HDF5 file"
 
-# CG fields (postproc.cg) -> (unit, meaning); species fields (name_<species>) share the entry
-CG_ARRAYS = {
-    "density": ("kg/m^3", "CG (partial) mass density rho = sum m psi (thesis eq. 3.4)"),
-    "volume_fraction": ("1", "solid volume fraction phi = sum V psi (eq. 3.8)"),
-    "momentum": ("kg/(m^2 s)", "CG momentum density p = rho u (eq. 3.9)"),
-    "velocity": ("m/s", "CG velocity u = p / rho (eq. 3.10); NaN where rho = 0"),
-    "kinetic_stress": ("Pa", "kinetic stress sum m v'v' psi, compression positive (Weinhart et al. 2012)"),
-    "contact_stress": ("Pa", "contact stress -sum F b L, compression positive (Weinhart et al. 2012 eq. 26)"),
-    "stress": ("Pa", "total stress = kinetic + contact, compression positive"),
-    "temperature": ("m^2/s^2", "granular temperature tr(kinetic_stress) / (3 rho)"),
-    "boundary_force": ("N/m^3", "force density of the screen and walls on the particles (Weinhart et al. 2012 eq. 30)"),
-    "density_gradient": ("kg/m^4", "d rho / dx_j"),
-    "velocity_gradient": ("1/s", "du_i/dx_j, component dui_dxj; dux_dz is the shear rate"),
-    "shear_rate": ("1/s", "du_x/dz, the shear rate"),
-    "stress_divergence": ("N/m^3", "div of the stress"),
-}
+# CG fields (postproc.cg) -> (unit, meaning), from the field table (postproc.cg.fields.FIELDS:
+# every array CGFields.as_dict() writes); species fields (name_<species>) share the entry
+CG_ARRAYS = {o.name: (o.unit, o.doc) for o in OUTPUTS}
 PARTICLE_ARRAYS = {
     "velocity": ("m/s", "particle velocity (lab frame)"),
     "angular_velocity": ("rad/s", "particle angular velocity"),
@@ -69,10 +60,9 @@ TABLE_ARRAYS = {"z": ("m", "depth above the screen's mean surface (screen frame)
                 "x": ("m", "position down the slope (screen frame)"),
                 "y": ("m", "position across the width (screen frame)")}
 
-VECTOR_COMPONENTS = ("X", "Y", "Z")
-TENSOR_COMPONENTS = ("XX", "XY", "XZ", "YX", "YY", "YZ", "ZX", "ZY", "ZZ")
-GRADIENT_COMPONENTS = tuple("du%s_d%s" % (a, b) for a in "xyz" for b in "xyz")
-SCALAR_GRADIENT_COMPONENTS = ("d_dx", "d_dy", "d_dz")
+# component names (VECTOR_COMPONENTS, TENSOR_COMPONENTS: postproc.cg.fields), as FIELDS derives them
+GRADIENT_COMPONENTS = OUTPUT["velocity_gradient"].component_names          # dux_dx ... duz_dz
+SCALAR_GRADIENT_COMPONENTS = OUTPUT["density_gradient"].component_names    # d_dx d_dy d_dz
 # names ParaView derives for components: a real array named like this is ambiguous in the Calculator
 _CLASH = re.compile(r"_(x|y|z|\d+|magnitude|xx|xy|xz|yx|yy|yz|zx|zy|zz)$", re.IGNORECASE)
 
@@ -118,20 +108,26 @@ def _pad(a, axes, name):
     return out
 
 
+def _output_array(name):
+    """The CG output array (postproc.cg.fields.OUTPUTS) `name` is, or a species field of
+    (velocity_gradient_small -> velocity_gradient), or None."""
+    for o in _BY_LENGTH:
+        if name == o.name or name.startswith(o.name + "_"):
+            return o
+    return None
+
+
 def vtk_components(name, a, axes=(0, 1, 2)):
     """(array (n, c) or (n,), component names or None) for field `name` of shape (n, ...):
-    gradients get their full 3 (or 3x3) components, tensors flattened row-major."""
+    a derivative of FIELDS (a gradient: last axis over the kept coordinates `axes`) gets its
+    full 3 (or 3x3) components, padded with 0 along the averaged ones; otherwise vectors X Y Z,
+    tensors flattened row-major."""
     a = np.asarray(a)
-    base = name
-    for b in ("density_gradient", "velocity_gradient"):
-        if name == b or name.startswith(b + "_"):
-            base = b
     trail = a.shape[1:]
     n = a.shape[0]
-    if base == "velocity_gradient" and trail in ((3, len(axes)),):
-        return _pad(a, axes, name).reshape(n, 9), GRADIENT_COMPONENTS
-    if base == "density_gradient" and trail == (len(axes),):
-        return _pad(a, axes, name), SCALAR_GRADIENT_COMPONENTS
+    o = _output_array(name)
+    if o is not None and o.derivative is not None and trail == (3,) * o.rank + (len(axes),):
+        return _pad(a, axes, name).reshape(n, o.ncomp), o.component_names
     if trail == ():
         return a, None
     if trail == (3,):

@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, make_dataclass
+from dataclasses import dataclass, fields as _dc_fields, make_dataclass, replace
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -149,15 +150,97 @@ def _shear_rate(f):
 
 
 @dataclass(frozen=True)
+class ParticleArrays:
+    """What a particle field's weight sees, one row per particle (N,): mass [kg], volume [m^3]
+    (spheres), radius [m], velocity [m/s] (for a fluctuation field: v' about the kinetic
+    reference, see Field), angvel [rad/s]; and the contact halves the particles carry (K,):
+    owner (particle index) and normal (unit vector from the owner's centre to the contact
+    point; walls included), with per_particle(values) their sum per particle (N, ...)."""
+    mass: np.ndarray
+    volume: np.ndarray
+    radius: np.ndarray
+    velocity: np.ndarray
+    angvel: np.ndarray
+    owner: np.ndarray
+    normal: np.ndarray
+
+    def per_particle(self, values):
+        """sum over each particle's contact halves of values (K, ...) -> (N, ...)."""
+        out = np.zeros((self.mass.size,) + values.shape[1:])
+        np.add.at(out, self.owner, values)
+        return out
+
+
+@dataclass(frozen=True)
+class Segments:
+    """What a contact field's weight sees, one row per contact segment (K,): the force on the
+    segment's particle [N] and the segment's vector [m] (a branch, or centre to centre for
+    two particles of one constituent; `CoarseGrainer._contact_sums`)."""
+    force: np.ndarray
+    vector: np.ndarray
+
+
+@dataclass(frozen=True)
+class WallContacts:
+    """What a wall field's weight sees, one row per contact with the screen or a wall (K,): the
+    force on the particle [N], summed as point sources at the contact point."""
+    force: np.ndarray
+
+
+SOURCES = ("particle", "contact", "wall", "divergence", "derived")
+VECTOR_COMPONENTS = ("X", "Y", "Z")
+TENSOR_COMPONENTS = ("XX", "XY", "XZ", "YX", "YY", "YZ", "ZX", "ZY", "ZZ")
+
+
+@dataclass(frozen=True)
+class OutputArray:
+    """One array CGFields.as_dict() writes (VTK / CSV): a field or a field's gradient.  rank: of
+    the value without a derivative axis; derivative: None, or the symbol of the differentiated
+    quantity (the last axis is d/dx_k over the kept coordinates, written padded to x y z)."""
+    name: str
+    unit: str
+    doc: str
+    rank: int
+    derivative: str | None = None
+    field: "Field | None" = None
+
+    @property
+    def component_names(self):
+        """ParaView component names (None for a scalar): X Y Z; XX XY XZ YX ... ZZ (row-major,
+        ParaView's tensor order); a derivative's d<symbol><i>_d<k> (velocity: dux_dx dux_dy ...
+        duz_dz, a scalar's gradient: d_dx d_dy d_dz)."""
+        base = ((), VECTOR_COMPONENTS, TENSOR_COMPONENTS)[self.rank]
+        if self.derivative is None:
+            return base or None
+        return tuple("d%s%s_d%s" % (self.derivative, c.lower(), x) for c in (base or ("",)) for x in "xyz")
+
+    @property
+    def ncomp(self):
+        """Components per point in a 3D output."""
+        return len(self.component_names or ("",))
+
+
+@dataclass(frozen=True)
 class Field:
-    """One CG field.  source: where its additive sum comes from ("particle": point sources with
-    per-particle weights `weight(mass, volume, velocity)`, "contact": the contact line integrals,
-    "wall": the wall contacts' forces, "divergence": div sigma (optional, 3D), "derived": a
-    function `derive(CGFields)` of the additive ones); rank 0/1/2; symmetric rank-2 fields are
-    summed as 6 components; gradient: the analytic gradient wrt the kept coordinates is summed
-    too (field `<name>_gradient`, shape + (D,)); fluctuation: the weight takes the velocity
-    fluctuation about the kinetic reference (separately for the mixture and each constituent)
-    instead of the velocity; output: listed by CGFields.as_dict (VTK / CSV output)."""
+    """One CG field: its sum, its unit and its outputs (MercuryCG's StandardFields as a table).
+
+    source, and what `weight` receives (it returns (rows, components)):
+      "particle"   point sources psi(r - r_i), weight(ParticleArrays);
+      "contact"    contact line integrals (Weinhart et al. 2012 eq. 26), weight(Segments);
+      "wall"       point sources at the wall contact points, weight(WallContacts);
+      "divergence" div sigma (optional, 3D): the divergence of kinetic_stress and contact_stress;
+      "derived"    derive(CGFields), a function of the additive fields.
+    rank 0/1/2; `components` the summed count (symmetric rank-2 fields: 6).
+    gradient: the analytic gradient wrt the kept coordinates is summed too (`<name>_gradient`,
+    shape + (D,)), written when gradient_output (with gradient_unit, gradient_doc).
+    fluctuation: the weight sees the velocity fluctuation v' about the kinetic reference (the
+    mixture's for the mixture, the constituent's for its partial field) instead of v; with
+    kinetic_reference="point" it sees v and mean_flow(rho, p) is subtracted at the point.
+    derivative: the field's last axis is d/dx_k over the kept coordinates; the string is the
+    differentiated quantity's symbol in the component names (u -> dux_dz).
+    needs_gradients: a derived field that is None without gradients (for size estimates).
+    unit: SI, as written in the outputs ("1" = dimensionless); doc: the one-line meaning the
+    outputs write (and the property's docstring); output: written by CGFields.as_dict."""
     name: str
     rank: int
     source: str
@@ -169,42 +252,93 @@ class Field:
     derive: object = None
     output: bool = True
     doc: str = ""
+    unit: str = ""
+    gradient_unit: str = ""
+    gradient_doc: str = ""
+    mean_flow: object = None
+    derivative: str | None = None
+    needs_gradients: bool = False
+
+    def __post_init__(self):
+        if self.source not in SOURCES or self.rank not in (0, 1, 2):
+            raise ValueError("Field %s: source one of %s, rank 0-2" % (self.name, SOURCES))
+        if self.source in ("particle", "contact", "wall") and self.weight is None:
+            raise ValueError("Field %s: a %s field needs weight" % (self.name, self.source))
+        if self.fluctuation and self.mean_flow is None:
+            raise ValueError("Field %s: a fluctuation field needs mean_flow" % self.name)
 
     @property
-    def ncomp(self):
+    def components(self):
+        """Components summed per point: 1, 3, 6 (symmetric) or 9."""
         return (1, 3, 6 if self.symmetric else 9)[self.rank]
+
+    ncomp = components
 
     @property
     def additive(self):
         return self.source != "derived"
 
+    def outputs(self):
+        """The OutputArrays this field writes: itself, then its gradient."""
+        out = []
+        if self.output:
+            r = self.rank - (self.derivative is not None)
+            out.append(OutputArray(self.name, self.unit, self.doc, r, self.derivative, self))
+        if self.gradient_output:
+            out.append(OutputArray(self.name + "_gradient", self.gradient_unit, self.gradient_doc,
+                                   self.rank, "", self))
+        return out
 
-# Adding a field = one entry here (MercuryDPM CG's Fields axis).  Order = CGFields' positional order.
+
+# Adding a field = one entry here (MercuryDPM CG's Fields axis).  Order = CGFields' positional
+# order and the outputs' order.  Citations: thesis = sec. 3.2.1; Weinhart et al. 2012.
 FIELDS = (
     Field("density", 0, "particle", gradient=True, gradient_output=True,
-          weight=lambda m, V, v: m[:, None], doc="rho = sum m_i psi_i (eq. 3.4) [kg/m^3]"),
-    Field("volume_fraction", 0, "particle", weight=lambda m, V, v: V[:, None],
-          doc="phi = sum V_i psi_i (eq. 3.8)"),
-    Field("momentum", 1, "particle", gradient=True, weight=lambda m, V, v: m[:, None] * v,
-          doc="p = sum m_i v_i psi_i (eq. 3.9) [kg/(m^2 s)]"),
+          weight=lambda p: p.mass[:, None], unit="kg/m^3",
+          doc="CG (partial) mass density rho = sum m psi (thesis eq. 3.4)",
+          gradient_unit="kg/m^4", gradient_doc="d rho / dx_j"),
+    Field("volume_fraction", 0, "particle", weight=lambda p: p.volume[:, None], unit="1",
+          doc="solid volume fraction phi = sum V psi (eq. 3.8)"),
+    Field("momentum", 1, "particle", gradient=True, weight=lambda p: p.mass[:, None] * p.velocity,
+          unit="kg/(m^2 s)", doc="CG momentum density p = rho u (eq. 3.9)"),
+    # v' about the kinetic reference; "point": eq. 5.7, K = sum m v v psi - rho u u
     Field("kinetic_stress", 2, "particle", symmetric=True, fluctuation=True,
-          weight=lambda m, V, v: m[:, None] * _sym6(v),
-          doc="sum m_i v'_i v'_i psi_i, v' about the kinetic reference (eq. 5.7 for 'point') [Pa]"),
-    Field("contact_stress", 2, "contact", doc="- sum F (x) b L over contact halves (Weinhart 2012 eq. 26) [Pa]"),
-    Field("boundary_force", 1, "wall", doc="t = sum F_w psi(r - c_w) (Weinhart 2012 eq. 30) [N/m^3]"),
-    Field("stress_divergence", 1, "divergence", doc="div sigma (stress_divergence=True, 3D) [N/m^3]"),
-    Field("velocity", 1, "derived", derive=_velocity, doc="u = p / rho (eq. 3.10); NaN where rho = 0 [m/s]"),
-    Field("stress", 2, "derived", derive=lambda f: f.kinetic_stress + f.contact_stress,
-          doc="kinetic + contact stress, compression-positive [Pa]"),
-    Field("temperature", 0, "derived", derive=_temperature,
-          doc="T = tr(kinetic stress) / (3 rho); NaN where rho = 0 [m^2/s^2]"),
-    Field("velocity_gradient", 2, "derived", derive=_velocity_gradient,
-          doc="du_a/dx_k (M, 3, D) from the analytic derivative of psi [1/s]"),
-    Field("shear_rate", 0, "derived", derive=_shear_rate,
-          doc="du_x/dz (M,) if z is kept [1/s]"),
+          weight=lambda p: p.mass[:, None] * _sym6(p.velocity), mean_flow=lambda rho, p: _outer_over(p, rho),
+          unit="Pa", doc="kinetic stress sum m v'v' psi, compression positive (Weinhart et al. 2012)"),
+    # compression-positive: minus the tension-positive tensor of Weinhart et al. 2012 eq. 26
+    Field("contact_stress", 2, "contact", weight=lambda s: -(s.force[:, :, None] * s.vector[:, None, :]).reshape(-1, 9),
+          unit="Pa", doc="contact stress -sum F b L, compression positive (Weinhart et al. 2012 eq. 26)"),
+    Field("boundary_force", 1, "wall", weight=lambda w: w.force, unit="N/m^3",
+          doc="force density of the screen and walls on the particles (Weinhart et al. 2012 eq. 30)"),
+    Field("stress_divergence", 1, "divergence", unit="N/m^3", doc="div of the stress"),
+    Field("velocity", 1, "derived", derive=_velocity, unit="m/s",
+          doc="CG velocity u = p / rho (eq. 3.10); NaN where rho = 0"),
+    Field("stress", 2, "derived", derive=lambda f: f.kinetic_stress + f.contact_stress, unit="Pa",
+          doc="total stress = kinetic + contact, compression positive"),
+    Field("temperature", 0, "derived", derive=_temperature, unit="m^2/s^2",
+          doc="granular temperature tr(kinetic_stress) / (3 rho)"),
+    Field("velocity_gradient", 2, "derived", derive=_velocity_gradient, derivative="u",
+          needs_gradients=True, unit="1/s", doc="du_i/dx_j, component dui_dxj; dux_dz is the shear rate"),
+    Field("shear_rate", 0, "derived", derive=_shear_rate, needs_gradients=True, unit="1/s",
+          doc="du_x/dz, the shear rate"),
 )
 FIELD = {f.name: f for f in FIELDS}
 PARTICLE_FIELDS = tuple(f for f in FIELDS if f.source == "particle")
+OUTPUTS = tuple(o for f in FIELDS for o in f.outputs())
+OUTPUT = {o.name: o for o in OUTPUTS}
+
+
+def components_per_point(gradients=True, stress_divergence=False):
+    """Components one constituent's CGFields.as_dict() writes per point of a 3D output (the
+    grid-size estimate of `screenflow post grid`)."""
+    n = 0
+    for o in OUTPUTS:
+        f = o.field
+        if (f.source == "divergence" and not stress_divergence) or \
+                ((o.derivative is not None or f.needs_gradients) and not gradients):
+            continue
+        n += o.ncomp
+    return n
 
 
 def _additive_names():
@@ -225,13 +359,12 @@ class _FieldsBase:
 
     def as_dict(self):
         """name -> array, every output field of FIELDS that is available (derived ones included;
-        a field's gradient right after it), for output."""
+        a field's gradient right after it), for output (OUTPUTS: units, component names)."""
         d = {}
-        for f in FIELDS:
-            for name, want in ((f.name, f.output), (f.name + "_gradient", f.gradient_output)):
-                v = getattr(self, name, None) if want else None
-                if v is not None:
-                    d[name] = v
+        for o in OUTPUTS:
+            v = getattr(self, o.name, None)
+            if v is not None:
+                d[o.name] = v
         return d
 
     @staticmethod
@@ -260,7 +393,7 @@ def _make_fields_class():
     cls = make_dataclass("CGFields", spec, bases=(_FieldsBase,))
     for f in FIELDS:
         if f.source == "derived":
-            setattr(cls, f.name, property(f.derive, doc=f.doc))
+            setattr(cls, f.name, property(f.derive, doc="%s [%s]" % (f.doc, f.unit)))
     cls.__module__ = __name__
     cls.__doc__ = _FieldsBase.__doc__
     return cls
@@ -270,47 +403,52 @@ CGFields = _make_fields_class()
 
 
 class _Columns:
-    """Column layout of the per-particle weight matrix, derived from FIELDS: one block per
-    particle field (two for fluctuation fields: about the mixture's and the constituent's
-    reference), the gradient columns, and for stress_divergence the full 9-component kinetic
-    weights of both references."""
+    """Column layout of one source's weight matrix, derived from FIELDS: one block per field of
+    that source (two for fluctuation fields: about the mixture's and the constituent's
+    reference); for particles also the gradient columns and, for stress_divergence, the full
+    9-component kinetic weights m v' v' of both references (their gradients give div K)."""
 
-    def __init__(self, want_div):
+    def __init__(self, source="particle", want_div=False):
+        self.fields = tuple(f for f in FIELDS if f.source == source)
         self.blocks = {}            # (name, ref) -> slice; ref "mix" / "par" / None
         off = 0
-        for f in PARTICLE_FIELDS:
+        for f in self.fields:
             for ref in (("mix", "par") if f.fluctuation else (None,)):
-                self.blocks[(f.name, ref)] = slice(off, off + f.ncomp)
-                off += f.ncomp
+                self.blocks[(f.name, ref)] = slice(off, off + f.components)
+                off += f.components
         self.grad = {}              # name -> positions in grad_cols
         cols = []
-        for f in PARTICLE_FIELDS:
+        for f in self.fields:
             if f.gradient:
                 s = self.blocks[(f.name, None)]
-                self.grad[f.name] = slice(len(cols), len(cols) + f.ncomp)
+                self.grad[f.name] = slice(len(cols), len(cols) + f.components)
                 cols += list(range(s.start, s.stop))
-        self.div = {}
+        self.div = {}               # ref -> columns of m v' v' in the weights / in grad_cols
+        self.grad_div = {}
         if want_div:
             for ref in ("mix", "par"):
                 self.div[ref] = slice(off, off + 9)
+                self.grad_div[ref] = slice(len(cols), len(cols) + 9)
+                cols += list(range(off, off + 9))
                 off += 9
         self.n = off
-        self.grad_cols = cols + [c for ref in ("mix", "par") if ref in self.div
-                                 for c in range(self.div[ref].start, self.div[ref].stop)]
+        self.grad_cols = cols
 
-    def weights(self, mass, vol, vel, fluct):
-        """(N, n) weights; fluct {"mix": v', "par": v'} the fluctuation velocities."""
+    def weights(self, arrays, fluct=None):
+        """(rows, n) weights; fluct {"mix": v', "par": v'}: the fluctuation velocities."""
         cols = []
         for (name, ref) in self.blocks:
-            f = FIELD[name]
-            cols.append(f.weight(mass, vol, fluct[ref] if ref else vel))
+            a = arrays if ref is None else replace(arrays, velocity=fluct[ref])
+            cols.append(FIELD[name].weight(a))
         for ref in self.div:
             v = fluct[ref]
-            cols.append(mass[:, None] * (v[:, :, None] * v[:, None, :]).reshape(-1, 9))
-        return np.column_stack(cols) if cols else np.zeros((mass.size, 0))
+            cols.append(arrays.mass[:, None] * (v[:, :, None] * v[:, None, :]).reshape(-1, 9))
+        if not cols:
+            return np.zeros((len(getattr(arrays, _dc_fields(arrays)[0].name)), 0))
+        return np.column_stack(cols)
 
     def value(self, res, name, ref=None):
-        """(M, G, shape) of a particle field from the summed columns."""
+        """(M, G, shape) of a field from the summed columns."""
         f = FIELD[name]
         a = res[:, :, self.blocks[(name, ref)]]
         if f.rank == 0:
@@ -330,6 +468,7 @@ def _particles(particles):
     pos = _as("particles['pos']", particles["pos"], (None, 3))
     N = pos.shape[0]
     vel = _as("particles['vel']", particles.get("vel", np.zeros((N, 3))), (N, 3))
+    angvel = _as("particles['angvel']", particles.get("angvel", np.zeros((N, 3))), (N, 3))
     mass = _as("particles['mass']", particles["mass"], (N,))
     radius = _as("particles['radius']", particles["radius"], (N,))
     if np.any(mass < 0) or np.any(radius < 0):
@@ -338,7 +477,7 @@ def _particles(particles):
     if N and species.min() < 0:
         raise ValueError("particles['species']: negative species index")
     ids = _as("particles['id']", particles.get("id", np.arange(N)), (N,), np.int64)
-    return pos, vel, mass, radius, species, ids
+    return pos, vel, angvel, mass, radius, species, ids
 
 
 def _contacts(contacts, ids, N):
@@ -542,9 +681,9 @@ class CoarseGrainer(Compute):
 
         return self._sum(cells, xk - c, xk + c, terms, nout, group, G, label)
 
-    def _segments(self, cells, start, B, W, group, G, div=False):
+    def _segments(self, cells, start, B, W, group, G, div=False, t0=0):
         """sum_s W_s L_s(p) over segments start + [0,1] B, W (K, F); with div (3D): also
-        div = sum_s T_s . grad L_s, with T = W[:, :9] reshaped (3, 3), appended as 3 columns."""
+        div = sum_s T_s . grad L_s, with T = W[:, t0:t0 + 9] reshaped (3, 3), appended as 3 columns."""
         k = self.kernel
         ax = list(self.axes)
         D = len(ax)
@@ -581,7 +720,7 @@ class CoarseGrainer(Compute):
                 out = [(L, Wi, slice(0, F))]
                 # d sigma_ij / d x_j = sum_j T_ij dL/dx_j  -> columns F + i
                 for j in range(3):
-                    out.append((gL[:, j], Wi[:, [0 * 3 + j, 1 * 3 + j, 2 * 3 + j]],
+                    out.append((gL[:, j], Wi[:, [t0 + 0 * 3 + j, t0 + 1 * 3 + j, t0 + 2 * 3 + j]],
                                 slice(F, F + 3)))
                 return out
             ins = inside[idx][s]
@@ -887,38 +1026,49 @@ class CoarseGrainer(Compute):
     # ---------------------------------------------------------------------------------
     def compute(self, particles, contacts, points, cell=None, cell_origin=None):
         """Coarse-grain one frame at points (M, len(axes)) [m].  particles: dict with pos, vel,
-        mass, radius, species (and id if contacts refer to ids); contacts: dict with id1, id2,
-        force, branch1, branch2 (schema layout) or None; cell: periodic lengths (3,) along the
-        coordinate axes of the arrays (0 = not periodic): periodic images within the kernel's
-        reach are added (the periodic box starts at cell_origin, default 0).  Returns self."""
+        mass, radius, species (and id if contacts refer to ids; angvel if a field needs it, else
+        0); contacts: dict with id1, id2, force, branch1, branch2 (schema layout) or None; cell:
+        periodic lengths (3,) along the coordinate axes of the arrays (0 = not periodic):
+        periodic images within the kernel's reach are added (the periodic box starts at
+        cell_origin, default 0).  Returns self."""
         with single_threaded_blas():
             return self._compute(particles, contacts, points, cell, cell_origin)
 
     def _compute(self, particles, contacts, points, cell=None, cell_origin=None):
-        """Coarse-grain one frame at points (M, len(axes)) [m].  particles: dict with pos, vel,
-        mass, radius, species (and id if contacts refer to ids); contacts: dict with id1, id2,
-        force, branch1, branch2 (schema layout) or None; cell: periodic lengths (3,) along the
-        coordinate axes of the arrays (0 = not periodic): periodic images within the kernel's
-        reach are added (the periodic box starts at cell_origin, default 0).  Returns self."""
+        """compute's steps: the frame's inputs, then the sums of each source of FIELDS (the
+        contacts on a thread of their own for profiles), assembled into the constituents' and
+        the mixture's fields."""
+        fr = self._frame(particles, contacts, points, cell, cell_origin)
+        fut = None
+        if len(self.axes) == 1 and self.workers > 1 and fr.C:
+            pool = ThreadPoolExecutor(1)
+            fut = pool.submit(self._contact_sums, fr)
+            pool.shutdown(wait=False)        # the thread ends with its task, whatever happens here
+        part = self._particle_sums(fr)
+        cont = fut.result() if fut is not None else self._contact_sums(fr)
+        self._assemble(fr.G, part, cont, self._wall_sums(fr))
+        return self
+
+    def _frame(self, particles, contacts, points, cell, cell_origin):
+        """One frame's inputs, checked, folded into the periodic cell (with the particles'
+        periodic images), the contacts' constituents and points, the arrays particle weights
+        see, and the pair engine's cell list over the points on demand (fr.cells())."""
         k = self.kernel
-        pos, vel, mass, radius, species, ids = _particles(particles)
+        pos, vel, angvel, mass, radius, species, ids = _particles(particles)
         N = pos.shape[0]
         i1, i2, force, b1, b2 = _contacts(contacts, ids, N)
-        D = len(self.axes)
-        pts = _as("points", points, (None, D))
+        pts = _as("points", points, (None, len(self.axes)))
         self.points = pts
         cell = np.zeros(3) if cell is None else _as("cell", cell, (3,))
         if np.any(cell < 0):
             raise ValueError("cell: periodic lengths must be >= 0 (0 = not periodic), got %s" % (cell,))
-        if np.any(cell < 0):
-            raise ValueError("cell: periodic lengths must be >= 0")
         G = int(species.max()) + 1 if N else 1
         self.n_species = G
         corg = np.zeros(3) if cell_origin is None else _as("cell_origin", cell_origin, (3,))
         pos = _wrap(pos, cell, corg)
         reach = k.reach * 1.000001
-        vol = 4.0 / 3.0 * math.pi * radius ** 3
-
+        C = i1.size
+        cont = i2 >= 0
         _cells = []
 
         def cells():                                      # the pair engine's cell list, on demand
@@ -926,129 +1076,152 @@ class CoarseGrainer(Compute):
                 _cells.append(CellList(pts, self._cell_size(pts)))
             return _cells[0]
 
-        rect = rectilinear(pts) if self.engine == "auto" else None
-        # (3) contacts, independent of the particle sums: on a thread of their own for profiles
-        C = i1.size
-        cont = i2 >= 0
-        sp1 = species[i1] if C else np.zeros(0, np.int64)
-        sp2 = np.where(cont, species[np.maximum(i2, 0)], -1) if C else np.zeros(0, np.int64)
-        cp = pos[i1] + b1 if C else np.zeros((0, 3))
-
-        def contact_part():
-            # segments with their tensors -F (x) B (compression-positive)
-            cross = np.linalg.norm(np.cross(b1, b2), axis=1) if C else np.zeros(0)
-            collinear = cross <= 1e-9 * np.linalg.norm(b1, axis=1) * np.linalg.norm(b2, axis=1) + 1e-300
-            merge = cont & (sp1 == sp2) & collinear
-            half2 = cont & ~merge
-            seg_start = np.concatenate([pos[i1][merge], pos[i1][~merge], (cp - b2)[half2]])
-            seg_B = np.concatenate([(b1 - b2)[merge], b1[~merge], b2[half2]])
-            seg_F = np.concatenate([force[merge], force[~merge], -force[half2]])
-            seg_g = np.concatenate([sp1[merge], sp1[~merge], sp2[half2]]).astype(np.int64)
-            T = -(seg_F[:, :, None] * seg_B[:, None, :]).reshape(-1, 9)
-            sidx, sshift = _images(seg_start, seg_start + seg_B, cell, reach, corg)
-            if rect is not None and not self.want_div and self.line_rule != "exact":
-                cs = self._grid_segments(rect, cells, seg_start[sidx] + sshift, seg_B[sidx], T[sidx],
-                                         seg_g[sidx], G)
-            else:
-                cs = self._segments(cells(), seg_start[sidx] + sshift, seg_B[sidx], T[sidx], seg_g[sidx], G,
-                                    div=self.want_div)
-            return cs
-
-        fut = None
-        if len(self.axes) == 1 and self.workers > 1 and i1.size:
-            pool = ThreadPoolExecutor(1)
-            fut = pool.submit(contact_part)
-            pool.shutdown(wait=False)        # the thread ends with its task, whatever happens here
-        # (1) the fluctuation velocities: about the CG velocity at every particle's own position
-        #     (the view's kernel or the 3D one; mixture and constituent), or none ("point": the
-        #     momentum flux is summed and rho u u at the point subtracted below)
-        point = self.kinetic_reference == "point"
+        # contact halves (walls included): owner and unit normal, centre -> contact point
+        owner = np.concatenate([i1, i2[cont]])
+        branch = np.concatenate([b1, b2[cont]])
+        blen = np.linalg.norm(branch, axis=1)[:, None]
+        normal = np.divide(branch, blen, out=np.zeros_like(branch), where=blen > 0)
+        vol = 4.0 / 3.0 * math.pi * radius ** 3
         pidx, pshift = _images(pos, pos, cell, reach, corg)
-        xp = pos[pidx] + pshift
-        gp = species[pidx]
-        if N and not point:
-            mv = np.column_stack([mass, mass[:, None] * vel])[pidx]
-            if self.kinetic_reference == "view" and len(self.axes) < 3:
-                at = self._view_at_particles(pos, xp, mv, gp, G)
-            elif self.engine == "pairs":
-                self_cells = CellList(pos, k.reach / 2)
-                full = CoarseGrainer(k.width, k.cutoff, gradients=False, workers=self.workers,
-                                     chunk_pairs=self.chunk_pairs)
-                at = full._point_sources(self_cells, xp, mv, gp, G, label="velocity at particles")
-            else:
-                at = block_sum(k, pos, xp, mv, gp, G, workers=self.workers, self_sources=N)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                u_part = at[:, :, 1:] / at[:, :, :1]            # (N, G, 3) constituent
-                mix = at.sum(1)
-                u_mix = mix[:, 1:] / mix[:, :1]
-            u_own = u_part[np.arange(N), species]
-            fluct = {"mix": vel - np.nan_to_num(u_mix), "par": vel - np.nan_to_num(u_own)}
+        return SimpleNamespace(
+            N=N, G=G, C=C, pos=pos, vel=vel, mass=mass, species=species, pts=pts, cell=cell,
+            corg=corg, reach=reach, cells=cells, rect=rectilinear(pts) if self.engine == "auto" else None,
+            i1=i1, force=force, b1=b1, b2=b2, cont=cont,
+            sp1=species[i1] if C else np.zeros(0, np.int64),
+            sp2=np.where(cont, species[np.maximum(i2, 0)], -1) if C else np.zeros(0, np.int64),
+            cp=pos[i1] + b1 if C else np.zeros((0, 3)),
+            pidx=pidx, xp=pos[pidx] + pshift, gp=species[pidx],
+            particles=ParticleArrays(mass, vol, radius, vel, angvel, owner, normal))
+
+    def _fluctuations(self, fr):
+        """The velocities fluctuation fields see: v' = v - u(r_i) about the CG velocity at each
+        particle's own position (the view's kernel or the 3D one; "mix" the mixture's, "par" the
+        particle's constituent's), or v itself for "point" (the mean flow is taken off at the
+        point, _about_the_point)."""
+        k, N, G, vel = self.kernel, fr.N, fr.G, fr.vel
+        if not N or self.kinetic_reference == "point":
+            return {"mix": vel, "par": vel}
+        mv = np.column_stack([fr.mass, fr.mass[:, None] * vel])[fr.pidx]
+        if self.kinetic_reference == "view" and len(self.axes) < 3:
+            at = self._view_at_particles(fr.pos, fr.xp, mv, fr.gp, G)
+        elif self.engine == "pairs":
+            self_cells = CellList(fr.pos, k.reach / 2)
+            full = CoarseGrainer(k.width, k.cutoff, gradients=False, workers=self.workers,
+                                 chunk_pairs=self.chunk_pairs)
+            at = full._point_sources(self_cells, fr.xp, mv, fr.gp, G, label="velocity at particles")
         else:
-            fluct = {"mix": vel, "par": vel}
-        # (2) particle fields: the weight columns of FIELDS (_Columns), summed at the points
-        lay = _Columns(self.want_div)
-        W = lay.weights(mass, vol, vel, fluct)[pidx]
+            at = block_sum(k, fr.pos, fr.xp, mv, fr.gp, G, workers=self.workers, self_sources=N)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u_part = at[:, :, 1:] / at[:, :, :1]            # (N, G, 3) constituent
+            mix = at.sum(1)
+            u_mix = mix[:, 1:] / mix[:, :1]
+        u_own = u_part[np.arange(N), fr.species]
+        return {"mix": vel - np.nan_to_num(u_mix), "par": vel - np.nan_to_num(u_own)}
+
+    def _particle_sums(self, fr):
+        """Particle fields: the weights of FIELDS' particle entries (_Columns) summed as point
+        sources at the points, per constituent (M, G, shape), keyed (name, ref) (ref "mix" /
+        "par" for fluctuation fields, else None); their gradients; div of m v' v' per reference
+        for stress_divergence."""
+        M, G, D = fr.pts.shape[0], fr.G, len(self.axes)
+        lay = _Columns("particle", self.want_div)
+        W = lay.weights(fr.particles, self._fluctuations(fr))[fr.pidx]
         grad_cols = lay.grad_cols if (self.gradients or self.want_div) else None
-        if rect is not None:
-            res = self._grid_point_sources(rect, xp, W, gp, G, grad_cols=grad_cols)
+        if fr.rect is not None:
+            res = self._grid_point_sources(fr.rect, fr.xp, W, fr.gp, G, grad_cols=grad_cols)
         else:
-            res = self._point_sources(cells(), xp, W, gp, G, grad_cols=grad_cols)
-        M = pts.shape[0]
-        val = {f.name: lay.value(res, f.name) for f in PARTICLE_FIELDS if not f.fluctuation}
-        kin_mix = lay.value(res, "kinetic_stress", "mix")
-        kin_par = lay.value(res, "kinetic_stress", "par")
-        grads = {}
+            res = self._point_sources(fr.cells(), fr.xp, W, fr.gp, G, grad_cols=grad_cols)
+        val = {key: lay.value(res, *key) for key in lay.blocks}
+        grads, div_kin = {}, {}
         if grad_cols is not None:
             g = res[:, :, lay.n:].reshape(M, G, D, len(grad_cols))
             for name, sl in lay.grad.items():        # (M, G, shape..., D)
                 gg = np.moveaxis(g[:, :, :, sl], 2, -1)
                 grads[name] = gg[:, :, 0] if FIELD[name].rank == 0 else gg
-            if self.want_div:
-                nd = len(grad_cols) - 18
-                dkm = g[:, :, :, nd:nd + 9].reshape(M, G, 3, 3, 3)     # (M, G, deriv j, i, jj)
-                dkp = g[:, :, :, nd + 9:].reshape(M, G, 3, 3, 3)
-                div_kin_m = np.einsum("mgjij->mgi", dkm)               # sum_j d/dx_j (m v'_i v'_j)
-                div_kin_p = np.einsum("mgjij->mgi", dkp)
-        rho, mom = val["density"], val["momentum"]
-        if point:
-            # eq. 5.7: K = sum m v v psi - rho u u = flux - p p / rho at the point, per constituent
-            # and for the mixture (its flux is the constituents' sum); div(p p / rho) likewise
-            kin_mix = kin_mix.sum(1, keepdims=True) - _outer_over(mom.sum(1, keepdims=True), rho.sum(1, keepdims=True))
-            kin_par = kin_par - _outer_over(mom, rho)
-            if self.want_div:
-                div_kin_m = div_kin_m.sum(1, keepdims=True) - _div_outer_over(
-                    mom.sum(1, keepdims=True), rho.sum(1, keepdims=True),
-                    grads["momentum"].sum(1, keepdims=True), grads["density"].sum(1, keepdims=True))
-                div_kin_p = div_kin_p - _div_outer_over(mom, rho, grads["momentum"], grads["density"])
-        if fut is not None:
-            cs = fut.result()
+            for ref, sl in lay.grad_div.items():     # (M, G, deriv j, i, jj) -> sum_j d/dx_j (m v'_i v'_j)
+                div_kin[ref] = np.einsum("mgjij->mgi", g[:, :, :, sl].reshape(M, G, 3, 3, 3))
+        if self.kinetic_reference == "point":
+            self._about_the_point(val, grads, div_kin)
+        return val, grads, div_kin
+
+    @staticmethod
+    def _about_the_point(val, grads, div_kin):
+        """kinetic_reference="point" (thesis eq. 5.7): a fluctuation field was summed with v; take
+        its mean flow's part at the point off (mean_flow(rho, p): rho u u for the kinetic
+        stress), per constituent and for the mixture (whose flux is the constituents' sum); the
+        divergence likewise, with div(p p / rho)."""
+        rho, mom = val[("density", None)], val[("momentum", None)]
+
+        def tot(a):
+            return a.sum(1, keepdims=True)
+        for f in FIELDS:
+            if f.fluctuation:
+                val[(f.name, "mix")] = tot(val[(f.name, "mix")]) - f.mean_flow(tot(rho), tot(mom))
+                val[(f.name, "par")] = val[(f.name, "par")] - f.mean_flow(rho, mom)
+        if div_kin:
+            dp, dr = grads["momentum"], grads["density"]
+            div_kin["mix"] = tot(div_kin["mix"]) - _div_outer_over(tot(mom), tot(rho), tot(dp), tot(dr))
+            div_kin["par"] = div_kin["par"] - _div_outer_over(mom, rho, dp, dr)
+
+    def _contact_sums(self, fr):
+        """Contact fields: the weights of FIELDS' contact entries on the contact segments, as line
+        integrals (Weinhart et al. 2012 eq. 26; Tunuguntla et al. 2016 eq. 12 for the split): a
+        contact between two particles of one constituent with collinear branches is one segment
+        centre to centre, otherwise each particle's half (its branch, the force on it) is a
+        segment of its constituent.  Returns ({name: (M, G, shape)}, div of contact_stress
+        (M, G, 3) or None)."""
+        lay = _Columns("contact")
+        pos, i1, b1, b2, force, cont, sp1, sp2 = fr.pos, fr.i1, fr.b1, fr.b2, fr.force, fr.cont, fr.sp1, fr.sp2
+        cross = np.linalg.norm(np.cross(b1, b2), axis=1) if fr.C else np.zeros(0)
+        collinear = cross <= 1e-9 * np.linalg.norm(b1, axis=1) * np.linalg.norm(b2, axis=1) + 1e-300
+        merge = cont & (sp1 == sp2) & collinear
+        half2 = cont & ~merge
+        start = np.concatenate([pos[i1][merge], pos[i1][~merge], (fr.cp - b2)[half2]])
+        B = np.concatenate([(b1 - b2)[merge], b1[~merge], b2[half2]])
+        F = np.concatenate([force[merge], force[~merge], -force[half2]])
+        g = np.concatenate([sp1[merge], sp1[~merge], sp2[half2]]).astype(np.int64)
+        W = lay.weights(Segments(F, B))
+        sidx, sshift = _images(start, start + B, fr.cell, fr.reach, fr.corg)
+        args = (start[sidx] + sshift, B[sidx], W[sidx], g[sidx], fr.G)
+        if fr.rect is not None and not self.want_div and self.line_rule != "exact":
+            cs = self._grid_segments(fr.rect, fr.cells, *args)
         else:
-            cs = contact_part()
-        csig = cs[:, :, :9].reshape(M, G, 3, 3)
-        # (4) boundary force density of the screen / walls at their contact points
-        wall = ~cont
-        widx, wshift = _images(cp[wall], cp[wall], cell, reach, corg)
-        wargs = (cp[wall][widx] + wshift, force[wall][widx], sp1[wall][widx], G)
-        bf = self._grid_point_sources(rect, *wargs) if rect is not None else \
-            self._point_sources(cells(), *wargs, label="walls")
-        # assemble: partial fields per constituent g, mixture = sum (kinetic about the mixture)
-        per = dict(val, contact_stress=csig, boundary_force=bf)
+            cs = self._segments(fr.cells(), *args, div=self.want_div,
+                                t0=lay.blocks[("contact_stress", None)].start)
+        val = {name: lay.value(cs, name) for name, _ in lay.blocks}
+        return val, (cs[:, :, lay.n:lay.n + 3] if self.want_div else None)
+
+    def _wall_sums(self, fr):
+        """Wall fields: the weights of FIELDS' wall entries as point sources at the contact points
+        with the screen / walls (id2 = -1), e.g. t = sum F_w psi(r - c_w) (Weinhart et al. 2012
+        eq. 30).  Returns {name: (M, G, shape)}."""
+        lay = _Columns("wall")
+        wall = ~fr.cont
+        W = lay.weights(WallContacts(fr.force[wall]))
+        widx, wshift = _images(fr.cp[wall], fr.cp[wall], fr.cell, fr.reach, fr.corg)
+        args = (fr.cp[wall][widx] + wshift, W[widx], fr.sp1[wall][widx], fr.G)
+        res = self._grid_point_sources(fr.rect, *args) if fr.rect is not None else \
+            self._point_sources(fr.cells(), *args, label="walls")
+        return {name: lay.value(res, name) for name, _ in lay.blocks}
+
+    def _assemble(self, G, part, cont, wall):
+        """The partial fields of each constituent g and the mixture's: the sum over g (for a
+        fluctuation field, of its sums about the mixture's reference)."""
+        val, grads, div_kin = part
+        cval, cdiv = cont
+        per = {name: v for (name, ref), v in val.items() if ref != "mix"}
+        mix = {name: v for (name, ref), v in val.items() if ref == "mix"}
+        per.update(cval)
+        per.update(wall)
         if self.gradients:
             per.update({n + "_gradient": v for n, v in grads.items()})
         if self.want_div:
-            per["stress_divergence"] = div_kin_p + cs[:, :, 9:12]
-
-        def pick(gi):
-            kw = {n: v[:, gi] for n, v in per.items()}
-            kw["kinetic_stress"] = kin_par[:, gi]
-            return CGFields(self.axes, **kw)
-        self._partial = [pick(gi) for gi in range(G)]
-        tot = {n: v.sum(1) for n, v in per.items()}
-        tot["kinetic_stress"] = kin_mix.sum(1)
+            per["stress_divergence"] = div_kin["par"] + cdiv
+        self._partial = [CGFields(self.axes, **{n: v[:, gi] for n, v in per.items()}) for gi in range(G)]
+        tot = {n: (mix[n] if n in mix else v).sum(1) for n, v in per.items() if n != "stress_divergence"}
         if self.want_div:
-            tot["stress_divergence"] = div_kin_m.sum(1) + cs[:, :, 9:12].sum(1)
+            tot["stress_divergence"] = div_kin["mix"].sum(1) + cdiv.sum(1)
         self._total = CGFields(self.axes, **tot)
-        return self
 
     def _cell_size(self, pts):
         """Cells of about a quarter of the reach; on a lattice axis, a whole number of spacings
