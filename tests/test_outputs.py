@@ -213,20 +213,63 @@ def test_snapshot_draws_particles_plate_and_a_field(tmp_path):
     assert r.returncode == 2 and "--frame 7" in r.stderr
 
 
-def test_docs_list_every_array():
-    from postproc import vtkio
+def _doc_rows():
+    """docs/outputs.md's array tables: name -> the units it is listed with."""
     text = open(os.path.join(ROOT, "docs", "outputs.md")).read()
     rows = {}
     for line in text.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if len(cells) == 3 and cells[0].startswith("`"):
             rows.setdefault(cells[0].strip("`"), set()).add(cells[1])
+    return rows
+
+
+def test_docs_list_every_array():
+    from postproc import vtkio
+    rows = _doc_rows()
     tables = [vtkio.CG_ARRAYS, vtkio.PARTICLE_ARRAYS, vtkio.SCREEN_ARRAYS]
     tables.append({k: (u, m) for k, (_, u, m) in xdmf.CONTACT_ARRAYS.items()})
     tables.append({k: (u, m) for k, (_, u, m) in xdmf.PARTICLE_ARRAYS.items()})
     for t in tables:
         for name, (unit, _) in t.items():
             assert unit in rows.get(name, set()), "docs/outputs.md: %s [%s] missing" % (name, unit)
+
+
+def test_fields_own_their_units_components_and_doc_rows():
+    """postproc.cg.fields.FIELDS <-> what the VTK files say <-> docs/outputs.md: every array
+    CGFields writes (FIELDS' outputs) has an SI unit and a meaning, a row in the docs with that
+    unit, the unit and meaning in the files' array_unit / array_meaning (also as a species
+    field), and the component names its rank gives; what a computed frame writes is exactly
+    that list, and post grid's size estimate counts its components."""
+    from postproc import vtkio
+    from postproc.cg import CoarseGrainer
+    from postproc.cg.fields import FIELDS, OUTPUTS, components_per_point
+    rows = _doc_rows()
+    assert [o.name for o in OUTPUTS] == [n for f in FIELDS for n, want in (
+        (f.name, f.output), (f.name + "_gradient", f.gradient_output)) if want]
+    for o in OUTPUTS:
+        assert o.unit and o.unit != "?" and o.doc, "FIELDS: %s has no unit or no doc" % o.name
+        assert o.unit in rows.get(o.name, set()), "docs/outputs.md: no row `%s` | %s |" % (o.name, o.unit)
+        assert vtkio.describe(o.name) == (o.unit, o.doc)
+        assert vtkio.describe(o.name + "_large")[0] == o.unit
+        trail = (3,) * o.rank + ((3,) if o.derivative is not None else ())
+        g = vtkio.make_grid([0.0, 1.0], [0.0], [0.0], {o.name: np.zeros((2,) + trail)})
+        arr = g.point_data.GetArray(o.name)
+        names = [arr.GetComponentName(k) for k in range(arr.GetNumberOfComponents())]
+        assert arr.GetNumberOfComponents() == o.ncomp
+        assert names == (list(o.component_names) if o.component_names else [None])
+        g = vtkio.annotate(g)
+        assert dict(zip(g.field_data["array_name"], g.field_data["array_unit"]))[o.name] == o.unit
+    # a real frame with every option writes exactly these arrays, with these component counts
+    P = lattice((4, 4, 4), a=A, r=R)
+    pts = np.stack(np.meshgrid(*[np.linspace(1e-3, 7e-3, 3)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    f = CoarseGrainer(A, 3.0, stress_divergence=True).compute(P, None, pts).fields
+    assert list(f.as_dict()) == [o.name for o in OUTPUTS]
+    assert sum(vtkio.vtk_components(k, v)[0].reshape(len(pts), -1).shape[1]
+               for k, v in f.as_dict().items()) == components_per_point(True, True)
+    f = CoarseGrainer(A, 3.0).compute(P, None, pts).fields
+    assert sum(vtkio.vtk_components(k, v)[0].reshape(len(pts), -1).shape[1]
+               for k, v in f.as_dict().items()) == components_per_point()
 
 
 def test_xdmf_text_for_any_frame_counts():

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, fields as _dc_fields, make_dataclass, replace
+from dataclasses import dataclass, field as _dc_field, fields as _dc_fields, make_dataclass, replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -143,6 +143,18 @@ def _velocity_gradient(f):
         return (f.momentum_gradient - u[:, :, None] * f.density_gradient[:, None, :]) / f.density[:, None, None]
 
 
+def _spin_temperature(f):
+    # T_rot = <I omega^2> / 3 per particle (McNamara & Luding 1998, PRE 58, 2247), per unit mass like T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(f.density > 0, 2 * f.rotational_energy / (3 * f.density), np.nan)
+
+
+def _coordination_number(f):
+    # the fabric's trace is phi Z (Luding 2004, Int. J. Solids Struct. 41, 5821)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(f.volume_fraction > 0, np.trace(f.fabric, axis1=1, axis2=2) / f.volume_fraction, np.nan)
+
+
 def _shear_rate(f):
     if f.momentum_gradient is None or 2 not in f.axes:
         return None
@@ -202,7 +214,7 @@ class OutputArray:
     doc: str
     rank: int
     derivative: str | None = None
-    field: "Field | None" = None
+    field: "Field | None" = _dc_field(default=None, repr=False, compare=False)
 
     @property
     def component_names(self):
@@ -310,6 +322,15 @@ FIELDS = (
           unit="Pa", doc="contact stress -sum F b L, compression positive (Weinhart et al. 2012 eq. 26)"),
     Field("boundary_force", 1, "wall", weight=lambda w: w.force, unit="N/m^3",
           doc="force density of the screen and walls on the particles (Weinhart et al. 2012 eq. 30)"),
+    # (1/2) I |omega|^2 with I = (2/5) m r^2, the solid sphere's moment of inertia
+    Field("rotational_energy", 0, "particle", unit="J/m^3",
+          weight=lambda p: (0.2 * p.mass * p.radius ** 2 * np.einsum("ij,ij->i", p.angvel, p.angvel))[:, None],
+          doc="rotational (spin) kinetic energy density sum (1/2) I omega^2 psi, I = (2/5) m r^2 (solid spheres)"),
+    # fabric of the contact normals (Satake 1982; Oda 1982), per particle and volume-weighted (Luding 2004)
+    Field("fabric", 2, "particle", symmetric=True, unit="1",
+          weight=lambda p: p.volume[:, None] * p.per_particle(_sym6(p.normal)),
+          doc="contact fabric sum V psi sum_(its contacts) n n, n the unit contact normal (walls "
+              "included); trace = phi x coordination number"),
     Field("stress_divergence", 1, "divergence", unit="N/m^3", doc="div of the stress"),
     Field("velocity", 1, "derived", derive=_velocity, unit="m/s",
           doc="CG velocity u = p / rho (eq. 3.10); NaN where rho = 0"),
@@ -321,6 +342,10 @@ FIELDS = (
           needs_gradients=True, unit="1/s", doc="du_i/dx_j, component dui_dxj; dux_dz is the shear rate"),
     Field("shear_rate", 0, "derived", derive=_shear_rate, needs_gradients=True, unit="1/s",
           doc="du_x/dz, the shear rate"),
+    Field("spin_temperature", 0, "derived", derive=_spin_temperature, unit="m^2/s^2",
+          doc="spin temperature 2 rotational_energy / (3 rho), = temperature at equipartition; NaN where rho = 0"),
+    Field("coordination_number", 0, "derived", derive=_coordination_number, unit="1",
+          doc="contacts per particle (volume-weighted mean) tr(fabric) / phi; NaN where phi = 0"),
 )
 FIELD = {f.name: f for f in FIELDS}
 PARTICLE_FIELDS = tuple(f for f in FIELDS if f.source == "particle")
