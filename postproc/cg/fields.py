@@ -302,8 +302,9 @@ class Field:
         return out
 
 
-# Adding a field = one entry here (MercuryDPM CG's Fields axis).  Order = CGFields' positional
-# order and the outputs' order.  Citations: thesis = sec. 3.2.1; Weinhart et al. 2012.
+# Adding a field = one entry here (MercuryDPM CG's Fields axis), its row in docs/outputs.md
+# (tests/test_outputs.py checks) and its test (docs/coarse-graining.md, "Extending").  Order =
+# CGFields' positional order and the outputs' order.  thesis = sec. 3.2.1; Weinhart et al. 2012.
 FIELDS = (
     Field("density", 0, "particle", gradient=True, gradient_output=True,
           weight=lambda p: p.mass[:, None], unit="kg/m^3",
