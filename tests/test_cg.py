@@ -1,18 +1,14 @@
 """Coarse-graining: exactness against physics (mass, lattice solid fraction, Love-Weber, static
 balance), invariances (hypothesis), and the documented breakdown cases."""
 import math
-import os
-import sys
 import warnings
 
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st, HealthCheck
 
-sys.path.insert(0, os.path.dirname(__file__))
-from test_cg_synth import column, grid, lattice, random_frame  # noqa: E402
-
-from postproc.cg import CoarseGrainer, DepthProfile, GaussianKernel, Grid3D, PlaneXZ, coarse_grain, time_average  # noqa: E402
+from postproc.testing import column, grid, lattice, random_frame
+from postproc.cg import CoarseGrainer, DepthProfile, GaussianKernel, Grid3D, PlaneXZ, coarse_grain, time_average
 
 G = np.array([0.0, 0.0, -9.81])
 IRR = np.array([math.sqrt(2), math.sqrt(3), math.sqrt(5)]) * 1e-5   # keeps points off the cut-off surface

@@ -2,17 +2,13 @@
 contact nodes) against the reference pair engine (engine="pairs", closed-form line integral) and
 against physics (mass / Love-Weber integrals, lattice solid fraction)."""
 import math
-import os
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from test_cg_synth import grid, lattice, random_frame  # noqa: E402
-
-from postproc.cg import CoarseGrainer, DepthProfile, Grid3D, PlaneXZ  # noqa: E402
-from postproc.cg.separable import rectilinear  # noqa: E402
+from postproc.testing import grid, lattice, random_frame
+from postproc.cg import CoarseGrainer, DepthProfile, Grid3D, PlaneXZ
+from postproc.cg.separable import rectilinear
 
 IRR = np.array([math.sqrt(2), math.sqrt(3), math.sqrt(5)]) * 1e-5
 NAMES = ("density", "volume_fraction", "momentum", "kinetic_stress", "contact_stress",

@@ -2,19 +2,15 @@
 Gaussian sum behind the fast depth profile (separable.gauss_sum_1d), against brute-force
 numpy written from the definitions (Weinhart et al. 2012 eq. 3.4, 3.10; fluctuations about the
 CG velocity at each particle's own position)."""
-import os
-import sys
 
 import numpy as np
 import pytest
 from scipy.special import erf
 from hypothesis import given, settings, strategies as st, HealthCheck
 
-sys.path.insert(0, os.path.dirname(__file__))
-from test_cg_synth import random_frame  # noqa: E402
-
-from postproc.cg import DepthProfile, GaussianKernel, Grid3D, PlaneXZ  # noqa: E402
-from postproc.cg.separable import gauss_sum_1d  # noqa: E402
+from postproc.testing import random_frame
+from postproc.cg import DepthProfile, GaussianKernel, Grid3D, PlaneXZ
+from postproc.cg.separable import gauss_sum_1d
 
 
 def g1(k, d):
@@ -203,7 +199,7 @@ def test_point_reference_in_uniform_shear_is_rho_gamma2_w2():
     K_xx = rho gamma^2 Var(kernel) = rho gamma^2 w^2 (1 - 2 a phi(a) / erf(a / sqrt 2)) for a
     cut at a = c / w (the variance of the cut Gaussian), all other components 0; about the
     profile's velocity at each particle ('view') it vanishes."""
-    from test_cg_synth import lattice
+    from postproc.testing import lattice
     a_, n, gamma = 1e-3, (8, 8, 60), 20.0
     P = lattice(n=n, a=a_, r=0.45 * a_)
     P["vel"][:, 0] = gamma * P["pos"][:, 2]
@@ -232,7 +228,7 @@ def test_point_reference_keeps_the_momentum_balance_exact():
     difference of two frames against the analytic divergence (stress_divergence, gradients) on
     a 3D grid; the fluctuations about each particle's own CG velocity ('view' = 'local3d' on a
     grid) break it by orders of magnitude more."""
-    from test_cg_synth import grid
+    from postproc.testing import grid
     rng = np.random.default_rng(5)
     n = 60
     pos = rng.uniform(0.005, 0.025, (n, 3))

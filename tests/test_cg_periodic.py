@@ -3,7 +3,7 @@ import numpy as np
 
 from postproc.cg import CGConfig, DepthProfile
 from screenlib import schema
-from test_cg_synth import lattice
+from postproc.testing import lattice
 
 
 def _tile_y(p, n, L):

@@ -1,21 +1,18 @@
-"""Property tests of the coarse-graining over random frames and point sets (tests/strategies.py):
+"""Property tests of the coarse-graining over random frames and point sets (postproc.testing):
 no legal input raises; every engine and line rule agrees with the reference pair engine's exact
 closed-form sum to its documented accuracy (docs/coarse-graining.md, "Accuracy"); the mass
 integral and the Love-Weber identity hold; velocity is NaN exactly where density is 0."""
 import math
 import os
-import sys
 import warnings
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-sys.path.insert(0, os.path.dirname(__file__))
-from strategies import BOX, frames, make_frame, point_sets  # noqa: E402
-
-from postproc.cg import CoarseGrainer, DepthProfile, Grid3D, PlaneXZ, coarse_grain  # noqa: E402
-from postproc.cg.fields import CGFields, FIELDS  # noqa: E402
+from postproc.testing import frames, make_frame, point_sets
+from postproc.cg import CoarseGrainer, DepthProfile, Grid3D, PlaneXZ, coarse_grain
+from postproc.cg.fields import CGFields, FIELDS
 
 SETTINGS = dict(max_examples=int(os.environ.get("CG_EXAMPLES", 40)), deadline=None, suppress_health_check=list(HealthCheck))
 PARTICLE = [f.name for f in FIELDS if f.source == "particle"] + ["boundary_force"]

@@ -124,8 +124,9 @@ def test_every_study_law_comes_from_the_law_tables():
 
 # ---------------------------------------------------------------- report, json, figures
 def test_report_and_json_carry_statuses_and_no_placeholder(tmp_path):
-    from test_study import make_run
-    paths = [make_run(tmp_path / ("r%d.h5" % k), freq=f) for k, f in enumerate((4.0, 8.0, 12.0))]
+    from postproc.testing import make_run
+    paths = [make_run(tmp_path / ("r%g.h5" % f), "strip", vibration=(f, 1e-3), name="f%g" % f)
+             for f in (4.0, 8.0, 12.0)]
     st_ = Study(ProbeConfig(cg=CGConfig(cutoff=3.0), dz_m=1e-3, fit_partition=True)).compute(paths, progress=False)
     rep = open(st_.write_report(str(tmp_path / "rep"))).read()
     assert "t_start_s = -1" not in rep and "t_end_s = -1" not in rep

@@ -1,16 +1,11 @@
-import os
-import sys
-
 import h5py
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from test_cg_synth import random_frame  # noqa: E402
-
-from postproc.io import open_run  # noqa: E402
-from postproc.cg import DepthProfile  # noqa: E402
-from screenlib import schema  # noqa: E402
+from postproc.testing import random_frame
+from postproc.io import open_run
+from postproc.cg import DepthProfile
+from screenlib import schema
 
 SPECIES = [{"name": "small", "radius": 0.86e-3, "density": 2500.0},
            {"name": "large", "radius": 1.43e-3, "density": 2500.0}]

@@ -2,7 +2,6 @@
 import json
 import os
 import subprocess
-import sys
 import time
 
 import pytest
@@ -60,21 +59,20 @@ def test_child_does_not_see_venv_numpy(tmp_path):
     assert int(ver.split(".")[0]) == 1, "YADE side must use Debian's numpy 1.x, got %s" % ver
 
 
-def test_cli_refuses_bad_config_before_yade(tmp_path):
+def test_cli_refuses_bad_config_before_yade(tmp_path, screenflow):
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[vibration]\namplitude_m = -1.0\n")
-    r = subprocess.run([sys.executable, "-m", "screenlib.cli", "run", str(cfg), "--out", str(tmp_path)],
-                       capture_output=True, text=True, timeout=60)
+    r = screenflow("run", cfg, "--out", tmp_path, timeout=60)
     assert r.returncode == 2
     assert "vibration.amplitude_m" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_screenflow_run_small_strip_smoke(tmp_path, project_root):
+def test_screenflow_run_small_strip_smoke(tmp_path, project_root, screenflow):
     """`screenflow run` end to end on a real (tiny) scene: exit 0 and a file validate accepts."""
     cfg = os.path.join(project_root, "examples", "small_strip.toml")
     before = listening_ports()
-    proc = subprocess.Popen([sys.executable, "-m", "screenlib.cli", "run", cfg, "--out", str(tmp_path),
-                             "--set", "duration_s=0.04", "--set", "initial_particles=60"],
+    proc = subprocess.Popen(screenflow.cmd("run", cfg, "--out", tmp_path, "--set", "duration_s=0.04",
+                                           "--set", "initial_particles=60"),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     seen = set()
     t0 = time.time()
@@ -88,12 +86,11 @@ def test_screenflow_run_small_strip_smoke(tmp_path, project_root):
     assert s["status"] == "finished" and s["n_frames"] >= 2
 
 
-def test_screenflow_run_error_inside_yade_is_reported(tmp_path, project_root):
+def test_screenflow_run_error_inside_yade_is_reported(tmp_path, project_root, screenflow):
     """A failure inside the YADE process (a forced unstable dt trips the run guard) gives a
     non-zero exit code and the message."""
     cfg = os.path.join(project_root, "examples", "small_strip.toml")
-    r = subprocess.run([sys.executable, "-m", "screenlib.cli", "run", cfg, "--out", str(tmp_path),
-                        "--set", "dt_s=4e-5", "--set", "force_dt=true", "--set", "rate_per_s=0"],
-                       capture_output=True, text=True, timeout=180)
+    r = screenflow("run", cfg, "--out", tmp_path, "--set", "dt_s=4e-5", "--set", "force_dt=true",
+                   "--set", "rate_per_s=0", timeout=180)
     assert r.returncode == 3, r.stderr[-2000:]
     assert "run guard" in r.stderr and "dt = 4e-05" in r.stderr

@@ -2,59 +2,19 @@
 and CG fields, the screen moving with the particles, the XDMF index of a raw run, post grid's
 size guard, the snapshot picture.  Synthetic run: a simple-cubic bed (phi = pi/6) sheared with
 u_x = GAMMA z on the small strip's screen, stored with the strip's screen_origin offset and a
-screen displaced by DISP, as the YADE side writes it."""
+screen displaced by DISP, as the YADE side writes it (conftest.small_strip_run)."""
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import pyvista as pv
 
-sys.path.insert(0, os.path.dirname(__file__))
-from test_cg_synth import lattice  # noqa: E402
-
-from screenlib import config as C  # noqa: E402
-from screenlib import scene, schema, xdmf  # noqa: E402
+from postproc.testing import A, GAMMA, lattice
+from postproc.testing import SCREEN_LIFT as DISP      # the screen's displacement in every frame [m]
+from screenlib import schema, xdmf
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-A, R, RHO = 2e-3, 1e-3, 2500.0
-GAMMA = 5.0
-DISP = np.array([0.0, 0.0, 0.4e-3])          # the screen's displacement in every frame [m]
-
-
-def make_run(path, n_frames=3, empty_first=False, contacts=True):
-    cfg = C.load(os.path.join(ROOT, "examples", "small_strip.toml"))
-    lay = scene.layout(cfg)
-    origin = np.array([lay.ox, 0.0, lay.oz])
-    w = schema.RunWriter(path, config=cfg.to_json(), dt=1e-6, species=scene.species_table(cfg),
-                         screen_origin=origin, gravity=(4.15, 0, -8.89), xdmf=True)
-    for k in range(n_frames):
-        if empty_first and k == 0:
-            p = schema.empty_particles(0)
-        else:
-            p = lattice((20, 8, 10), a=A, r=R, density=RHO, offset=origin + DISP + (0.01, 0.002, 0.0))
-            p["vel"][:, 0] = GAMMA * (p["pos"][:, 2] - origin[2] - DISP[2])
-            p["species"][::2] = 1
-        c = schema.empty_contacts(0)
-        if contacts and len(p["id"]):
-            m = 4
-            c = schema.empty_contacts(m)
-            c["id1"][:] = p["id"][:m]
-            c["id2"][:] = schema.WALL_ID
-            c["point"][:] = p["pos"][:m] - (0, 0, R)
-            c["force"][:] = (0, 0, 1e-3 * (k + 1))
-            c["branch1"][:] = (0, 0, -R)
-        w.write_frame(0.1 * (k + 1), 100 * (k + 1), p, c, screen={"displacement": DISP, "velocity": np.zeros(3)})
-    w.set_status("finished")
-    w.close()
-    return path, origin
-
-
-def cli(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "screenlib.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=timeout)
 
 
 # ---------------------------------------------------------------- XDMF
@@ -73,8 +33,8 @@ def _xdmf_read(path, t):
     return list(times or []), blocks
 
 
-def test_run_writer_keeps_an_xdmf_that_vtk_reads(tmp_path):
-    path, _ = make_run(tmp_path / "run.h5", n_frames=3, empty_first=True)
+def test_run_writer_keeps_an_xdmf_that_vtk_reads(tmp_path, small_strip_run):
+    path, _ = small_strip_run(tmp_path / "run.h5", n_frames=3, empty_first=True)
     x = tmp_path / "run.xdmf"
     assert x.exists() and os.stat(x).st_mode & 0o777 == 0o666 & ~xdmf.current_umask()
     times, blocks = _xdmf_read(x, 0.2)
@@ -91,21 +51,21 @@ def test_run_writer_keeps_an_xdmf_that_vtk_reads(tmp_path):
     assert np.all(Cb["id2"] == -1)
 
 
-def test_xdmf_command_for_an_existing_run(tmp_path):
-    path, _ = make_run(tmp_path / "run.h5", n_frames=2, contacts=False)
+def test_xdmf_command_for_an_existing_run(tmp_path, small_strip_run, screenflow):
+    path, _ = small_strip_run(tmp_path / "run.h5", n_frames=2, contacts=False)
     os.remove(tmp_path / "run.xdmf")
-    r = cli("xdmf", path)
+    r = screenflow("xdmf", path)
     assert r.returncode == 0, r.stderr
     times, blocks = _xdmf_read(tmp_path / "run.xdmf", 0.2)
     assert np.allclose(times, [0.1, 0.2]) and "contacts" not in blocks   # no contacts exported
     bad = tmp_path / "bad.h5"
     bad.write_bytes(b"not hdf5")
-    r = cli("xdmf", bad)
+    r = screenflow("xdmf", bad)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "bad.h5" in r.stderr
 
 
-def test_xdmf_follows_a_resumed_writer(tmp_path):
-    path, _ = make_run(tmp_path / "run.h5", n_frames=2)
+def test_xdmf_follows_a_resumed_writer(tmp_path, small_strip_run):
+    path, _ = small_strip_run(tmp_path / "run.h5", n_frames=2)
     w = schema.RunWriter(path, mode="a", xdmf=True)
     w.truncate_frames(0.1)
     w.write_frame(0.15, 150, lattice((2, 2, 2)), schema.empty_contacts(0))
@@ -121,10 +81,10 @@ def _blocks(pvd, t):
     return r.read()
 
 
-def test_particles_plate_and_plane_line_up(tmp_path):
-    path, origin = make_run(tmp_path / "run.h5", n_frames=2)
-    assert cli("post", "particles", path, "--out", tmp_path / "p").returncode == 0
-    r = cli("post", "plane", path, "--out", tmp_path / "pl", "--t0", "0", "--width", "2e-3")
+def test_particles_plate_and_plane_line_up(tmp_path, small_strip_run, screenflow):
+    path, origin = small_strip_run(tmp_path / "run.h5", n_frames=2)
+    assert screenflow("post", "particles", path, "--out", tmp_path / "p").returncode == 0
+    r = screenflow("post", "plane", path, "--out", tmp_path / "pl", "--t0", "0", "--width", "2e-3")
     assert r.returncode == 0, r.stderr
     parts = _blocks(tmp_path / "p" / "particles.pvd", 0.2)
     assert parts.n_blocks == 2                            # particles + the screen
@@ -161,16 +121,16 @@ def test_particles_plate_and_plane_line_up(tmp_path):
     assert prov["run_file"] == str(path) and prov["frames"] == [1] and prov["width_m"] == 2e-3
     assert prov["line_rule"] == "auto" and prov["kinetic_reference"] == "view" and prov["code_version"]
     # --frame global: the raw run's coordinates, as the XDMF
-    assert cli("post", "particles", path, "--out", tmp_path / "g", "--frame", "global").returncode == 0
+    assert screenflow("post", "particles", path, "--out", tmp_path / "g", "--frame", "global").returncode == 0
     G = _blocks(tmp_path / "g" / "particles.pvd", 0.2)
     assert np.allclose(G[0].points, P.points + origin)
     assert G[1].extract_cells(np.flatnonzero(G[1]["part"] == 0)).bounds[5] == pytest.approx(origin[2] + DISP[2])
 
 
-def test_profile_csv_loads_with_defaults(tmp_path):
+def test_profile_csv_loads_with_defaults(tmp_path, small_strip_run, screenflow):
     import csv
-    path, _ = make_run(tmp_path / "run.h5", n_frames=2)
-    r = cli("post", "profile", path, "--out", tmp_path / "cg", "--t0", "0", "--width", "2e-3")
+    path, _ = small_strip_run(tmp_path / "run.h5", n_frames=2)
+    r = screenflow("post", "profile", path, "--out", tmp_path / "cg", "--t0", "0", "--width", "2e-3")
     assert r.returncode == 0, r.stderr
     csvp = tmp_path / "cg" / "profile.csv"
     d = np.genfromtxt(csvp, delimiter=",", names=True)
@@ -184,12 +144,12 @@ def test_profile_csv_loads_with_defaults(tmp_path):
     assert "?" not in list(g.field_data["array_unit"])
 
 
-def test_post_grid_estimates_and_refuses_above_the_limit(tmp_path):
-    path, _ = make_run(tmp_path / "run.h5", n_frames=2)
-    r = cli("post", "grid", path, "--out", tmp_path / "g", "--t0", "0", "--max-size", "0.5")
+def test_post_grid_estimates_and_refuses_above_the_limit(tmp_path, small_strip_run, screenflow):
+    path, _ = small_strip_run(tmp_path / "run.h5", n_frames=2)
+    r = screenflow("post", "grid", path, "--out", tmp_path / "g", "--t0", "0", "--max-size", "0.5")
     assert r.returncode == 2 and "over --max-size" in r.stderr and "Traceback" not in r.stderr
     assert not list((tmp_path / "g").glob("*.vt*")) if (tmp_path / "g").exists() else True
-    r = cli("post", "grid", path, "--out", tmp_path / "g", "--t0", "0", "--max-size", "0.5", "--force")
+    r = screenflow("post", "grid", path, "--out", tmp_path / "g", "--t0", "0", "--max-size", "0.5", "--force")
     assert r.returncode == 0, r.stderr
     est = float(r.stdout.split("up to ")[1].split(" MB")[0])
     files = list((tmp_path / "g").glob("grid_*.vti"))
@@ -202,14 +162,14 @@ def test_post_grid_estimates_and_refuses_above_the_limit(tmp_path):
     assert g.spacing[0] == pytest.approx(0.5 * 5e-3)           # default spacing: w / 2
 
 
-def test_snapshot_draws_particles_plate_and_a_field(tmp_path):
-    path, _ = make_run(tmp_path / "run.h5", n_frames=2)
-    r = cli("snapshot", path, "--out", tmp_path / "s.png", "--width", "2e-3")
+def test_snapshot_draws_particles_plate_and_a_field(tmp_path, small_strip_run, screenflow):
+    path, _ = small_strip_run(tmp_path / "run.h5", n_frames=2)
+    r = screenflow("snapshot", path, "--out", tmp_path / "s.png", "--width", "2e-3")
     assert r.returncode == 0, r.stderr
     img = np.asarray(pv.read(str(tmp_path / "s.png"))["PNGImage"])
     colours = {tuple(c) for c in img[:, :3].tolist()}
     assert len(colours) > 50                                    # shaded spheres + a colour map
-    r = cli("snapshot", path, "--out", tmp_path / "x.png", "--frame", "7")
+    r = screenflow("snapshot", path, "--out", tmp_path / "x.png", "--frame", "7")
     assert r.returncode == 2 and "--frame 7" in r.stderr
 
 

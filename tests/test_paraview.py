@@ -7,15 +7,13 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from test_outputs import A, DISP, GAMMA, R, cli, make_run  # noqa: E402,F401
-
-from postproc import vtkio  # noqa: E402
+from postproc import vtkio
+from postproc.testing import GAMMA, R
+from postproc.testing import SCREEN_LIFT as DISP      # the screen's displacement (conftest.small_strip_run)
 
 PVBATCH = shutil.which("pvbatch")
 XVFB = shutil.which("xvfb-run")
@@ -26,13 +24,13 @@ pytestmark = [pytest.mark.timeout(900), pytest.mark.skipif(
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
+def report(tmp_path_factory, small_strip_run, screenflow):
     d = tmp_path_factory.mktemp("pv")
-    p, _ = make_run(d / "run.h5", n_frames=2)
+    p, _ = small_strip_run(d / "run.h5", n_frames=2)
     for args in (("post", "particles", p, "--out", d / "p"),
                  ("post", "plane", p, "--out", d / "pl", "--t0", "0", "--width", "2e-3"),
                  ("post", "profile", p, "--out", d / "cg", "--t0", "0", "--width", "2e-3")):
-        r = cli(*args)
+        r = screenflow(*args)
         assert r.returncode == 0, r.stderr
     T = np.zeros((3, 1, 2, 3, 3))
     T[..., 0, 2] = 7.0                                    # sigma_xz only

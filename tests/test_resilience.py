@@ -13,7 +13,6 @@ import re
 import shutil
 import signal
 import subprocess
-import sys
 import time
 import warnings
 
@@ -22,9 +21,10 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from screenlib import batch, cli, config, launcher, schema
-from screenlib.launcher import RUN_SCRIPT, SYSTEM_PYTHON, clean_env
+from screenlib import batch, cli, config, launcher, result, schema
+from screenlib.launcher import RUN_SCRIPT, clean_env
 from postproc import io as pio
+from postproc import testing
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMALL = os.path.join(ROOT, "examples", "small_strip.toml")
@@ -108,14 +108,6 @@ def run_screen_popen(out, *sets, log=None, extra=()):
                             stdout=log or subprocess.DEVNULL, stderr=subprocess.STDOUT, cwd=ROOT)
 
 
-def screenflow(*argv, env=None, timeout=120):
-    """`screenflow ...` as the user types it (the venv's Python)."""
-    e = dict(os.environ)
-    e.update(env or {})
-    return subprocess.run([sys.executable, "-m", "screenlib.cli", *map(str, argv)], capture_output=True,
-                          text=True, timeout=timeout, cwd=ROOT, env=e)
-
-
 def one_clean_error(r, *words, code=2):
     err = r.stderr + r.stdout
     assert r.returncode == code, (r.returncode, err[-2000:])
@@ -126,7 +118,7 @@ def one_clean_error(r, *words, code=2):
 
 # ================================================================ 1. kill and resume (YADE)
 @pytest.fixture(scope="module")
-def killed_and_resumed(tmp_path_factory):
+def killed_and_resumed(tmp_path_factory, screenflow):
     out = str(tmp_path_factory.mktemp("kill"))
     h5 = os.path.join(out, "small_strip.h5")
     ck = os.path.join(out, "small_strip.ckpt.json")
@@ -156,7 +148,7 @@ def killed_and_resumed(tmp_path_factory):
     leftovers = sorted(os.listdir(out))
     # resume through the user's command (venv -> launcher -> YADE)
     log2 = open(os.path.join(out, "resume.log"), "w")
-    cmd = [sys.executable, "-m", "screenlib.cli", "run", SMALL, "--out", out, "--resume"]
+    cmd = screenflow.cmd("run", SMALL, "--out", out, "--resume")
     for s in SETS:
         cmd += ["--set", s]
     q = subprocess.Popen(cmd, stdout=log2, stderr=subprocess.STDOUT, cwd=ROOT)
@@ -230,10 +222,10 @@ def test_checkpoint_scene_equals_frame_at_checkpoint(killed_and_resumed, tmp_pat
         "import json, sys\nfrom screenlib.yadeenv import import_yade\nyade = import_yade(threads=1)\n"
         "O = yade.wrapper.Omega()\nO.load(sys.argv[1])\n"
         "rows = [(b.id, tuple(b.state.pos)) for b in O.bodies if isinstance(b.shape, yade.wrapper.Sphere)]\n"
-        "print('RESULT ' + json.dumps({'time': O.time, 'iter': O.iter, 'rows': rows}))\n")
+        "from screenlib import result\nresult.emit({'time': O.time, 'iter': O.iter, 'rows': rows})\n")
     p = launcher.run_yade_script(str(drv), [scene], stream=False, timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
-    res = json.loads([ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")][-1][7:])
+    res = result.parse(p.stdout)
     before, _, cell = frames_of(r["h5"] + ".killed")
     fr = min(before.values(), key=lambda x: abs(x["time"] - res["time"]))
     assert fr["time"] == pytest.approx(res["time"], abs=1e-12) and fr["iteration"] == res["iter"]
@@ -334,19 +326,11 @@ def test_resume_before_any_checkpoint_restarts_cleanly(tmp_path):
 SPECIES = [{"name": "small", "radius": 1e-3, "density": 2500.0}]
 
 
-def make_run(path, n=6, N=300):
-    rng = np.random.default_rng(0)
-    with schema.RunWriter(path, config={"a": 1}, species=SPECIES, dt=1e-5) as w:
-        for i in range(n):
-            p = schema.empty_particles(N)
-            p["id"][:] = np.arange(N)
-            p["pos"][:] = rng.random((N, 3))
-            if i == 1:         # as in a run: passage rows are flushed before each frame
-                w.append_passage({"time": np.array([0.05]), "id": np.array([7]), "species": np.array([0]),
-                                  "radius": np.array([1e-3]), "pos": np.zeros((1, 3)), "kind": np.array([0])})
-            w.write_frame(0.1 * i, 100 * i, p, schema.empty_contacts(0), fed=[N])
-        w.set_status("finished")
-    return str(path)
+def make_run(path):
+    """6 frames (t = 0 ... 0.5 s) of 300 spheres, a passage row flushed before frame 1 as in a
+    run (postproc.testing)."""
+    return testing.make_run(path, "strip", bed=(10, 6, 5), times=0.1 * np.arange(6), config={"a": 1},
+                            species=SPECIES, fed=(300,), passage=[(0.05, None, None, 1, 0)], dt=1e-5)
 
 
 def last_frame_offset(path):
@@ -356,7 +340,7 @@ def last_frame_offset(path):
         return min(g[k].id.get_offset() for k in g if g[k].id.get_offset() is not None)
 
 
-def test_incomplete_last_frame_opens_up_to_previous_frame_with_its_name(tmp_path):
+def test_incomplete_last_frame_opens_up_to_previous_frame_with_its_name(tmp_path, screenflow):
     path = make_run(tmp_path / "r.h5")
     with h5py.File(path, "a") as f:
         f["frames/000005"].attrs["complete"] = 0
@@ -373,7 +357,7 @@ def test_incomplete_last_frame_opens_up_to_previous_frame_with_its_name(tmp_path
 
 
 @pytest.mark.parametrize("cut", ["into_last_frame", "tail_bytes"])
-def test_file_cut_short_opens_up_to_last_complete_frame(tmp_path, cut):
+def test_file_cut_short_opens_up_to_last_complete_frame(tmp_path, cut, screenflow):
     path = make_run(tmp_path / "r.h5")
     ref = pio.open_run(path)
     ref_pos = [ref.frame(i).particles["pos"] for i in range(ref.n_frames)]
@@ -397,7 +381,7 @@ def test_file_cut_short_opens_up_to_last_complete_frame(tmp_path, cut):
                     "up to frame 000004", "cut short", code=0)
 
 
-def test_file_cut_to_its_first_bytes_gives_one_clear_error(tmp_path):
+def test_file_cut_to_its_first_bytes_gives_one_clear_error(tmp_path, screenflow):
     path = make_run(tmp_path / "r.h5")
     with open(path, "r+b") as fh:
         fh.truncate(3000)
@@ -406,7 +390,7 @@ def test_file_cut_to_its_first_bytes_gives_one_clear_error(tmp_path):
     one_clean_error(screenflow("validate", path), "INVALID", "r.h5", code=1)
 
 
-def test_garbage_and_appended_garbage(tmp_path):
+def test_garbage_and_appended_garbage(tmp_path, screenflow):
     g = tmp_path / "garbage.h5"
     g.write_bytes(os.urandom(20000))
     with pytest.raises(schema.SchemaError, match="not a readable HDF5 file"):
@@ -442,7 +426,7 @@ def test_garbage_and_appended_garbage(tmp_path):
     ("dtype", "frames/000001/particles/pos: dtype"),
     ("foreign", "root attribute 'schema' is missing"),
 ])
-def test_hdf5_written_by_someone_else(tmp_path, damage, words):
+def test_hdf5_written_by_someone_else(tmp_path, damage, words, screenflow):
     path = make_run(tmp_path / "r.h5")
     if damage == "foreign":
         os.remove(path)
@@ -467,7 +451,7 @@ def test_hdf5_written_by_someone_else(tmp_path, damage, words):
 
 
 # ================================================================ 3 (docs) / 4. start-up checks
-def test_unwritable_output_folder_fails_at_start(tmp_path):
+def test_unwritable_output_folder_fails_at_start(tmp_path, screenflow):
     f = tmp_path / "a_file"
     f.write_text("x")
     r = screenflow("run", SMALL, "--out", f / "sub")
@@ -478,7 +462,7 @@ def test_unwritable_output_folder_fails_at_start(tmp_path):
     one_clean_error(r, "is not a folder")
 
 
-def test_low_free_space_fails_at_start(tmp_path):
+def test_low_free_space_fails_at_start(tmp_path, screenflow):
     env = {"SCREENFLOW_MIN_FREE_MB": "1e12"}
     r = screenflow("run", SMALL, "--out", tmp_path / "o", env=env)
     one_clean_error(r, "MB free in", "SCREENFLOW_MIN_FREE_MB")
@@ -555,7 +539,7 @@ def test_bad_config_files_and_arguments(tmp_path, capsys):
         assert "error:" in capsys.readouterr().err
 
 
-def test_bad_config_via_the_real_command(tmp_path):
+def test_bad_config_via_the_real_command(tmp_path, screenflow):
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[feed]\nrate_per_s = [1, 2]\n")
     one_clean_error(screenflow("run", cfg, "--out", tmp_path / "o"), "feed.rate_per_s")

@@ -16,7 +16,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMALL = os.path.join(ROOT, "examples", "small_strip.toml")
 
 
-from test_resilience import screenflow  # noqa: E402  (`screenflow ...` as the user types it)
 
 
 def one_line_error(r, *words, code=2):
@@ -99,7 +98,7 @@ def system_python_run(path):
 
 
 @pytest.mark.skipif(not os.path.exists(launcher.SYSTEM_PYTHON), reason="needs Debian's python3")
-def test_finished_file_cut_short_opens_up_to_its_last_complete_frame(tmp_path):
+def test_finished_file_cut_short_opens_up_to_its_last_complete_frame(tmp_path, screenflow):
     path = system_python_run(str(tmp_path / "r.h5"))
     with pio.open_run(path) as ref:
         assert ref.status == "finished"
@@ -144,7 +143,7 @@ def test_passage_rows_in_the_lost_part_are_dropped_not_read_as_zeros(tmp_path):
 
 
 # ---------------------------------------------------------------- bug 5
-def test_validate_fails_for_a_run_the_guard_stopped(tmp_path):
+def test_validate_fails_for_a_run_the_guard_stopped(tmp_path, screenflow):
     path = str(tmp_path / "g.h5")
     sp = [{"name": "small", "radius": 1.5e-3, "density": 2500.0}]
     with schema.RunWriter(path, config={}, species=sp, dt=1e-5) as w:
@@ -160,7 +159,7 @@ def test_validate_fails_for_a_run_the_guard_stopped(tmp_path):
     ("bad value", ["frequency_hz=-1"], {}, "vibration.frequency_hz"),
     ("no space", [], {"SCREENFLOW_MIN_FREE_MB": "1e12"}, "MB free"),
 ])
-def test_a_refused_run_leaves_no_output_folder(tmp_path, why, sets, env, words):
+def test_a_refused_run_leaves_no_output_folder(tmp_path, why, sets, env, words, screenflow):
     out = tmp_path / "new" / "run"
     argv = ["run", SMALL, "--out", out]
     for s in sets:
@@ -169,14 +168,14 @@ def test_a_refused_run_leaves_no_output_folder(tmp_path, why, sets, env, words):
     assert not (tmp_path / "new").exists(), why
 
 
-def test_run_refuses_an_existing_run_file_before_yade(tmp_path):
+def test_run_refuses_an_existing_run_file_before_yade(tmp_path, screenflow):
     (tmp_path / "small_strip.h5").write_text("keep me")
     one_line_error(screenflow("run", SMALL, "--out", tmp_path), "already exists", "--resume")
     assert (tmp_path / "small_strip.h5").read_text() == "keep me"
 
 
 @pytest.mark.yade
-def test_finished_run_leaves_no_checkpoint_prints_no_python_version_and_resume_is_refused(tmp_path):
+def test_finished_run_leaves_no_checkpoint_prints_no_python_version_and_resume_is_refused(tmp_path, screenflow):
     r = screenflow("run", SMALL, "--out", tmp_path, "--set", "duration_s=0.04", "--set",
                    "initial_particles=40", "--set", "threads=1")
     assert r.returncode == 0, (r.stdout + r.stderr)[-2000:]

@@ -3,30 +3,18 @@ import h5py
 import numpy as np
 import pytest
 
+from postproc import testing
 from screenlib import schema
 
 SPECIES = [{"name": "small", "radius": 1.5e-3, "density": 2678.0},
            {"name": "large", "radius": 2.5e-3, "density": 2678.0}]
 
 
-def make_run(path, n_frames=3, n=5, m=4):
-    rng = np.random.default_rng(0)
-    with schema.RunWriter(path, config={"a": 1}, dt=1e-6, species=SPECIES) as w:
-        for k in range(n_frames):
-            p = schema.empty_particles(n)
-            p["id"][:] = np.arange(n)
-            p["species"][:] = np.arange(n) % 2
-            p["radius"][:] = np.where(p["species"] == 0, 1.5e-3, 2.5e-3)
-            p["mass"][:] = 2678.0 * 4 / 3 * np.pi * p["radius"] ** 3
-            p["pos"][:] = rng.random((n, 3))
-            c = schema.empty_contacts(m)
-            c["id1"][:] = np.arange(m)
-            c["id2"][:] = -1
-            w.write_frame(0.01 * (k + 1), 100 * (k + 1), p, c, fed=[3, 2])
-        w.append_passage({"time": [0.005], "id": [9], "species": [0], "radius": [1.5e-3],
-                          "pos": [[0.1, 0.0, -0.01]], "kind": [schema.PASSAGE_THROUGH]})
-        w.set_status("finished")
-    return path
+def make_run(path, n_frames=3):
+    """5 spheres of two species, 4 screen contacts per frame, 1 passage row (postproc.testing)."""
+    return testing.make_run(path, "strip", bed=(5, 1, 1), n_frames=n_frames, times=0.01 * (np.arange(n_frames) + 1),
+                            config={"a": 1}, species=SPECIES, split="alternate", wall_contacts=4, fed=(3, 2),
+                            passage=[(0.005, 0.1, 0.0, 1, 0)], periodic=(False, False))
 
 
 def test_round_trip_validates(tmp_path):

@@ -1,15 +1,12 @@
 import os
-import sys
 
 import numpy as np
 import pytest
 import pyvista as pv
 
-sys.path.insert(0, os.path.dirname(__file__))
-from test_cg_synth import random_frame  # noqa: E402
-
-from postproc import vtkio  # noqa: E402
-from postproc.cg import DepthProfile, Grid3D, PlaneXZ  # noqa: E402
+from postproc.testing import random_frame
+from postproc import vtkio
+from postproc.cg import DepthProfile, Grid3D, PlaneXZ
 
 
 def test_grid_roundtrip_order_and_tensors(tmp_path):

@@ -3,35 +3,19 @@ every one with a timeout); this side (the venv) reads their JSON output and the 
 import json
 import math
 import os
-import subprocess
 
 import h5py
 import numpy as np
 import pytest
 
 from screenlib import schema
-from screenlib.launcher import SYSTEM_PYTHON, clean_env
 
 pytestmark = pytest.mark.yade
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RUN = os.path.join(ROOT, "yade_scripts", "run_screen.py")
 SMALL = os.path.join(ROOT, "examples", "small_strip.toml")
 
 
-def run_screen(config, out, *sets, timeout=120, extra=()):
-    args = [SYSTEM_PYTHON, "-s", RUN, str(config), "--out", str(out), "--quiet"]
-    for s in sets:
-        args += ["--set", s]
-    return subprocess.run(args + list(extra), env=clean_env(1), capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT)
-
-
-def driver(name, *args, timeout=120):
-    p = subprocess.run([SYSTEM_PYTHON, "-s", os.path.join(ROOT, "tests", "yade_drivers", name), *args],
-                       env=clean_env(1), capture_output=True, text=True, timeout=timeout, cwd=ROOT)
-    assert p.returncode == 0, p.stderr[-3000:]
-    line = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")][-1]
-    return json.loads(line[7:])
+from conftest import _run_screen as run_screen  # noqa: E402,F401  (tests/test_positions.py imports it from here)
 
 
 def frames(path):
@@ -62,8 +46,8 @@ def assert_large_above_plate(fr, x0, x1, oz=0.03):
 
 # ---------------------------------------------------------------- restitution
 @pytest.fixture(scope="module")
-def restitution():
-    return driver("restitution.py", "0.5")
+def restitution(yade_driver):
+    return yade_driver("restitution.py", "0.5")
 
 
 def test_restitution_sphere_on_bar(restitution):
@@ -122,8 +106,8 @@ def test_grid_plate_contacts_and_restitution(restitution):
 
 # ---------------------------------------------------------------- screen contacts in the export
 @pytest.fixture(scope="module")
-def resting(tmp_path_factory):
-    return driver("resting_sphere.py", str(tmp_path_factory.mktemp("resting")), timeout=150)
+def resting(tmp_path_factory, yade_driver):
+    return yade_driver("resting_sphere.py", str(tmp_path_factory.mktemp("resting")), timeout=150)
 
 
 @pytest.mark.parametrize("surface", ["facets", "boxes"])
@@ -159,7 +143,7 @@ def test_boxes_make_fewer_screen_bodies(resting):
 
 
 # ---------------------------------------------------------------- vibration
-def test_screen_displacement_is_a_sine(tmp_path):
+def test_screen_displacement_is_a_sine(tmp_path, run_screen):
     cfg = tmp_path / "vib.toml"
     f, a = 10.0, 2e-3
     cfg.write_text('[scene]\nkind = "strip"\nstrip_length_m = 0.03\n'
@@ -191,7 +175,7 @@ def test_screen_displacement_is_a_sine(tmp_path):
 
 # ---------------------------------------------------------------- a short strip run
 @pytest.fixture(scope="module")
-def strip_run(tmp_path_factory):
+def strip_run(tmp_path_factory, run_screen):
     # facets here (boxes, the default, have their own run below): both surfaces run for real
     out = tmp_path_factory.mktemp("strip")
     p = run_screen(SMALL, out, "duration_s=0.2", "surface=facets", timeout=150)
@@ -237,7 +221,7 @@ def test_strip_mass_conservation_exact(strip_run):
 
 # ---------------------------------------------------------------- the same strip on boxes
 @pytest.fixture(scope="module")
-def box_strip_run(tmp_path_factory):
+def box_strip_run(tmp_path_factory, run_screen):
     out = tmp_path_factory.mktemp("box_strip")
     p = run_screen(SMALL, out, "duration_s=0.2", "surface=boxes", timeout=150)
     return p, out / "small_strip.h5"
@@ -294,7 +278,7 @@ def test_box_strip_screen_moves_as_a_sine(box_strip_run):
     assert np.allclose(d, 1e-3 * np.sin(2 * math.pi * 4.0 * t)[:, None] * up, atol=1e-6)
 
 
-def test_box_periodic_flow_frame_method_and_resume(tmp_path):
+def test_box_periodic_flow_frame_method_and_resume(tmp_path, run_screen):
     # rows are rings cut below half the cell along x (periodic flow), the screen static in
     # the frame method (newton.mask skips it), checkpoint and resume of a Box scene
     sets = ["surface=boxes", "periodic_flow=true", "strip_length_m=0.045", "method=frame",
@@ -353,14 +337,14 @@ def test_strip_frames_and_counts(strip_run):
 
 
 # ---------------------------------------------------------------- time step and guard
-def test_unstable_dt_refused(tmp_path):
+def test_unstable_dt_refused(tmp_path, run_screen):
     p = run_screen(SMALL, tmp_path, "dt_s=4e-5", timeout=60)
     assert p.returncode == 2
     assert "time.dt_s" in p.stderr and "stability limit" in p.stderr and "Traceback" not in p.stderr
     assert not (tmp_path / "small_strip.h5").exists()
 
 
-def test_forced_unstable_run_stops_with_guard(tmp_path):
+def test_forced_unstable_run_stops_with_guard(tmp_path, run_screen):
     p = run_screen(SMALL, tmp_path, "dt_s=4e-5", "force_dt=true", "rate_per_s=0", timeout=90)
     assert p.returncode == 3, p.stderr[-2000:]
     assert "run guard" in p.stderr and "dt = 4e-05 s" in p.stderr and "t = " in p.stderr
@@ -370,7 +354,7 @@ def test_forced_unstable_run_stops_with_guard(tmp_path):
 
 
 # ---------------------------------------------------------------- entry script behaviour
-def test_bad_config_exit_2(tmp_path):
+def test_bad_config_exit_2(tmp_path, run_screen):
     bad = tmp_path / "bad.toml"
     bad.write_text("[screen]\naperture_m = -1.0\n")
     p = run_screen(bad, tmp_path / "o", timeout=60)
@@ -379,7 +363,7 @@ def test_bad_config_exit_2(tmp_path):
     assert p.returncode == 2 and "frequency" in p.stderr
 
 
-def test_refuses_to_overwrite(tmp_path):
+def test_refuses_to_overwrite(tmp_path, run_screen):
     (tmp_path / "small_strip.h5").write_bytes(b"")
     p = run_screen(SMALL, tmp_path, timeout=60)
     assert p.returncode == 2 and "--resume" in p.stderr and "Traceback" not in p.stderr
@@ -397,7 +381,7 @@ def test_resume_check_treats_runs_before_surface_as_facets():
     assert config_difference(old, new) == "screen.surface"
 
 
-def test_resume_from_checkpoint(tmp_path):
+def test_resume_from_checkpoint(tmp_path, run_screen):
     p = run_screen(SMALL, tmp_path, "duration_s=0.1", "checkpoint_every_frames=2",
                    "keep_checkpoints=true", timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
@@ -421,13 +405,13 @@ def test_resume_from_checkpoint(tmp_path):
     assert p.returncode == 2 and "frequency_hz" in p.stderr
 
 
-def test_frame_method_matches_the_moving_screen(tmp_path):
+def test_frame_method_matches_the_moving_screen(tmp_path, yade_driver):
     # d'Alembert: the screen kept still with -a(t) added to gravity is the moving screen seen
     # from its own frame; exported (lab-frame) trajectories of beads resting on, dropped onto
     # and bouncing on a 12 Hz / 2 mm deck (Gamma 1.16: thrown) agree until contact chaos
     # separates them.  The bead travel over 0.1 s is ~ 10 mm; a frame error (missing screen
     # velocity in the feed or the export, a phase lag in g(t)) would show at the mm level.
-    r = driver("frame_vs_moving.py", str(tmp_path), "12", "2e-3", timeout=180)
+    r = yade_driver("frame_vs_moving.py", str(tmp_path), "12", "2e-3", timeout=180)
     a, b = r["moving"]["frames"], r["frame"]["frames"]
     assert r["frame"]["gravity_period"] > 1                     # g(t) held over blocks of steps
     assert len(a) == len(b) > 20
@@ -465,7 +449,7 @@ def test_perf_log_one_row_per_frame(box_strip_run):
     assert {"iloop", "newton", "collider", "sf_tick"} <= set(eng) and eng["iloop"] > 0
 
 
-def test_full_screen_short_run(tmp_path):
+def test_full_screen_short_run(tmp_path, run_screen):
     # the thesis's own scene as users run it (examples/full_screen.toml, the speed levers on):
     # 6872 boxes, feed at 7000 beads/s across the 308 mm width, 0.05 s; exact mass balance per
     # frame, lab-frame export (the frame method adds the screen motion back), the perf log
@@ -498,12 +482,12 @@ def test_full_screen_short_run(tmp_path):
 
 # ---------------------------------------------------------------- rolling resistance
 @pytest.mark.parametrize("mu_r", [0.05, 0.0])
-def test_rolling_bead_stops_where_the_torque_says(tmp_path, mu_r):
+def test_rolling_bead_stops_where_the_torque_says(tmp_path, mu_r, yade_driver):
     """A bead rolling without slip on a flat deck against a torque mu_r R m g decelerates at
     (5/7) mu_r g: it stops after v0^2 / (2 a), with both rolling models (on a fixed deck the
     pair's relative spin is the bead's own, so YADE's Mindlin moment and EDEM's CDT agree);
     with mu_r = 0 it keeps rolling (10 mm in 0.2 s; YADE's own eta = 0 would rock it to rest)."""
-    res = driver("rolling.py", str(tmp_path), str(mu_r), timeout=300)
+    res = yade_driver("rolling.py", str(tmp_path), str(mu_r), timeout=300)
     for model in ("mindlin", "cdt"):
         r = res[model]
         if mu_r > 0:
@@ -514,7 +498,7 @@ def test_rolling_bead_stops_where_the_torque_says(tmp_path, mu_r):
 
 
 # ---------------------------------------------------------------- a thrown bed (Gamma > 1)
-def test_thrown_bed_runs_guard_clear_and_coarse_grains(tmp_path):
+def test_thrown_bed_runs_guard_clear_and_coarse_grains(tmp_path, run_screen):
     """25 Hz / 2 mm vertical (Gamma = a w^2 / g = 5.0): the deck's downward acceleration exceeds
     g for part of every cycle, so the bed leaves it; the run must finish with the guard clear,
     an exact mass balance, frames where no bead touches the screen (or a wall), and such a frame

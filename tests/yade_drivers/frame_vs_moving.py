@@ -4,10 +4,9 @@ inertial force of its translation added to gravity (method = "frame").  For a ri
 translation the two are the same physics (d'Alembert): the lab-frame trajectories the export
 writes must agree until contact chaos separates them.
 
-Usage: frame_vs_moving.py OUT_DIR [FREQ_HZ AMPLITUDE_M] -> one JSON line: per method the lab
+Usage: frame_vs_moving.py OUT_DIR [FREQ_HZ AMPLITUDE_M] -> one line "RESULT <json>" (screenlib.result): per method the lab
 positions and velocities of each bead at every frame, the gravity update period k, the
 feed's lab velocity of a new bead, and the screen displacement."""
-import json
 import os
 import sys
 
@@ -15,6 +14,7 @@ import numpy as np
 
 from screenlib import config as C
 from screenlib import scene
+from screenlib import result
 from screenlib.yadeenv import import_yade
 
 yade = import_yade(threads=1)
@@ -55,5 +55,5 @@ for method in ("moving", "frame"):
                          "vel": P["vel"][...].tolist(),
                          "disp": g["screen"]["displacement"][...].tolist()})
     res[method] = {"frames": rows, "gravity_period": sess.gravity_period, "dt": O.dt}
-print("RESULT " + json.dumps(res), flush=True)
+result.emit(res)
 sys.exit(0)

@@ -1,6 +1,6 @@
 """A bead at rest on the screen, through the project's scene and export (real YADE).
 
-Usage: resting_sphere.py -> prints one JSON line {SURFACE: {POINT: {...}}} for SURFACE in
+Usage: resting_sphere.py -> prints one line "RESULT <json>" (screenlib.result) {SURFACE: {POINT: {...}}} for SURFACE in
 facets, boxes and POINT in bar (away from every internal edge), seam (where the piece between
 two holes meets a bar row; for facets also a shared edge): the exported screen contacts of the
 bead (Session.frame_arrays, id2 = -1), their summed force, the bead's weight m g, the raw YADE
@@ -10,7 +10,6 @@ pair parameters YADE derived (refR1/refR2, Hertz coefficient kno, rolling limit 
 The scene: the strip of examples/small_strip.toml with no feed, no vibration and no
 inclination (a bead on a 25 degree slope rolls), one 3 mm bead placed 1 um above the plate and
 left to settle for 0.05 s."""
-import json
 import os
 import sys
 
@@ -19,6 +18,7 @@ import numpy as np
 from screenlib import config as C
 from screenlib import geometry as geo
 from screenlib import scene
+from screenlib import result
 from screenlib.yadeenv import import_yade
 
 yade = import_yade(threads=1)
@@ -67,5 +67,5 @@ for surface in ("facets", "boxes"):
             "kno": [i.phys.kno for i in scr], "maxBendPl": [i.phys.maxBendPl for i in scr],
             "eta": cfg.material.rolling_friction, "radius": r}
         sess.writer.close()
-print("RESULT " + json.dumps(res), flush=True)
+result.emit(res)
 sys.exit(0)

@@ -1,6 +1,6 @@
 """Measured restitution with the project's materials and contact engines (real YADE).
 
-Usage: restitution.py [DT_SAFETY (default 0.5)] -> prints one JSON line:
+Usage: restitution.py [DT_SAFETY (default 0.5)] -> prints one line "RESULT <json>" (screenlib.result):
   {"wall_bar": e, "wall_bar_contacts": n, "wall_diagonal": e, "wall_diagonal_contacts": n,
    "wall_offset_mm": {...}, "pp": e, "dt_safety": ...,                    (facets, as before)
    "surfaces": {"facets" | "boxes": {"bar" | "diagonal" | "seam": {"e": e, "contacts": n}},
@@ -13,7 +13,6 @@ triangles of the bar-row rectangle ("diagonal", inside one row box for boxes), a
 seam where the piece between two holes meets the bar row ("seam": a shared edge for both
 surfaces).  "contacts" is the largest number of simultaneous contacts with a force.  Two 3 mm
 spheres also collide head-on at 1 m/s relative speed ("pp")."""
-import json
 import sys
 
 import numpy as np
@@ -21,6 +20,7 @@ import numpy as np
 from screenlib import config as C
 from screenlib import geometry as geo
 from screenlib import scene
+from screenlib import result
 from screenlib.yadeenv import import_yade
 
 yade = import_yade(threads=1)
@@ -126,5 +126,5 @@ for name in ("bar", "crossing"):      # a gentle impact (0.2 m/s): the overlap s
     e, n = wall(grid_points[name], v=0.2, surface="grid")
     res["surfaces"]["grid"][name + "_slow"] = {"e": e, "contacts": n}
 res["pp"] = pp()
-print("RESULT " + json.dumps(res), flush=True)
+result.emit(res)
 sys.exit(0)

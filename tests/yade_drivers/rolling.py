@@ -1,13 +1,12 @@
 """A 5 mm bead rolling on a flat plate, through the project's scene (real YADE).
 
-Usage: rolling.py OUT_DIR MU_R -> prints one JSON line {MODEL: {...}} for MODEL in mindlin, cdt:
+Usage: rolling.py OUT_DIR MU_R -> prints one line "RESULT <json>" (screenlib.result) {MODEL: {...}} for MODEL in mindlin, cdt:
 the distance the bead rolled before it stopped (or in 0.2 s), its initial speed and the
 theoretical stopping distance of a sphere rolling without slip against a resisting torque
 mu_r R m g: deceleration (5/7) mu_r g, distance v0^2 / (2 a).
 
 The scene: the strip of examples/small_strip.toml with no feed, no vibration, no inclination,
 and a flat screen box laid over the perforated plate (the bead must not roll over holes)."""
-import json
 import os
 import sys
 
@@ -15,6 +14,7 @@ import numpy as np
 
 from screenlib import config as C
 from screenlib import scene
+from screenlib import result
 from screenlib.yadeenv import import_yade
 
 yade = import_yade(threads=1)
@@ -50,5 +50,5 @@ for model in ("mindlin", "cdt"):
     res[model] = {"distance": float(b.state.pos[0] - xs), "speed_end": float(b.state.vel.norm()),
                   "expected": (V0 ** 2 / (2 * a)) if a > 0 else None, "v0": V0}
     sess.writer.close()
-print("RESULT " + json.dumps(res), flush=True)
+result.emit(res)
 sys.exit(0)
