@@ -15,11 +15,38 @@ Z = np.linspace(0, 0.02, 30)
 PHI = np.linspace(0.6, 0.2, 30)
 
 
+def _leftovers(folder):
+    """Temporaries of screenlib.xdmf.atomic_write (".<stem>.<random>.tmp<ext>") in folder."""
+    return [f for f in os.listdir(folder) if f.startswith(".") and ".tmp" in f]
+
+
 def _saved(path):
     with open(path, "rb") as fh:
         assert fh.read(8) == PNG
-    # no temporary file left behind in the folder
-    assert not [f for f in os.listdir(os.path.dirname(path)) if f.startswith(".tmp_")]
+    assert not _leftovers(os.path.dirname(path)), "a temporary file was left behind"
+
+
+def test_saved_sees_a_leftover_temporary(tmp_path):
+    """The check above can fail: a temporary named as atomic_write names them is caught."""
+    fig = Figure()
+    fig.add_subplot().plot([0, 1])
+    path = fg.save_figure(fig, tmp_path / "phi.png")
+    _saved(path)
+    (tmp_path / ".phi.k2x9_q.tmp.png").write_bytes(PNG)
+    with pytest.raises(AssertionError, match="temporary"):
+        _saved(path)
+
+
+def test_a_failed_save_leaves_no_temporary_and_no_file(tmp_path):
+    fig = Figure()
+    fig.add_subplot().plot([0, 1])
+
+    def broken(*a, **k):
+        raise RuntimeError("disk full")
+    fig.savefig = broken
+    with pytest.raises(RuntimeError, match="disk full"):
+        fg.save_figure(fig, tmp_path / "phi.png")
+    assert os.listdir(tmp_path) == []
 
 
 def test_volume_fraction_profile(tmp_path):
