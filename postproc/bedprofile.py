@@ -1,6 +1,7 @@
 """Bed depth, mean velocity and passage along the screen (issue 11, sections 5-6).
 
-    python -m postproc.bedprofile RUN.h5 [--t0 1.5] [--t1 T] [--x-windows 5] [--json OUT.json]
+    screenflow bedprofile RUN.h5 [--t0 1.5] [--t1 T] [--x-windows 5] [--json OUT.json]
+    (or python -m postproc.bedprofile ...)
 
 Per window along the slope (time-averaged over the frames with t0 <= t <= t1):
 
@@ -122,18 +123,34 @@ class BedProfile:
 
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m postproc.bedprofile", description=__doc__.splitlines()[0])
+def _add_args(ap):
     ap.add_argument("run")
-    ap.add_argument("--t0", type=float, default=1.5)
-    ap.add_argument("--t1", type=float, default=math.inf)
-    ap.add_argument("--x-windows", type=int, default=5)
-    ap.add_argument("--json", default=None)
-    a = ap.parse_args(argv)
+    ap.add_argument("--t0", type=float, default=1.5, help="average from this time [s] (default 1.5)")
+    ap.add_argument("--t1", type=float, default=math.inf, help="to this time [s] (default: the end)")
+    ap.add_argument("--x-windows", type=int, default=5, help="equal windows along x (default 5)")
+    ap.add_argument("--json", default=None, help="also write the results to this JSON file")
+
+
+def add_parser(sub):
+    """`screenflow bedprofile RUN.h5 ...` (screenlib.cli's command table)."""
+    q = sub.add_parser("bedprofile", help="bed depth, mean velocity and passage along x (one run)",
+                       description=__doc__.splitlines()[0])
+    _add_args(q)
+    q.set_defaults(func=cmd_bedprofile)
+
+
+def main(argv=None):
+    """`python -m postproc.bedprofile` (the same as `screenflow bedprofile`)."""
+    ap = argparse.ArgumentParser(prog="python -m postproc.bedprofile", description=__doc__.splitlines()[0])
+    _add_args(ap)
+    return cmd_bedprofile(ap.parse_args(argv))
+
+
+def cmd_bedprofile(a):
     try:
         b = BedProfile(t0=a.t0, t1=a.t1, n_windows=a.x_windows).compute(a.run)
     except (ValueError, OSError, pio.schema.SchemaError) as e:
-        print("bedprofile: error: %s" % e, file=sys.stderr)
+        print("screenflow bedprofile: error: %s" % e, file=sys.stderr)
         return 2
     r = b.results
     print("x (mm)   " + " ".join("%6.0f" % (1e3 * x) for x in r["x_mid_m"]))

@@ -287,6 +287,20 @@ def add_study_parser(sub):
     _study_args(sub.add_parser("study", help="post-process a sweep of runs into one report (markdown + PNG)"))
 
 
+def _renamed(old_to_new):
+    """An argparse store action whose old option strings still work, with a note on stderr:
+    one spelling per quantity (--spacing, --x-range), the old ones kept as deprecated aliases."""
+    import argparse
+
+    class Renamed(argparse._StoreAction):
+        def __call__(self, parser, namespace, values, option_string=None):
+            if option_string in old_to_new:
+                print("screenflow: note: %s is deprecated, use %s" % (option_string, old_to_new[option_string]),
+                      file=sys.stderr)
+            super().__call__(parser, namespace, values, option_string)
+    return Renamed
+
+
 def _study_args(s):
     s.add_argument("runs", nargs="+")
     s.add_argument("--out", required=True)
@@ -295,8 +309,10 @@ def _study_args(s):
     s.add_argument("--stride", type=int, default=None, help="every n-th frame (default ProbeConfig.stride)")
     s.add_argument("--x-windows", type=int, default=None,
                    help="probe open (non-periodic) strips in N windows along x (default 1)")
-    s.add_argument("--x-window", type=float, nargs=2, default=None, metavar=("X0", "X1"),
-                   help="probe window along the flow [m] (default: the whole strip)")
+    s.add_argument("--x-range", "--x-window", dest="x_window", type=float, nargs=2, default=None,
+                   metavar=("X0", "X1"), action=_renamed({"--x-window": "--x-range"}),
+                   help="probe the range X0 <= x <= X1 along the flow [m] (default: the whole strip; "
+                        "--x-window is the deprecated spelling)")
     from .cg.config import CGConfig
     add_cg_options(s, CGConfig.for_rheology())   # the study's CG settings (= ProbeConfig().cg: 4w)
     _positions_args(s)
@@ -322,7 +338,8 @@ def _positions_args(s):
     g.add_argument("--t", type=float, default=None, help="the instant of the instantaneous profiles [s]")
     g.add_argument("--dt", type=float, default=None, help="frames within +- dt of --t [s]")
     g.add_argument("--blocks", type=int, default=None, help="time blocks of the steady window for the scatter")
-    g.add_argument("--dz", type=float, default=None, help="profile spacing [m]")
+    g.add_argument("--spacing", "--dz", dest="dz", type=float, default=None, action=_renamed({"--dz": "--spacing"}),
+                   help="depth-profile spacing [m], as post profile's --spacing (--dz: deprecated spelling)")
     g.add_argument("--compare-strip", nargs="+", default=None, metavar="STRIP.h5",
                    help="also compare these open-strip runs with the runs' centre at the same x "
                         "(comparison.md, issue 11 section 4)")
@@ -357,7 +374,7 @@ def _guard(fn, a):
     for k in ("x_length", "central_width", "wall_band", "dt", "dz"):
         v = getattr(a, k, None)
         if v is not None and not (math.isfinite(v) and v > 0):
-            return _err("--%s must be a positive number, got %r" % (k.replace("_", "-"), v))
+            return _err("--%s must be a positive number, got %r" % ({"dz": "spacing"}.get(k, k).replace("_", "-"), v))
     for p in ([a.run] if hasattr(a, "run") else a.runs) + list(getattr(a, "compare_strip", None) or []):
         if not os.path.exists(p):
             return _err("%s does not exist" % p)

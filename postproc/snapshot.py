@@ -135,4 +135,5 @@ if __name__ == "__main__":
     import argparse
     ap = argparse.ArgumentParser()
     add_parser(ap.add_subparsers(dest="cmd"))
-    sys.exit(ap.parse_args(["snapshot"] + sys.argv[1:]).func(ap.parse_args(["snapshot"] + sys.argv[1:])))
+    args = ap.parse_args(["snapshot"] + sys.argv[1:])
+    sys.exit(args.func(args))

@@ -203,7 +203,7 @@ def make_run(path, kind="strip", *, bed=_DEFAULT, n_frames=4, times=_DEFAULT, a=
     appended before the first frame at or after its time, as a run flushes them.
     wall_contacts=m: the first m particles touch the screen (force (0, 0, 1e-3 (k + 1)) N).
     config: the run configuration (dict) instead of the built one (name, scene, screen,
-    vibration); species: the species table instead of small r / large size_ratio r."""
+    vibration, material); species: the species table instead of small r / large size_ratio r."""
     from screenlib import schema
     if kind not in _KIND_DEFAULTS:
         raise ValueError("kind must be one of %s, got %r" % (sorted(_KIND_DEFAULTS), kind))
@@ -223,6 +223,7 @@ def make_run(path, kind="strip", *, bed=_DEFAULT, n_frames=4, times=_DEFAULT, a=
     if config is None:
         config = {"name": name or "synth_%s" % kind,
                   "vibration": {"frequency_hz": vibration[0], "amplitude_m": vibration[1]},
+                  "material": {"particle_density_kg_m3": density},
                   "scene": {"kind": kind, "strip_length_m": L if kind == "strip" else 0.0,
                             "strip_width_m": W},
                   "screen": {"length_m": 0.45 if kind == "strip" else L, "width_m": W,

@@ -1,9 +1,17 @@
-"""The `screenflow` command.
+"""The `screenflow` command.  Every subcommand is a row of COMMANDS (below):
 
     screenflow run CONFIG [--out DIR] [--threads N] [--resume] [--set key=value ...]
-    screenflow validate RUN.h5 [...]
+    screenflow validate RUN.h5 [...]           check run files against the HDF5 contract
+    screenflow batch TABLE --base CONFIG       a parameter table of runs (screenlib.batch)
+    screenflow post {profile,plane,grid,particles,study} RUN.h5 --out DIR   (postproc.cli)
+    screenflow study RUNS... --out DIR         the study report (postproc.cli)
+    screenflow bedprofile RUN.h5               depth, <V> and passage along x (postproc.bedprofile)
+    screenflow xdmf RUN.h5                     RUN.xdmf: open the raw run in ParaView (screenlib.xdmf)
+    screenflow snapshot RUN.h5 --out x.png     a picture of one frame (postproc.snapshot)
 
-User errors (bad config, missing files) print one line and exit non-zero, no traceback.
+User errors (bad config, missing files) print one line and exit non-zero, no traceback.  A
+command whose module does not import (a broken install) still shows in --help and says which
+import failed when it is used.
 """
 from __future__ import annotations
 
@@ -85,18 +93,39 @@ def build_parser():
     v.add_argument("--allow-incomplete", action="store_true",
                    help="accept a last frame cut off by a killed run")
     v.set_defaults(func=cmd_validate)
-    for name, mod, fn in _EXTRA_COMMANDS:
+    for name, module, adder in COMMANDS:
+        if adder is None:
+            continue                      # run and validate: built above
         try:
-            getattr(__import__(mod, fromlist=[fn]), fn)(sub)
-        except ImportError:
-            pass
+            add = getattr(__import__(module, fromlist=[adder]), adder)
+        except Exception as e:            # noqa: BLE001  (a broken module must not hide the others)
+            _unavailable(sub, name, module, e)
+            continue
+        add(sub)
     return p
 
 
-# subcommands living in other modules: (name, module exposing add_parser(subparsers))
-_EXTRA_COMMANDS = [("batch", "screenlib.batch", "add_parser"), ("post", "postproc.cli", "add_parser"),
-                   ("study", "postproc.cli", "add_study_parser"), ("xdmf", "screenlib.xdmf", "add_parser"),
-                   ("snapshot", "postproc.snapshot", "add_parser")]
+# Every subcommand: (name, module, the function of that module that adds the command's parser
+# to the subparsers; None: built in build_parser).  The help text is the module's own.
+# `screenflow --help` lists each row (tests/test_cli_commands.py).
+COMMANDS = (
+    ("run", "screenlib.cli", None),
+    ("validate", "screenlib.cli", None),
+    ("batch", "screenlib.batch", "add_parser"),
+    ("post", "postproc.cli", "add_parser"),
+    ("study", "postproc.cli", "add_study_parser"),
+    ("bedprofile", "postproc.bedprofile", "add_parser"),
+    ("xdmf", "screenlib.xdmf", "add_parser"),
+    ("snapshot", "postproc.snapshot", "add_parser"),
+)
+
+
+def _unavailable(sub, name, module, error):
+    """A command whose module failed to import: listed, and one line naming the import when run."""
+    why = "importing %s failed: %s: %s" % (module, type(error).__name__, error)
+    q = sub.add_parser(name, help="UNAVAILABLE: %s" % why, add_help=False)
+    q.add_argument("args", nargs=argparse.REMAINDER)
+    q.set_defaults(func=lambda a: _err("`screenflow %s` is unavailable: %s" % (name, why)))
 
 
 def main(argv=None):
