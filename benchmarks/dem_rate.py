@@ -8,13 +8,10 @@ OpenMP's thread count is fixed when YADE is imported.)"""
 import argparse
 import json
 import os
-import platform
-import subprocess
 import sys
 import tempfile
-import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from _harness import ROOT, emit, machine_header, write_page, yade_child
 SURFACE = "boxes"   # the default screen surface (facets: docs/facet-artefact.md)
 SIZES = [  # (strip length [m], initial particles)
     (0.09, 300), (0.18, 800), (0.45, 2000)]
@@ -68,7 +65,7 @@ def child(threads, sizes, settle_s, steps):
         res["steps_per_frame"] = cfg.export.every_s / O.dt
         sess.writer.close()
         rows.append(res)
-    print("RESULT " + json.dumps(rows), flush=True)
+    emit(rows)
 
 
 def main():
@@ -86,20 +83,11 @@ def main():
     steps = 3000 if a.quick else a.steps
     rows = []
     for th in (1, 2):
-        env = {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", "/tmp"), "PYTHONPATH": ROOT,
-               "OMP_NUM_THREADS": str(th), "PYTHONNOUSERSITE": "1"}
-        p = subprocess.run(["/usr/bin/python3", "-s", os.path.abspath(__file__), "--child", str(th),
-                            "--sizes", json.dumps(sizes), "--steps", str(steps), "--settle", str(a.settle)],
-                           env=env, capture_output=True, text=True, timeout=3600)
-        if p.returncode != 0:
-            sys.stderr.write(p.stderr[-4000:])
-            return 1
-        rows += json.loads([ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")][-1][7:])
+        rows += yade_child([os.path.abspath(__file__), "--child", th, "--sizes", json.dumps(sizes),
+                            "--steps", steps, "--settle", a.settle], threads=th, timeout=3600)
     lines = [
         "## DEM rate (strip scene)", "",
-        "Written by `benchmarks/dem_rate.py` on %s (%s, %d CPUs), %s." % (
-            platform.node() or "this machine", platform.processor() or platform.machine(),
-            os.cpu_count() or 0, time.strftime("%Y-%m-%d")),
+        machine_header(script=__file__),
         "Strip 22.5 mm wide (periodic across), screen.surface = %s, settled initial bed, no feed, vibration 4 Hz / 1 mm, "
         "dt = 0.5 x PWave, %d steps measured per case.  The export hook (particles + contacts with "
         "branch vectors, one HDF5 frame) runs at its default cadence (every 0.01 s of simulated "
@@ -122,11 +110,7 @@ def main():
             r["rate_with"], 1e3 * r["hook_s_per_frame"], 100 * share, 1e3 * r["export_s_per_frame"],
             100 * share_e))
     lines += ["", "Goal: the hook costs at most 5 % of the wall time at its default cadence.", ""]
-    os.makedirs(os.path.dirname(a.out), exist_ok=True)
-    old = open(a.out).read() if os.path.exists(a.out) else ""
-    notes = old[old.index("## Notes"):] if "## Notes" in old else "## Notes\n(written by hand after the run)\n"
-    with open(a.out, "w") as fh:
-        fh.write("\n".join(lines) + "\n" + notes)
+    write_page(a.out, "dem-rate", "\n".join(lines))      # the notes and the MPI section are kept
     print("\n".join(lines))
     return 0
 

@@ -22,31 +22,20 @@ import argparse
 import json
 import math
 import os
-import platform
-import subprocess
 import sys
 import tempfile
 import time
 
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from _harness import ROOT, emit, machine, yade_child
 SMALL = os.path.join(ROOT, "examples", "small_strip.toml")
 DUP_DEG = 2.0          # two screen contacts of one sphere closer than this in normal: a duplicate
 
 
-def env():
-    return {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", tempfile.gettempdir()),
-            "PYTHONPATH": ROOT, "OMP_NUM_THREADS": "1", "PYTHONNOUSERSITE": "1"}
-
-
 def run_child(args, timeout):
-    p = subprocess.run(["/usr/bin/python3", "-s", *args], env=env(), capture_output=True, text=True,
-                       timeout=timeout, cwd=ROOT)
-    if p.returncode != 0:
-        sys.stderr.write(p.stderr[-4000:])
-        raise SystemExit("child %s failed with exit %d" % (args, p.returncode))
-    return json.loads([ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")][-1][7:])
+    """One YADE measurement in its own clean child process with one thread."""
+    return yade_child(args, threads=1, timeout=timeout)
 
 
 # ---------------------------------------------------------------- child: random impacts
@@ -109,7 +98,7 @@ def impacts_main(n, seed):
             es.append(e)
             ns.append(k)
         out[surface] = {"e": es, "contacts": ns}
-    print("RESULT " + json.dumps(out), flush=True)
+    emit(out)
 
 
 # ---------------------------------------------------------------- child: flowing bed
@@ -173,7 +162,7 @@ def bed_main(surface, duration, sample_from, sample_every):
     mb = sess.mass_balance()
     sess.writer.set_status("finished")
     sess.writer.close()
-    print("RESULT " + json.dumps({
+    emit({
         "surface": surface, "steps": steps, "wall_s": wall, "cpu_s": cpu,
         "wall_per_step_us": 1e6 * wall / steps, "cpu_per_step_us": 1e6 * cpu / steps,
         "screen_bodies": len(sess.screen_ids), "samples": samples,
@@ -181,7 +170,7 @@ def bed_main(surface, duration, sample_from, sample_every):
         "spheres_on_screen": n_spheres, "spheres_with_duplicate": n_spheres_dup,
         "spheres_touching_two_planes": n_multi_normal,
         "particles": mb["present"], "fed": mb["fed"], "passed": mb["passed"],
-        "mass_ok": mb["ok"]}), flush=True)
+        "mass_ok": mb["ok"]})
 
 
 # ---------------------------------------------------------------- geometry (pure numpy)
@@ -299,11 +288,11 @@ def main():
     print("geometry:", json.dumps(geom), flush=True)
 
     S = res["surfaces"]
+    m = machine()
     lines = ["# The facet-edge artefact: facets vs boxes", "",
              "Written by `benchmarks/facet_artefact.py` on %s (%s, %d CPUs, shared with other jobs), "
              "%s, YADE 2023.02a, one thread, dt = 0.5 x PWave; %.0f s." % (
-                 platform.node() or "this machine", platform.processor() or platform.machine(),
-                 os.cpu_count() or 0, time.strftime("%Y-%m-%d"), time.time() - t0), "",
+                 m["host"], m["cpu"], m["cpus"], m["date"][:10], time.time() - t0), "",
              "`screen.surface = \"facets\"` builds the plate from triangles (two per rectangle of "
              "`geometry.plate_rectangles`); `\"boxes\"` from YADE `Box` bodies (full-length bar rows "
              "plus the pieces between holes, `geometry.plate_box_rects`; walls as slabs).  A sphere "

@@ -20,13 +20,11 @@ the scatter is not a measured effect.
 import argparse
 import json
 import os
-import sys
 import time
 
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
+from _harness import ROOT, rel_l2  # noqa: F401  (rel_l2: ||a - b|| / ||b|| over a mask, NaNs left out)
 
 from postproc.io import open_run  # noqa: E402
 
@@ -110,14 +108,6 @@ def profiles(run, t0, xs, width=3e-3):
         out["%.3f" % x] = {"z": z.tolist(), "phi": np.asarray(f.volume_fraction).tolist(),
                            "u_x": np.asarray(f.velocity)[:, 0].tolist()}
     return out
-
-
-def rel_l2(a, b, mask):
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    m = mask & np.isfinite(a) & np.isfinite(b)
-    if not m.any():
-        return float("nan")
-    return float(np.sqrt(np.sum((a[m] - b[m]) ** 2) / np.sum(b[m] ** 2)))
 
 
 def main():

@@ -21,13 +21,11 @@ Two parts, both written to docs/full-screen-rate.md (+ docs/full_screen_rate.png
 import argparse
 import json
 import os
-import platform
-import subprocess
 import sys
 import tempfile
 import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from _harness import ROOT, emit, machine, yade_child
 DOC = os.path.join(ROOT, "docs", "full-screen-rate.md")
 # (label, overrides): the base case as examples/full_screen.toml sets it, then each lever alone
 # and the combination examples/full_screen_fast.toml uses
@@ -154,28 +152,21 @@ def child(threads, run_path, t_want, steps, warm, repeats, variants="levers"):
             sess.writer.close()
             print("# %d threads rep %d %-40s %.3f ms/step %.0f s per sim s" % (
                 threads, rep, label, 1e3 * wall / steps, wall / steps / O.dt), file=sys.stderr, flush=True)
-    print("RESULT " + json.dumps(out), flush=True)
+    emit(out)
 
 
 def levers(a):
     results = []
     t_start = time.time()
-    load0 = os.getloadavg()[0]
+    m0 = machine()
     for th in [int(x) for x in a.threads.split(",")]:
-        env = {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", "/tmp"), "PYTHONPATH": ROOT,
-               "OMP_NUM_THREADS": str(th), "PYTHONNOUSERSITE": "1"}
-        cmd = ["/usr/bin/python3", "-s", os.path.abspath(__file__), "child", "--threads", str(th),
-               "--run", a.run, "--steps", str(a.steps), "--warm", str(a.warm), "--repeats", str(a.repeats),
-               "--variants", a.variants]
+        cmd = [os.path.abspath(__file__), "child", "--threads", th, "--run", a.run, "--steps", a.steps,
+               "--warm", a.warm, "--repeats", a.repeats, "--variants", a.variants]
         if a.t is not None:
-            cmd += ["--t", str(a.t)]
-        p = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, text=True, timeout=7200)
-        if p.returncode != 0:
-            print("child failed", file=sys.stderr)
-            return 1
-        results.append(json.loads([ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")][-1][7:]))
-    meta = {"date": time.strftime("%Y-%m-%d %H:%M"), "host": platform.node(), "cpus": os.cpu_count(),
-            "minutes": (time.time() - t_start) / 60, "load_start": load0, "load_end": os.getloadavg()[0],
+            cmd += ["--t", a.t]
+        results.append(yade_child(cmd, threads=th, timeout=7200, stderr=None))   # progress on stderr
+    meta = {"date": m0["date"], "host": m0["host"], "cpus": m0["cpus"],
+            "minutes": (time.time() - t_start) / 60, "load_start": m0["load"], "load_end": machine()["load"],
             "run": os.path.relpath(a.run, ROOT) if a.run.startswith(ROOT) else a.run,
             "steps": a.steps, "warm": a.warm, "repeats": a.repeats, "variants": a.variants}
     js = os.path.join(ROOT, "docs", "full_screen_levers%s.json" % ("" if a.variants == "levers" else "_" + a.variants))

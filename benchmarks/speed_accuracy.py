@@ -41,6 +41,9 @@ sys.path.insert(0, ROOT)
 from screenlib import timestep as ts  # noqa: E402
 from screenlib import config as C  # noqa: E402
 from screenlib.launcher import RUN_SCRIPT, clean_env, run_yade_script, yade_command  # noqa: E402
+from screenlib import result  # noqa: E402
+from screenlib.xdmf import write_text_atomic  # noqa: E402
+from _harness import rel_l2  # noqa: E402,F401  (||a - ref|| / ||ref||, used below)
 
 BASE_TOML = os.path.join(ROOT, "examples", "study_strip.toml")
 RESTITUTION = os.path.join(ROOT, "tests", "yade_drivers", "restitution.py")
@@ -181,10 +184,10 @@ def run_case(case, P, work, reuse):
 
 def restitution(dt_safety):
     r = run_yade_script(RESTITUTION, [dt_safety], stream=False, timeout=600)
-    for line in r.stdout.splitlines():
-        if line.startswith("RESULT "):
-            return json.loads(line[7:])
-    return {"dt_safety": dt_safety, "error": (r.stderr or r.stdout)[-300:]}
+    try:
+        return result.parse(r.stdout)
+    except ValueError:
+        return {"dt_safety": dt_safety, "error": (r.stderr or r.stdout)[-300:]}
 
 
 # ------------------------------------------------------------------ post-processing
@@ -246,12 +249,6 @@ def mean_profile(pr, sel=slice(None)):
     with np.errstate(invalid="ignore", divide="ignore"):
         u = np.where(rho > 0, mom / rho, 0.0)
     return {"phi": pr["phi"][sel].mean(0), "u": u, "rho": rho}
-
-
-def rel_l2(a, ref, mask):
-    d = np.sqrt(np.sum((a[mask] - ref[mask]) ** 2))
-    n = np.sqrt(np.sum(ref[mask] ** 2))
-    return float(d / n) if n > 0 else float("nan")
 
 
 def profile_error(m, ref):
@@ -348,18 +345,13 @@ def cadence_stats(pr, strides, tau):
 
 
 # ------------------------------------------------------------------ output helpers
-def atomic_write(path, data, mode="w"):
-    tmp = path + ".tmp%d" % os.getpid()
-    with open(tmp, mode) as fh:
-        fh.write(data)
-    os.replace(tmp, path)
+def atomic_write(path, data):
+    write_text_atomic(path, data)
 
 
 def savefig(fig, name):
-    path = os.path.join(DOCS, name)
-    tmp = os.path.join(DOCS, ".tmp%d_%s" % (os.getpid(), name))
-    fig.savefig(tmp, dpi=110, format="png")
-    os.replace(tmp, path)
+    from postproc.figures import save_figure
+    save_figure(fig, os.path.join(DOCS, name), dpi=110)
 
 
 def f3(v, spec=".3g"):

@@ -9,12 +9,12 @@ usage: .venv/bin/python benchmarks/stability_map.py [--quick]
 """
 import argparse
 import concurrent.futures as cf
-import json
 import os
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+from screenlib import result  # noqa: E402
 from screenlib.launcher import run_yade_script  # noqa: E402
 
 DRIVER = os.path.join(ROOT, "benchmarks", "drivers", "stability_bed.py")
@@ -23,8 +23,8 @@ DRIVER = os.path.join(ROOT, "benchmarks", "drivers", "stability_bed.py")
 def run(e, f, t_end, n):
     r = run_yade_script(DRIVER, [e, f, t_end, n], stream=False, timeout=900)
     try:
-        return json.loads(r.stdout.strip().splitlines()[-1])
-    except (IndexError, ValueError):
+        return result.parse(r.stdout)
+    except ValueError:
         return {"e": e, "factor": f, "blown": True, "error": r.stderr[-300:], "wall_s": 0, "steps": 0}
 
 

@@ -1,13 +1,13 @@
 """YADE driver (runs under /usr/bin/python3): a bed of 3/5 mm beads poured into a box of
 facets with Hertz-Mindlin (Table 3.1 moduli, restitution e for every pair), integrated with
-dt = factor * PWaveTimeStep until t_end or until it blows up.  Prints one JSON line.
+dt = factor * PWaveTimeStep until t_end or until it blows up.  Prints one line "RESULT <json>" (screenlib.result).
 
 usage: stability_bed.py E FACTOR [T_END] [N]"""
-import json
 import math
 import sys
 import time
 
+from screenlib import result
 from screenlib.yadeenv import import_yade
 
 e, factor = float(sys.argv[1]), float(sys.argv[2])
@@ -59,6 +59,6 @@ while O.iter < steps:
     if not math.isfinite(vmax) or vmax > 3.0 or zmin < -0.01:
         blown = True
         break
-print(json.dumps({"e": e, "factor": factor, "pwave_dt": pwave, "dt": O.dt, "blown": blown,
-                  "t_blow": O.time if blown else None, "steps": O.iter, "wall_s": time.time() - t0,
-                  "vmax": vmax if math.isfinite(vmax) else 1e300, "n": len(sids)}))
+result.emit({"e": e, "factor": factor, "pwave_dt": pwave, "dt": O.dt, "blown": blown,
+             "t_blow": O.time if blown else None, "steps": O.iter, "wall_s": time.time() - t0,
+             "vmax": vmax if math.isfinite(vmax) else 1e300, "n": len(sids)})
