@@ -8,6 +8,7 @@
     write_page(doc, section, text)       replace one generated section of a markdown page,
                                          keeping the hand-written rest
     rel_l2(a, ref, mask)                 ||a - ref|| / ||ref|| over mask (NaNs left out)
+    shown(path)                          a path as a page may print it: no machine's folders
 
 Run a benchmark from the project folder: `/usr/bin/python3 benchmarks/NAME.py` (engine
 benchmarks) or `.venv/bin/python benchmarks/NAME.py` (post-processing ones).
@@ -80,6 +81,30 @@ def write_page(doc, section, text):
     old = open(doc).read() if os.path.exists(doc) else ""
     os.makedirs(os.path.dirname(os.path.abspath(doc)), exist_ok=True)
     return write_text_atomic(doc, replace_section(old, section, text))
+
+
+def shown(path):
+    """A path as a generated page prints it: relative to the project if inside it, else
+    runs/<folder>/<file> (the run's own folder and name, not this machine's layout)."""
+    p = os.path.abspath(os.fspath(path))
+    if p.startswith(ROOT + os.sep):
+        return os.path.relpath(p, ROOT)
+    parent, name = os.path.split(p)
+    return os.path.join("runs", os.path.basename(parent), name) if os.path.basename(parent) != "runs" \
+        else os.path.join("runs", name)
+
+
+def shown_args(argv):
+    """Command-line arguments with every existing path (or label=path) passed through shown()."""
+    out = []
+    for a in map(str, argv):
+        label, sep, rest = a.rpartition("=") if "=" in a else ("", "", a)
+        head, colon, tail = rest.rpartition(":") if ":" in rest else ("", "", rest)
+        if tail.startswith("/"):
+            out.append(label + sep + head + colon + shown(tail))
+        else:
+            out.append(a)
+    return out
 
 
 def rel_l2(a, ref, mask=None):

@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from _harness import ROOT, rel_l2  # noqa: F401  (rel_l2: ||a - b|| / ||b|| over a mask, NaNs left out)
+from _harness import ROOT, rel_l2, shown  # noqa: F401  (rel_l2: ||a - b|| / ||b|| over a mask, NaNs left out)
 
 from postproc.io import open_run  # noqa: E402
 
@@ -146,7 +146,7 @@ def main():
     bed = np.array(ref["h_over_d"]) > 0.05
     lines = ["# The fast full screen against the reference", "",
              "Written by `benchmarks/full_screen_accuracy.py %s --t0 %g` on %s (%.1f min).  %s" % (
-                 " ".join(os.path.relpath(p, ROOT) if p.startswith(ROOT) else p for p in a.runs), a.t0,
+                 " ".join(shown(p) for p in a.runs), a.t0,
                  time.strftime("%Y-%m-%d %H:%M"), (time.time() - t_start) / 60,
                  "Windows of 45 mm along x, central 200 mm of the width, frames with t >= %g s; h = solid "
                  "volume / (area x 0.55), d = 4 mm; profiles: CG w = 3 mm.  Relative L2 differences over the "

@@ -25,7 +25,8 @@ import sys
 import tempfile
 import time
 
-from _harness import ROOT, emit, machine, yade_child
+from _harness import ROOT, emit, machine, shown, shown_args, yade_child
+from screenlib.xdmf import write_text_atomic
 DOC = os.path.join(ROOT, "docs", "full-screen-rate.md")
 # (label, overrides): the base case as examples/full_screen.toml sets it, then each lever alone
 # and the combination examples/full_screen_fast.toml uses
@@ -167,7 +168,7 @@ def levers(a):
         results.append(yade_child(cmd, threads=th, timeout=7200, stderr=None))   # progress on stderr
     meta = {"date": m0["date"], "host": m0["host"], "cpus": m0["cpus"],
             "minutes": (time.time() - t_start) / 60, "load_start": m0["load"], "load_end": machine()["load"],
-            "run": os.path.relpath(a.run, ROOT) if a.run.startswith(ROOT) else a.run,
+            "run": shown(a.run),
             "steps": a.steps, "warm": a.warm, "repeats": a.repeats, "variants": a.variants}
     js = os.path.join(ROOT, "docs", "full_screen_levers%s.json" % ("" if a.variants == "levers" else "_" + a.variants))
     with open(js, "w") as fh:
@@ -284,7 +285,7 @@ def along(a):
              "`benchmarks/full_screen_rate.py along %s`, %s.  Each row is the mean over a window of "
              "simulated time: beads on the deck, steps/s and particle-steps/s, wall-clock share of the "
              "interaction loop, Newton, collider and the Python hooks (where the run had engine "
-             "timing on)." % (" ".join(a.perf), time.strftime("%Y-%m-%d")), ""]
+             "timing on)." % (" ".join(shown_args(a.perf)), time.strftime("%Y-%m-%d")), ""]
     fig_data = []
     for label, path, rows in series:
         t = np.array([r["t"] for r in rows])
@@ -341,8 +342,7 @@ def along(a):
         lines.append("")
     except ImportError:
         pass
-    with open(os.path.join(ROOT, "docs", "full_screen_along.md"), "w") as fh:
-        fh.write("\n".join(lines) + "\n")
+    write_text_atomic(os.path.join(ROOT, "docs", "full-screen-along.md"), "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

@@ -57,3 +57,10 @@ def test_micro_benchmark_runs_and_writes_a_baseline(tmp_path):
     assert r.returncode == 0 and "ratio" in r.stdout
     # the stored baseline names the cases micro.py runs
     assert set(json.load(open(os.path.join(ROOT, "docs", "micro-baseline.json")))["cases"]) == set(cases)
+
+
+def test_performance_page_is_generated_from_the_json():
+    """docs/performance.md's generated sections are what the benchmark JSON in docs/ give."""
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", "performance_page.py"), "--check"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr + " (run benchmarks/performance_page.py)"
