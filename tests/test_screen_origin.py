@@ -57,8 +57,8 @@ def test_local_passage_rates_do_not_see_the_origin(runs):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             st = P.PositionStudy(cfg).compute([runs["full", k]], progress=False)
-        rates[k] = sorted((p.kind, p.x_m, p.row()["passage_rate_small_per_s_m2"])
-                          for p in st.profiles if p.when == "steady")
-    assert rates["zero"] == pytest.approx(rates["offset"])
+        rates[k] = {(p.kind, round(p.x_m, 6)): p.row()["passage_rate_small_per_s_m2"]
+                    for p in st.profiles if p.when == "steady"}
     # 60 small beads at (20, 30) mm in the steady window 1.5-1.8 s, over 16 x 10 mm
-    assert dict(((kk, x), r) for kk, x, r in rates["zero"])["centre", 0.02] == pytest.approx(60 / (0.3 * 0.016 * 0.01))
+    assert rates["zero"]["centre", 0.02] == pytest.approx(60 / (0.3 * 0.016 * 0.01))
+    assert rates["offset"] == pytest.approx(rates["zero"])
