@@ -20,13 +20,11 @@ the scatter is not a measured effect.
 import argparse
 import json
 import os
-import sys
 import time
 
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
+from _harness import ROOT, rel_l2, shown  # noqa: F401  (rel_l2: ||a - b|| / ||b|| over a mask, NaNs left out)
 
 from postproc.io import open_run  # noqa: E402
 
@@ -112,14 +110,6 @@ def profiles(run, t0, xs, width=3e-3):
     return out
 
 
-def rel_l2(a, b, mask):
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    m = mask & np.isfinite(a) & np.isfinite(b)
-    if not m.any():
-        return float("nan")
-    return float(np.sqrt(np.sum((a[m] - b[m]) ** 2) / np.sum(b[m] ** 2)))
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+", help="REF FAST [REPLICA [OTHER ...]]: each compared with REF; "
@@ -156,7 +146,7 @@ def main():
     bed = np.array(ref["h_over_d"]) > 0.05
     lines = ["# The fast full screen against the reference", "",
              "Written by `benchmarks/full_screen_accuracy.py %s --t0 %g` on %s (%.1f min).  %s" % (
-                 " ".join(os.path.relpath(p, ROOT) if p.startswith(ROOT) else p for p in a.runs), a.t0,
+                 " ".join(shown(p) for p in a.runs), a.t0,
                  time.strftime("%Y-%m-%d %H:%M"), (time.time() - t_start) / 60,
                  "Windows of 45 mm along x, central 200 mm of the width, frames with t >= %g s; h = solid "
                  "volume / (area x 0.55), d = 4 mm; profiles: CG w = 3 mm.  Relative L2 differences over the "
