@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import pyvista as pv
 
-from postproc.testing import A, GAMMA, lattice
+from postproc.testing import A, GAMMA, R, lattice
 from postproc.testing import SCREEN_LIFT as DISP      # the screen's displacement in every frame [m]
 from screenlib import schema, xdmf
 

@@ -17,7 +17,9 @@ def test_cdt_opposes_spin_is_bounded_and_never_reverses_it(n, mu, t, data):
     inertia = 0.4 * 2678 * 4 / 3 * np.pi * r ** 5
     T = cdt_torques(mu, r, fn, w, inertia, t)
     assert T.shape == (n, 3) and np.all(np.isfinite(T))
-    tn = np.linalg.norm(T, axis=1)
+    # |T| without squaring tiny components into subnormals (4e-160 squared loses its digits)
+    scale = np.max(np.abs(T), axis=1, initial=0.0)
+    tn = scale * np.linalg.norm(T / np.where(scale > 0, scale, 1.0)[:, None], axis=1)
     assert np.all(tn <= mu * r * fn * (1 + 1e-12) + 1e-300)            # |T| <= mu_r R sum|F_n|
     assert np.all(tn * t / inertia <= np.linalg.norm(w, axis=1) * (1 + 1e-9) + 1e-300)  # no reversal
     assert np.all(np.einsum("ij,ij->i", T, w) <= 1e-300)               # against the spin
