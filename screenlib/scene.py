@@ -31,7 +31,7 @@ from . import geometry as geo
 from . import schema
 from . import timestep as ts
 from .scene_spec import (LARGE, SMALL, GuardStop, Layout, RunState, checkpoint_json,  # noqa: F401
-                         config_difference, frame_gravity, gone_from_deck, gravity_period,
+                         config_difference, frame_gravity, gone_from_deck, gravity_period, plan_feed,
                          guard_message, guard_reason, layout, remove_checkpoints, screen_boxes,
                          screen_triangles, species_table, wrap_shift)
 
@@ -301,56 +301,13 @@ class Session:
             O.stopAtIter = O.iter + 1
 
     def _feed(self, rad, pos):
-        """Insert the particles due since the last call (rate, plus queued re-feeds)."""
-        O, cfg, st, lay = self.O, self.cfg, self.state, self.lay
-        fd = cfg.feed
-        t = O.time
-        if fd.feed_until_s < 0 or t <= fd.feed_until_s:
-            st.feed_acc += lay.rate * max(0.0, t - st.feed_t_last)
-        st.feed_t_last = t
-        n_rate = int(st.feed_acc)
-        if n_rate == 0 and not any(st.refeed):
-            return
-        want = []
-        vols = list(st.fed_volume)
-        for _ in range(n_rate):
-            s = geo.next_species(vols, fd.small_volume_fraction)
-            vols[s] += self.species[s]["radius"] ** 3
-            want.append(s)
-        want += [SMALL] * st.refeed[SMALL] + [LARGE] * st.refeed[LARGE]
-        lo, hi = np.array(lay.feed_lo), np.array(lay.feed_hi)
-        v_new = self.v0
-        if cfg.vibration.method == "frame":
-            # the feed box is fixed in the lab, the coordinates move with the screen
-            disp, svel = self.screen_motion()
-            lo, hi, v_new = lo - disp, hi - disp, self.v0 - svel
-        if lay.periodic_x and len(pos):
-            top = float(np.percentile(pos[:, 2] + rad, 90))
-            shift = max(0.0, top + fd.d_large_m - lo[2])
-            lo[2] += shift
-            hi[2] += shift
-            if hi[2] > lay.oz + lay.top_limit - 0.01:
-                raise GuardStop("the bed is too thick for the periodic cell")
-        # others: spheres that may overlap the feed box
-        near = (pos[:, 2] + rad > lo[2] - fd.d_large_m) & (pos[:, 0] - rad < hi[0] + fd.d_large_m) \
-            if len(pos) else np.zeros(0, bool)
-        if lay.periodic_x:
-            near = pos[:, 2] + rad > lo[2] - fd.d_large_m if len(pos) else near
-        radii = np.array([self.species[s]["radius"] for s in want])
-        period = (lay.plate_length if lay.periodic_x else 0.0, lay.plate_width if lay.periodic_y else 0.0, 0.0)
-        self.rng.bit_generator.state = st.rng_state or self.rng.bit_generator.state
-        new_pos, ok = geo.place_spheres(self.rng, radii, lo, hi, pos[near] if len(pos) else None,
-                                        rad[near] if len(pos) else None, period=period)
-        st.rng_state = self.rng.bit_generator.state
-        ids = self._add_spheres([want[k] for k in np.flatnonzero(ok)], new_pos, v_new)
-        # bookkeeping: rate particles first, then re-feeds; unplaced ones stay due
-        n_ok_rate = int(np.sum(ok[:n_rate]))
-        st.feed_acc -= n_ok_rate
-        st.placement_failures += int(len(ok) - ok.sum())
-        for s in (SMALL, LARGE):
-            placed_refeed = int(np.sum(ok[n_rate:] & (np.array(want[n_rate:], int) == s))) if len(want) > n_rate else 0
-            st.refeed[s] -= placed_refeed
-        return ids
+        """Insert the particles due since the last call (rate, plus queued re-feeds): the plan
+        of scene_spec.plan_feed, added as YADE spheres."""
+        plan = plan_feed(self.cfg, self.lay, self.state, self.rng, self.species, self.v0, self.O.time,
+                         rad, pos, self.screen_motion)
+        if plan is None:
+            return None
+        return self._add_spheres(*plan)
 
     def _add_spheres(self, species, positions, v0):
         O = self.O

@@ -267,6 +267,60 @@ def guard_reason(guard, lay: Layout, ids, rad, pos, vel):
     return None
 
 
+def plan_feed(cfg, lay: Layout, st, rng, species, v0, t, rad, pos, screen_motion):
+    """The particles due since the last call (the feed rate since st.feed_t_last, plus queued
+    re-feeds of periodic flow), placed in the feed box without overlap (geometry.place_spheres,
+    the run's random stream in st.rng_state); updates the run state's feed bookkeeping (unplaced
+    particles stay due).  Returns (species list, positions (k, 3), velocity (3,)) of the
+    particles to add, or None when nothing is due.  `screen_motion()` -> (displacement,
+    velocity): with vibration.method = "frame" the feed box is fixed in the lab, so it moves in
+    the screen's coordinates.  The engine adds them and counts st.fed / st.fed_volume."""
+    fd = cfg.feed
+    if fd.feed_until_s < 0 or t <= fd.feed_until_s:
+        st.feed_acc += lay.rate * max(0.0, t - st.feed_t_last)
+    st.feed_t_last = t
+    n_rate = int(st.feed_acc)
+    if n_rate == 0 and not any(st.refeed):
+        return None
+    want = []
+    vols = list(st.fed_volume)
+    for _ in range(n_rate):
+        s = geo.next_species(vols, fd.small_volume_fraction)
+        vols[s] += species[s]["radius"] ** 3
+        want.append(s)
+    want += [SMALL] * st.refeed[SMALL] + [LARGE] * st.refeed[LARGE]
+    lo, hi = np.array(lay.feed_lo), np.array(lay.feed_hi)
+    v_new = v0
+    if cfg.vibration.method == "frame":
+        disp, svel = screen_motion()
+        lo, hi, v_new = lo - disp, hi - disp, v0 - svel
+    if lay.periodic_x and len(pos):
+        top = float(np.percentile(pos[:, 2] + rad, 90))
+        shift = max(0.0, top + fd.d_large_m - lo[2])
+        lo[2] += shift
+        hi[2] += shift
+        if hi[2] > lay.oz + lay.top_limit - 0.01:
+            raise GuardStop("the bed is too thick for the periodic cell")
+    # others: spheres that may overlap the feed box
+    near = (pos[:, 2] + rad > lo[2] - fd.d_large_m) & (pos[:, 0] - rad < hi[0] + fd.d_large_m) \
+        if len(pos) else np.zeros(0, bool)
+    if lay.periodic_x:
+        near = pos[:, 2] + rad > lo[2] - fd.d_large_m if len(pos) else near
+    radii = np.array([species[s]["radius"] for s in want])
+    period = (lay.plate_length if lay.periodic_x else 0.0, lay.plate_width if lay.periodic_y else 0.0, 0.0)
+    rng.bit_generator.state = st.rng_state or rng.bit_generator.state
+    new_pos, ok = geo.place_spheres(rng, radii, lo, hi, pos[near] if len(pos) else None,
+                                    rad[near] if len(pos) else None, period=period)
+    st.rng_state = rng.bit_generator.state
+    # bookkeeping: rate particles first, then re-feeds; unplaced ones stay due
+    st.feed_acc -= int(np.sum(ok[:n_rate]))
+    st.placement_failures += int(len(ok) - ok.sum())
+    for s in (SMALL, LARGE):
+        placed_refeed = int(np.sum(ok[n_rate:] & (np.array(want[n_rate:], int) == s))) if len(want) > n_rate else 0
+        st.refeed[s] -= placed_refeed
+    return [want[k] for k in np.flatnonzero(ok)], new_pos, v_new
+
+
 def guard_message(why, t, iteration, dt, pwave_dt):
     """The run guard's one-line message (both engines)."""
     return ("run guard: %s at t = %.6g s (iteration %d) with dt = %.4g s (%.2f x the P-wave "

@@ -15,13 +15,14 @@ Mapping (docs/engines.md):
   move with `fix move/mesh ... wiggle` (x = a sin(w t) d, as YADE's HarmonicMotionEngine);
   "frame": the meshes stay still and gravity is g(t) = g0 + a w^2 sin(w t) d, evaluated every
   step (equal-style variables).
-* the feed: `fix insert/rate/region` in the scene's feed box with a
-  `particledistribution/discrete` of the two sizes by mass (= by volume: one density), at the
-  scene's rate, a pulse every guard.check_every_steps steps (as the YADE feeder), initial
-  velocity feed.feed_velocity_m_s along gravity.  The initial bed (feed.initial_particles) is
-  placed by geometry.place_spheres, as on YADE, with create_atoms.
+* the feed: the YADE feeder's own rule (scene_spec.plan_feed: the species by fed volume, random
+  non-overlapping places in the feed box, unplaced beads carried over, the run's random
+  stream), every guard.check_every_steps steps, added with create_atoms.  LIGGGHTS's own
+  factory (fix insert/rate/region) was tried first: it drops the beads it cannot place, and
+  with the thesis-depth feed on the strip it fed 22 % short.  The initial bed
+  (feed.initial_particles) is placed by geometry.place_spheres too.
 * removal, passage rows, the run guard: scene_spec.gone_from_deck / guard_reason, applied every
-  segment from Python, particles deleted with delete_atoms (compress no: ids stay unique).
+  segment from Python; a removed bead is moved out of the box and LIGGGHTS drops it (_bury).
 * contacts: compute pair/gran/local (ids, force) and wall/gran/local (contact point, ids,
   force); LIGGGHTS's library does not return a local compute's row count, so two
   `compute reduce` (sum and mean of the id column) give it.  Branch vectors and sphere-sphere
@@ -45,39 +46,14 @@ from .. import geometry as geo
 from .. import schema
 from .. import timestep as ts
 from ..scene_spec import (LARGE, SMALL, GuardStop, RunState, checkpoint_json, config_difference,
-                          gone_from_deck, guard_message, guard_reason, layout, species_table,
-                          wrap_shift)
+                          gone_from_deck, guard_message, guard_reason, layout, plan_feed,
+                          species_table, wrap_shift)
 from . import lib as L
 from . import mesh
 
 PARTICLE_TYPE, SCREEN_TYPE = 1, 2
 PAIR_COLS = 6      # compute pair/gran/local id force: tag i, tag j, periodic flag, f (3) on i
 WALL_COLS = 12     # compute wall/gran/local pos id force: contact (3), x_i (3), mesh, tri, tag, f (3)
-
-
-def prime_at_least(n):
-    """The smallest prime >= n (LIGGGHTS wants its random seeds prime and > 10000)."""
-    n = max(int(n), 10007)
-    while True:
-        if n % 2 and all(n % k for k in range(3, int(n ** 0.5) + 1, 2)):
-            return n
-        n += 1
-
-
-def seeds(seed):
-    """Four distinct prime seeds from feed.seed (templates, distribution, insertion)."""
-    base = 15485863 + 7919 * int(seed)
-    out = []
-    for k in range(4):
-        p = prime_at_least(base + 1000 * k)
-        out.append(p)
-    return out
-
-
-def mass_fractions(cfg):
-    """Fractions of the fed mass per species (small, large): by volume, one density."""
-    f = cfg.feed.small_volume_fraction
-    return f, 1.0 - f
 
 
 def contact_model(cfg):
@@ -135,6 +111,7 @@ class Session:
         v = cfg.vibration
         self.vib_dir = geo.vibration_direction(v.direction, cfg.screen.inclination_deg, v.throw_angle_deg)
         self.omega = 2 * math.pi * v.frequency_hz
+        self.v0 = cfg.feed.feed_velocity_m_s * self.g0 / np.linalg.norm(self.g0)
         self.stem = os.path.splitext(out_path)[0]
         self.workdir = self.stem + ".liggghts"
         self.screen_file = os.path.join(self.workdir, "screen.txt")
@@ -142,8 +119,6 @@ class Session:
         self.writer = None
         self.lmp = None
         self.step = 0
-        self.known = np.zeros(0, np.int64)   # live tags counted as fed (_count_new)
-        self.feeding = cfg.feed.rate_per_s > 0
         self.hook_time = 0.0
         self.tick_time = 0.0
         self.timing = {}           # LIGGGHTS's own breakdown since the last perf row [s]
@@ -210,7 +185,9 @@ class Session:
             # z shrink-wraps (m): the box grows if a bead flies high, and the neighbour bins
             # cover only the occupied height (the bins' memset and binning were 18 % of a step
             # with the box up to the guard's 0.2 m)
-            out += ["atom_style granular", "atom_modify map array", "boundary %s %s %s" % (px, py, "f" if lay.periodic_x else "m"),
+            # sort bins set explicitly: LIGGGHTS derives them from the largest atom, and a scene
+            # that starts empty (the feed only) stops at its first run ("bin size = 0.0")
+            out += ["atom_style granular", "atom_modify map array sort 1000 %r" % fd.d_large_m, "boundary %s %s %s" % (px, py, "f" if lay.periodic_x else "m"),
                     "newton off", "communicate single vel yes", "units si"]
         if restart is None:
             if max(Ep, Es) > 1e9:
@@ -251,9 +228,14 @@ class Session:
             for k, name in enumerate(meshes):
                 out.append("fix mv%d all move/mesh mesh %s wiggle amplitude %r %r %r period %r" % (
                     k, name, float(A[0]), float(A[1]), float(A[2]), 1.0 / v.frequency_hz))
-        s1, s2, s3, s4 = seeds(fd.seed)
-        if self.feeding:
-            out += self._feed_lines(s1, s2, s3, s4)
+        # the two bead templates, unused for insertion: LIGGGHTS takes the atom types and the
+        # largest radius (neighbour cut-off) from them while the scene holds no atom yet
+        rho = m.particle_density_kg_m3
+        out += ["fix pts0 all particletemplate/sphere 15485863 atom_type %d density constant %r radius constant %r"
+                % (PARTICLE_TYPE, rho, self.species[SMALL]["radius"]),
+                "fix pts1 all particletemplate/sphere 15485867 atom_type %d density constant %r radius constant %r"
+                % (PARTICLE_TYPE, rho, self.species[LARGE]["radius"]),
+                "fix pdd all particledistribution/discrete 32452843 2 pts0 0.5 pts1 0.5"]
         out += ["fix integr all nve/sphere",
                 "compute pg all pair/gran/local id force",
                 "compute wg all wall/gran/local pos id force",
@@ -263,36 +245,6 @@ class Session:
                 "thermo 1000000000"]
         return out
 
-    def _feed_lines(self, s1, s2, s3, s4):
-        cfg, lay, fd, m = self.cfg, self.lay, self.cfg.feed, self.cfg.material
-        fs, fl = mass_fractions(cfg)
-        out = []
-        tmpl = []
-        for k, (frac, sp) in enumerate(((fs, self.species[SMALL]), (fl, self.species[LARGE]))):
-            if frac <= 0:
-                continue
-            out.append("fix pts%d all particletemplate/sphere %d atom_type %d density constant %r "
-                       "radius constant %r" % (k, (s1, s2)[k], PARTICLE_TYPE, m.particle_density_kg_m3,
-                                               sp["radius"]))
-            tmpl.append("pts%d %r" % (k, frac))
-        out.append("fix pdd all particledistribution/discrete %d %d %s" % (s3, len(tmpl), " ".join(tmpl)))
-        # insert/rate/region places centres anywhere in its region (it has no all_in): the
-        # region is the feed box shrunk by the large radius, so that every bead lies inside the
-        # box as geometry.place_spheres keeps it on YADE (beads inserted across a wall were
-        # shot out of it and tripled the neighbour-list work)
-        rl = self.species[LARGE]["radius"]
-        lo = tuple(c + rl for c in lay.feed_lo)
-        hi = tuple(c - rl for c in lay.feed_hi)
-        out.append("region feedbox block %r %r %r %r %r %r units box" % (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
-        v0 = fd.feed_velocity_m_s * np.asarray(self.g0, float) / np.linalg.norm(self.g0)
-        if cfg.vibration.method == "frame":
-            v0 = v0 - self.screen_motion(0.0)[1]   # lab-fixed feed seen from the screen frame (t = 0)
-        every = max(1, int(cfg.guard.check_every_steps))
-        out.append("fix ins all insert/rate/region seed %d distributiontemplate pdd nparticles INF "
-                   "particlerate %r insert_every %d overlapcheck yes vel constant %r %r %r "
-                   "region feedbox ntry_mc 1000" % (s4, lay.rate, every, *map(float, v0)))
-        return out
-
     # ---- build / resume
     def open_engine(self):
         os.makedirs(self.workdir, exist_ok=True)
@@ -300,8 +252,6 @@ class Session:
 
     def build(self, mode="w"):
         cfg, lay = self.cfg, self.lay
-        if self.cfg.feed.feed_until_s == 0:
-            self.feeding = False
         self.open_engine()
         self._mesh_files()
         self.lmp.commands(self.input_lines())
@@ -354,7 +304,6 @@ class Session:
         if cfg.vibration.method == "frame" and len(placed):  # at rest in the lab
             vr = -self.screen_motion(0.0)[1]
             self.cmd("velocity all set %r %r %r units box" % tuple(map(float, vr)))
-        self.known = tags.astype(np.int64)
 
     # ---- gathers
     def gather(self, full=False):
@@ -374,26 +323,11 @@ class Session:
             out += [lm.atom_vector("rmass")[order], lm.atom_array("omega")[order]]
         return out
 
-    def _count_new(self, tag, rad):
-        """Count the particles the insertion added since the last look: tags not seen alive
-        before (LIGGGHTS gives a new atom the largest live tag + 1, so a tag freed by a lost
-        atom can come back: the set of live tags, not the largest one, tells what is new)."""
-        new = ~np.isin(tag, self.known, assume_unique=True)
-        if new.any():
-            sp = (rad[new] > self.r_split).astype(int)
-            for s in (SMALL, LARGE):
-                n = int(np.sum(sp == s))
-                self.state.fed[s] += n
-                self.state.fed_volume[s] += n * self.species[s]["radius"] ** 3
-        self.known = np.array(tag, np.int64)
-
     # ---- the segment hooks
     def tick(self):
         t0 = time.perf_counter()
         st, lay, cfg = self.state, self.lay, self.cfg
         tag, rad, pos, vel = self.gather()
-        self._count_new(tag, rad)
-        deleted = False
         if len(tag):
             why = guard_reason(cfg.guard, lay, tag, rad, pos, vel)
             if why:
@@ -416,56 +350,40 @@ class Session:
                 if lay.periodic_x:
                     for s_ in (SMALL, LARGE):
                         st.refeed[s_] += int(np.sum((kind == schema.PASSAGE_THROUGH) & (sp == s_)))
-        if lay.periodic_x and any(st.refeed):
-            keep = ~np.isin(tag, np.fromiter(self.dead, np.int64)) if self.dead else np.ones(len(tag), bool)
-            self._refeed(rad[keep], pos[keep])
-        changed = False
-        if self.feeding and cfg.feed.feed_until_s > 0 and self.time > cfg.feed.feed_until_s:
-            self.cmd("unfix ins")
-            self.feeding = False
-            changed = True
+                keep = ~gone
+                rad, pos = rad[keep], pos[keep]
+        changed = self._feed(rad, pos)
         self.tick_time += time.perf_counter() - t0
         return changed
 
-    def _refeed(self, rad, pos):
-        """Periodic flow: the beads that passed are placed again above the bed (the feed box
-        lifted to the bed's 90th-percentile top plus a large diameter, as on YADE), with
-        geometry.place_spheres and create_atoms; unplaced ones stay queued."""
-        cfg, st, lay, fd = self.cfg, self.state, self.lay, self.cfg.feed
-        want = [SMALL] * st.refeed[SMALL] + [LARGE] * st.refeed[LARGE]
-        lo, hi = np.array(lay.feed_lo, float), np.array(lay.feed_hi, float)
-        v_new = fd.feed_velocity_m_s * np.asarray(self.g0, float) / np.linalg.norm(self.g0)
-        if cfg.vibration.method == "frame":
-            disp, svel = self.screen_motion()
-            lo, hi, v_new = lo - disp, hi - disp, v_new - svel
-        if len(pos):
-            top = float(np.percentile(pos[:, 2] + rad, 90))
-            shift = max(0.0, top + fd.d_large_m - lo[2])
-            lo[2] += shift
-            hi[2] += shift
-            if hi[2] > lay.oz + lay.top_limit - 0.01:
-                raise GuardStop("the bed is too thick for the periodic cell")
-        near = pos[:, 2] + rad > lo[2] - fd.d_large_m if len(pos) else np.zeros(0, bool)
-        radii = np.array([self.species[s_]["radius"] for s_ in want])
-        period = (lay.plate_length, lay.plate_width if lay.periodic_y else 0.0, 0.0)
-        self.rng.bit_generator.state = st.rng_state or self.rng.bit_generator.state
-        new_pos, ok = geo.place_spheres(self.rng, radii, lo, hi, pos[near] if len(pos) else None,
-                                        rad[near] if len(pos) else None, period=period)
-        st.rng_state = self.rng.bit_generator.state
-        st.placement_failures += int(len(ok) - ok.sum())
-        rho = cfg.material.particle_density_kg_m3
-        placed = [want[k] for k in np.flatnonzero(ok)]
+    def _feed(self, rad, pos):
+        """The particles due (scene_spec.plan_feed: the YADE feeder's rule, random stream and
+        carry-over of unplaced beads) added with create_atoms; True if any was added (LIGGGHTS
+        then needs a set-up before the next step).  The small ones are created first, then the
+        large: LIGGGHTS numbers new atoms from the largest live tag on, so each species is one
+        range of tags for `set`."""
+        plan = plan_feed(self.cfg, self.lay, self.state, self.rng, self.species, self.v0, self.time,
+                         rad, pos, self.screen_motion)
+        if plan is None or not plan[0]:
+            return False
+        sp, new_pos, v_new = plan
+        sp = np.asarray(sp, int)
+        rho = self.cfg.material.particle_density_kg_m3
         import ctypes
-        for s_, p in zip(placed, new_pos):
-            self.cmd("create_atoms %d single %r %r %r units box" % (PARTICLE_TYPE, *map(float, p)))
-            t_new = int(self.lmp.atom_vector("id", ctypes.c_int)[-1])   # appended last
+        for s_ in (SMALL, LARGE):
+            sel = np.flatnonzero(sp == s_)
+            if not len(sel):
+                continue
+            for k in sel:
+                self.cmd("create_atoms %d single %r %r %r units box" % (PARTICLE_TYPE, *map(float, new_pos[k])))
+            tags = self.lmp.atom_vector("id", ctypes.c_int)[-len(sel):]
             r = self.species[s_]["radius"]
-            self.cmd("set atom %d diameter %r density %r vx %r vy %r vz %r" % (
-                t_new, 2 * r, rho, *map(float, v_new)))
-            self.known = np.append(self.known, t_new)
-            st.fed[s_] += 1
-            st.fed_volume[s_] += r ** 3
-            st.refeed[s_] -= 1
+            for lo_, hi_ in _runs(np.sort(tags)):
+                self.cmd("set atom %d*%d diameter %r density %r vx %r vy %r vz %r" % (
+                    lo_, hi_, 2 * r, rho, *map(float, v_new)))
+            self.state.fed[s_] += len(sel)
+            self.state.fed_volume[s_] += len(sel) * r ** 3
+        return True
 
     def _bury(self, tags):
         """Remove particles without a LIGGGHTS set-up: each is moved 1 m beyond the box along x
@@ -484,7 +402,6 @@ class Session:
                 xyz = (hi[0] + 1.0 + a, lo[1] + b, lo[2] + 0.001 + 0.01 * (k // 1600))
             self.cmd("set atom %d x %r y %r z %r" % (int(t), *xyz))
             self.dead.add(int(t))
-        self.known = self.known[~np.isin(self.known, np.asarray(tags, np.int64))]
 
     def progress_line(self, t_wall0, step0):
         st = self.state
@@ -593,17 +510,21 @@ class Session:
     def _read_timing(self):
         """Add the timing breakdowns LIGGGHTS printed since the last look (one per segment)."""
         try:
-            with open(self.screen_file, errors="replace") as fh:
+            with open(self.screen_file, "rb") as fh:
                 fh.seek(self._screen_pos)
-                text = fh.read()
-                self._screen_pos = fh.tell()
+                data = fh.read()
         except OSError:
             return
-        for ln in text.splitlines():
+        end = data.rfind(b"\n") + 1           # whole lines only: LIGGGHTS may be mid-line
+        self._screen_pos += end
+        for ln in data[:end].decode(errors="replace").splitlines():
             mt = self._TIMING.match(ln.strip())
             if mt:
                 key = mt.group(1).lower()
-                self.timing[key] = self.timing.get(key, 0.0) + float(mt.group(2))
+                try:
+                    self.timing[key] = self.timing.get(key, 0.0) + float(mt.group(2))
+                except ValueError:
+                    pass
 
     def _perf_row(self, beads, contacts):
         if not self.cfg.export.perf_log:
@@ -652,7 +573,7 @@ class Session:
             except (OSError, ValueError):
                 old = None
         ck = {"scene": rname, "time": self.time, "iteration": self.step, "engine": "liggghts",
-              "known": [int(t) for t in self.known], "dead": sorted(self.dead), "feeding": self.feeding,
+              "dead": sorted(self.dead),
               "state": json.loads(self.state.to_json()), "config": json.loads(self.cfg.to_json())}
         with open(jpath + ".tmp", "w") as fh:
             json.dump(ck, fh)
@@ -702,9 +623,7 @@ class Session:
             raise ConfigError("--resume: the run file %s has no frame at the checkpoint time t = %.6g s"
                               % (self.out_path, ck["time"]))
         self.state = RunState(**ck["state"])
-        self.known = np.array(ck["known"], np.int64)
         self.dead = set(int(t) for t in ck.get("dead", []))
-        self.feeding = bool(ck["feeding"])
         self.step = int(ck["iteration"])
         self.open_engine()
         self._mesh_files()
@@ -765,7 +684,6 @@ class Session:
     def mass_balance(self):
         st = self.state
         tag, rad, _, _ = self.gather()
-        self._count_new(tag, rad)
         present = len(tag)
         return {"fed": list(st.fed), "passed": list(st.passed), "discharged": list(st.discharged),
                 "present": present,
