@@ -374,6 +374,8 @@ def config_difference(old, new):
             d.pop("liggghts", None)
     if old == new:
         return None
+    if old.get("engine") != new.get("engine"):
+        return "engine"
     diff = sorted(["%s.%s" % (sec, k) for sec in new if isinstance(new[sec], dict)
                    for k in new[sec] if (old.get(sec) or {}).get(k) != new[sec][k]]
                   + [k for k in new if k != "name" and not isinstance(new[k], dict) and old.get(k) != new[k]])
