@@ -32,7 +32,7 @@ def cmd_run(a):
     if not os.path.isfile(a.config):
         return _err("configuration file %s does not exist" % a.config)
     try:  # resolve and validate once, before YADE starts: errors surface in a second
-        cfg = cfgmod.resolve(a.config, a.set, a.threads)
+        cfg = cfgmod.resolve(a.config, a.set, a.threads, getattr(a, "ranks", None))
         timestep.choose_dt(cfg)
     except cfgmod.ConfigError as e:
         return _err(str(e))
@@ -84,6 +84,9 @@ def build_parser():
     r.add_argument("--out", help="output folder (default runs/<config name>)")
     r.add_argument("--threads", type=int, default=None,
                    help="OpenMP threads (default: time.threads of the configuration)")
+    r.add_argument("--ranks", type=int, default=None,
+                   help="MPI ranks of a LIGGGHTS run, started with mpirun (default: time.ranks "
+                        "of the configuration)")
     r.add_argument("--resume", action="store_true", help="continue a killed run")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a configuration value (leaf name or section.key)")
@@ -133,6 +136,8 @@ def main(argv=None):
     a = p.parse_args(argv)
     if getattr(a, "threads", 1) is not None and getattr(a, "threads", 1) < 1:
         return _err("--threads must be >= 1")
+    if getattr(a, "ranks", 1) is not None and getattr(a, "ranks", 1) < 1:
+        return _err("--ranks must be >= 1")
     try:
         return a.func(a)
     except KeyboardInterrupt:

@@ -312,7 +312,7 @@ def parse_sets(items):
     return out
 
 
-def resolve(path, sets=(), threads=None) -> RunConfig:
+def resolve(path, sets=(), threads=None, ranks=None) -> RunConfig:
     """The one place a run's configuration is read: the TOML file, then the `--set KEY=VALUE`
     overrides, then `threads` (None: keep time.threads of the file, as every CLI flag whose
     value is None keeps the configured value), validated once.  The YADE child gets the result
@@ -320,6 +320,8 @@ def resolve(path, sets=(), threads=None) -> RunConfig:
     overrides = parse_sets(sets)
     if threads is not None:
         overrides["time.threads"] = threads
+    if ranks is not None:
+        overrides["time.ranks"] = ranks
     return load(path, overrides or None)
 
 
@@ -411,6 +413,9 @@ def validate(cfg: RunConfig):
     _need(1 <= t.ranks <= 4096, "time.ranks", t.ranks, "1..4096")
     _need(t.ranks == 1 or cfg.engine == "liggghts", "time.ranks", t.ranks,
           "1 with engine = \"yade\" (MPI ranks are LIGGGHTS's; YADE uses time.threads)")
+    _need(t.ranks == 1 or not e.contacts, "time.ranks", t.ranks,
+          "1 with export.contacts = true (the contact export of LIGGGHTS on several ranks is not "
+          "built yet: set export.contacts = false for a multi-rank run without stresses)")
     lg = cfg.liggghts
     _need(1 <= lg.mesh_max_pitches <= 10000, "liggghts.mesh_max_pitches", lg.mesh_max_pitches, "1..10000")
     _need(0 < lg.skin_fraction <= 2, "liggghts.skin_fraction", lg.skin_fraction, "0 < x <= 2")

@@ -38,23 +38,39 @@ def clean_env(threads=1, extra=None):
 SETPRIV = "/usr/bin/setpriv"   # util-linux: sets the parent-death signal, then execs the command
 
 
-def yade_command(script, args=(), die_with_parent=False):
+def mpi_launch(ranks, launcher="mpirun"):
+    """The launch prefix of an N-rank LIGGGHTS run: every rank runs the same engine child
+    (screenlib.liggghts.session), which opens LIGGGHTS on MPI_COMM_WORLD.  `launcher`: "mpirun"
+    (OpenMPI, this machine), or "srun" inside a SLURM allocation."""
+    if ranks <= 1:
+        return []
+    if launcher == "srun":
+        return ["srun", "--ntasks", str(int(ranks))]
+    pre = ["mpirun", "--quiet", "-np", str(int(ranks))]
+    if os.geteuid() == 0:
+        pre.append("--allow-run-as-root")     # OpenMPI refuses root without it
+    return pre + ["-x", "PYTHONPATH", "-x", "PYTHONNOUSERSITE", "-x", "PYTHONUNBUFFERED",
+                  "-x", "OMP_NUM_THREADS", "-x", "HDF5_USE_FILE_LOCKING"]
+
+
+def yade_command(script, args=(), die_with_parent=False, ranks=1, launcher="mpirun"):
     """The command line; die_with_parent: the child gets SIGKILL when the thread that started
     it dies (prctl PR_SET_PDEATHSIG via setpriv), so a killed batch or Dask worker leaves no
-    orphan YADE writing to a run file that a retried job resumes."""
+    orphan YADE writing to a run file that a retried job resumes.  ranks > 1: the LIGGGHTS
+    child under mpirun (mpi_launch)."""
     pre = [SETPRIV, "--pdeathsig", "KILL"] if die_with_parent and os.path.exists(SETPRIV) else []
-    return [*pre, SYSTEM_PYTHON, "-s", script, *map(str, args)]
+    return [*pre, *mpi_launch(ranks, launcher), SYSTEM_PYTHON, "-s", script, *map(str, args)]
 
 
 def run_yade_script(script, args=(), threads=1, stream=True, timeout=None, extra_env=None,
-                    cwd=None, die_with_parent=False):
+                    cwd=None, die_with_parent=False, ranks=1):
     """Run `script` under /usr/bin/python3 (YADE in module mode); stream its output.
 
     Returns the exit code (stream=True) or a CompletedProcess (stream=False, output
     captured).  Ctrl-C is passed on to the child, which then stops cleanly."""
     if not os.path.exists(SYSTEM_PYTHON):
         raise RuntimeError("%s not found: YADE needs Debian's system Python" % SYSTEM_PYTHON)
-    cmd = yade_command(script, args, die_with_parent=die_with_parent)
+    cmd = yade_command(script, args, die_with_parent=die_with_parent, ranks=ranks)
     env = clean_env(threads, extra_env)
     if not stream:
         return subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True,
@@ -90,7 +106,7 @@ def liggghts_error(out, cfg):
 
 
 def run_config(config, out, threads=None, resume=False, overrides=(), timeout=None, stream=True,
-               die_with_parent=False):
+               die_with_parent=False, ranks=None):
     """`screenflow run`: the scene entry script on a configuration.
 
     `config` is a RunConfig already resolved, or a TOML path resolved here (with `overrides`,
@@ -101,7 +117,7 @@ def run_config(config, out, threads=None, resume=False, overrides=(), timeout=No
     import tempfile
     from . import config as cfgmod
     try:
-        cfg = config if isinstance(config, cfgmod.RunConfig) else cfgmod.resolve(config, overrides, threads)
+        cfg = config if isinstance(config, cfgmod.RunConfig) else cfgmod.resolve(config, overrides, threads, ranks)
     except cfgmod.ConfigError as e:       # as the child would report it: one line, exit 2
         msg = "screenflow: error: %s" % e
         if not stream:
@@ -116,7 +132,8 @@ def run_config(config, out, threads=None, resume=False, overrides=(), timeout=No
         if resume:
             args.append("--resume")
         rc = run_yade_script(RUN_SCRIPT, args, threads=cfg.time.threads, stream=stream,
-                             timeout=timeout, die_with_parent=die_with_parent)
+                             timeout=timeout, die_with_parent=die_with_parent,
+                             ranks=cfg.time.ranks if cfg.engine == "liggghts" else 1)
         code = rc if isinstance(rc, int) else rc.returncode
         if cfg.engine == "liggghts" and code not in (0, 2, 3, 124, 130):
             why = liggghts_error(out, cfg)

@@ -176,13 +176,15 @@ def run_liggghts(cfg, a, path):
             raise
         mb = sess.mass_balance()
         sess.writer.set_status("finished")
+        if sess.rank:                  # rank 0 reports and cleans up
+            return 0 if mb["ok"] else 1
         if not cfg.export.keep_checkpoints:
             scene_spec.remove_checkpoints(path)
         with open(os.path.join(a.out, os.path.splitext(cfg.export.file_name)[0] + ".state.json"), "w") as fh:
             fh.write(sess.state.to_json())
         wall = time.time() - t0
         print("done: %d frames, fed %s, passed %s, discharged %s, present %d, mass balance %s, "
-              "wall %.1f s, export %.1f%% and tick %.1f%% of the wall time (LIGGGHTS, %d rank) -> %s" % (
+              "wall %.1f s, export %.1f%% and tick %.1f%% of the wall time (LIGGGHTS, %d rank(s)) -> %s" % (
                   sess.state.frames, mb["fed"], mb["passed"], mb["discharged"], mb["present"],
                   "ok" if mb["ok"] else "VIOLATED", wall, 100 * sess.hook_time / max(wall, 1e-9),
                   100 * sess.tick_time / max(wall, 1e-9), cfg.time.ranks, path), flush=True)

@@ -20,11 +20,63 @@ class LiggghtsError(RuntimeError):
     """The library cannot be loaded, or it returned no data where data was expected."""
 
 
+class MPI:
+    """The few MPI calls the driver needs when it runs as N ranks under mpirun (OpenMPI's
+    libmpi.so.40 through ctypes: no mpi4py in Debian's system Python): every rank runs the same
+    Python, gathers the same global particle arrays (allgather) and so makes the same decisions."""
+
+    def __init__(self, library="libmpi.so.40"):
+        self.lib = ctypes.CDLL(library, mode=ctypes.RTLD_GLOBAL)
+        flag = ctypes.c_int(0)
+        self.lib.MPI_Initialized(ctypes.byref(flag))
+        if not flag.value:
+            self.lib.MPI_Init(None, None)
+        self.comm = ctypes.c_void_p(ctypes.addressof(ctypes.c_char.in_dll(self.lib, "ompi_mpi_comm_world")))
+        self.DOUBLE = ctypes.c_void_p(ctypes.addressof(ctypes.c_char.in_dll(self.lib, "ompi_mpi_double")))
+        self.INT = ctypes.c_void_p(ctypes.addressof(ctypes.c_char.in_dll(self.lib, "ompi_mpi_int")))
+        r, n = ctypes.c_int(0), ctypes.c_int(1)
+        self.lib.MPI_Comm_rank(self.comm, ctypes.byref(r))
+        self.lib.MPI_Comm_size(self.comm, ctypes.byref(n))
+        self.rank, self.size = r.value, n.value
+
+    def allgather_rows(self, a):
+        """Rows (n_r, k) of every rank, concatenated in rank order, on every rank."""
+        a = np.ascontiguousarray(a, np.float64)
+        k = a.shape[1]
+        mine = ctypes.c_int(a.size)
+        counts = (ctypes.c_int * self.size)()
+        self.lib.MPI_Allgather(ctypes.byref(mine), 1, self.INT, counts, 1, self.INT, self.comm)
+        displs = (ctypes.c_int * self.size)(*np.concatenate([[0], np.cumsum(list(counts))[:-1]]).astype(int))
+        out = np.empty(int(sum(counts)), np.float64)
+        self.lib.MPI_Allgatherv(a.ctypes.data_as(ctypes.c_void_p), a.size, self.DOUBLE,
+                                out.ctypes.data_as(ctypes.c_void_p), counts, displs, self.DOUBLE, self.comm)
+        return out.reshape(-1, k)
+
+    def barrier(self):
+        self.lib.MPI_Barrier(self.comm)
+
+    def finalize(self):
+        flag = ctypes.c_int(0)
+        self.lib.MPI_Finalized(ctypes.byref(flag))
+        if not flag.value:
+            self.lib.MPI_Finalize()
+
+
+def mpi_size_from_env():
+    """The number of ranks mpirun started (1 when not under mpirun)."""
+    for k in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "SLURM_NTASKS"):
+        v = os.environ.get(k)
+        if v and v.isdigit():
+            return int(v)
+    return 1
+
+
 class Liggghts:
     """One LIGGGHTS instance in this process.  `screen`: file that receives LIGGGHTS's own
-    output (errors, warnings, timing breakdowns)."""
+    output (errors, warnings, timing breakdowns).  `mpi`: an MPI (above) to run on all its
+    ranks (lammps_open on MPI_COMM_WORLD), None for one process (lammps_open_no_mpi)."""
 
-    def __init__(self, screen, library=DEFAULT_LIBRARY, log="none"):
+    def __init__(self, screen, library=DEFAULT_LIBRARY, log="none", mpi=None):
         try:
             self.lib = ctypes.CDLL(library, mode=ctypes.RTLD_GLOBAL)
         except OSError as e:
@@ -45,10 +97,16 @@ class Liggghts:
         L.lammps_get_natoms.restype = ctypes.c_int
         L.lammps_close.argtypes = [ctypes.c_void_p]
         self.screen = os.path.abspath(screen)
+        self.mpi = mpi
         args = [b"liggghts", b"-log", log.encode(), b"-screen", self.screen.encode()]
         argv = (ctypes.c_char_p * len(args))(*args)
         self.h = ctypes.c_void_p()
-        L.lammps_open_no_mpi(len(args), argv, ctypes.byref(self.h))
+        if mpi is None:
+            L.lammps_open_no_mpi(len(args), argv, ctypes.byref(self.h))
+        else:
+            L.lammps_open.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_char_p), ctypes.c_void_p,
+                                      ctypes.POINTER(ctypes.c_void_p)]
+            L.lammps_open(len(args), argv, mpi.comm, ctypes.byref(self.h))
         self.commands_issued = 0
 
     # ---- input

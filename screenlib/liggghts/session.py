@@ -101,6 +101,14 @@ class Session:
 
     def __init__(self, cfg, out_path, quiet=False):
         self.cfg, self.out_path, self.quiet = cfg, out_path, quiet
+        # time.ranks > 1: this Python runs on every rank under mpirun (screenflow run --ranks N
+        # starts it so); each rank gathers the same global arrays and issues the same commands,
+        # rank 0 alone writes files
+        self.mpi = L.MPI() if cfg.time.ranks > 1 else None
+        self.rank = self.mpi.rank if self.mpi else 0
+        if self.mpi and self.mpi.size != cfg.time.ranks:
+            from ..config import ConfigError
+            raise ConfigError("time.ranks = %d but mpirun started %d ranks" % (cfg.time.ranks, self.mpi.size))
         self.dt, self.est = ts.choose_dt(cfg)
         self.lay = layout(cfg)
         self.species = species_table(cfg)
@@ -129,7 +137,7 @@ class Session:
 
     # ---- helpers
     def log(self, msg):
-        if not self.quiet:
+        if not self.quiet and self.rank == 0:
             print(msg, flush=True)
 
     @property
@@ -165,9 +173,13 @@ class Session:
         cfg, lay = self.cfg, self.lay
         plate = mesh.plate_triangles(cfg, lay)
         walls = mesh.wall_triangles(cfg, lay)
-        self.n_plate = mesh.write_stl(os.path.join(self.workdir, "plate.stl"), plate, "plate")
-        self.n_walls = (mesh.write_stl(os.path.join(self.workdir, "walls.stl"), walls, "walls")
-                        if len(walls) else 0)
+        if self.rank == 0:
+            mesh.write_stl(os.path.join(self.workdir, "plate.stl"), plate, "plate")
+            if len(walls):
+                mesh.write_stl(os.path.join(self.workdir, "walls.stl"), walls, "walls")
+        if self.mpi is not None:
+            self.mpi.barrier()
+        self.n_plate, self.n_walls = len(plate), len(walls)
 
     def _model(self):
         return contact_model(self.cfg)
@@ -248,7 +260,7 @@ class Session:
     # ---- build / resume
     def open_engine(self):
         os.makedirs(self.workdir, exist_ok=True)
-        self.lmp = L.Liggghts(self.screen_file, library=self.cfg.liggghts.library)
+        self.lmp = L.Liggghts(self.screen_file, library=self.cfg.liggghts.library, mpi=self.mpi)
 
     def build(self, mode="w"):
         cfg, lay = self.cfg, self.lay
@@ -258,12 +270,12 @@ class Session:
         if cfg.feed.initial_particles > 0:
             self._initial_bed()
         self.state.rng_state = self.rng.bit_generator.state
-        self.writer = schema.RunWriter(
+        self.writer = _NullWriter() if self.rank else schema.RunWriter(
             self.out_path, config=cfg.to_json(), yade_version="", dt=self.dt, gravity=self.g0,
             screen_origin=(lay.ox, 0.0, lay.oz), screen_axes=np.eye(3), species=self.species,
             cell=lay.cell_physical, mode=mode, xdmf=True,
             engine="liggghts", engine_version=L.version(cfg.liggghts.library))
-        if os.path.exists(self.perf_path()):
+        if self.rank == 0 and os.path.exists(self.perf_path()):
             os.remove(self.perf_path())
         v = cfg.vibration
         self.log("scene %s on LIGGGHTS: plate %.4g x %.4g m, %d plate + %d wall triangles, feed %.0f /s, "
@@ -313,6 +325,23 @@ class Session:
         rad = lm.atom_vector("radius")
         x = lm.atom_array("x")
         v = lm.atom_array("v")
+        if self.mpi is not None:          # every rank gets every particle (rank order, then sorted)
+            cols = [tag[:, None].astype(float), rad[:, None], x, v]
+            if full:
+                cols += [lm.atom_vector("rmass")[:, None], lm.atom_array("omega")]
+            g = self.mpi.allgather_rows(np.hstack(cols) if len(tag) else np.zeros((0, 14 if full else 8)))
+            order = np.argsort(g[:, 0], kind="stable")
+            g = g[order]
+            tag, rad, x, v = g[:, 0].astype(np.int64), g[:, 1], g[:, 2:5], g[:, 5:8]
+            order = np.arange(len(tag))
+            if self.dead:
+                alive = ~np.isin(tag, np.fromiter(self.dead, np.int64))
+                self.dead.intersection_update(int(t) for t in tag)
+                order = order[alive]
+            out = [tag[order], rad[order], x[order], v[order]]
+            if full:
+                out += [g[order, 8], g[order, 9:12]]
+            return out
         order = np.argsort(tag, kind="stable")
         if self.dead:
             alive = ~np.isin(tag[order], np.fromiter(self.dead, np.int64))
@@ -369,21 +398,29 @@ class Session:
         sp, new_pos, v_new = plan
         sp = np.asarray(sp, int)
         rho = self.cfg.material.particle_density_kg_m3
-        import ctypes
+        nxt = self._max_tag() + 1           # LIGGGHTS gives each created atom max tag + 1
         for s_ in (SMALL, LARGE):
             sel = np.flatnonzero(sp == s_)
             if not len(sel):
                 continue
             for k in sel:
                 self.cmd("create_atoms %d single %r %r %r units box" % (PARTICLE_TYPE, *map(float, new_pos[k])))
-            tags = self.lmp.atom_vector("id", ctypes.c_int)[-len(sel):]
             r = self.species[s_]["radius"]
-            for lo_, hi_ in _runs(np.sort(tags)):
-                self.cmd("set atom %d*%d diameter %r density %r vx %r vy %r vz %r" % (
-                    lo_, hi_, 2 * r, rho, *map(float, v_new)))
+            self.cmd("set atom %d*%d diameter %r density %r vx %r vy %r vz %r" % (
+                nxt, nxt + len(sel) - 1, 2 * r, rho, *map(float, v_new)))
+            nxt += len(sel)
             self.state.fed[s_] += len(sel)
             self.state.fed_volume[s_] += len(sel) * r ** 3
         return True
+
+    def _max_tag(self):
+        """The largest atom tag in LIGGGHTS now, over all ranks (moved-out atoms included)."""
+        import ctypes
+        t = self.lmp.atom_vector("id", ctypes.c_int)
+        m = float(t.max()) if len(t) else 0.0
+        if self.mpi is not None:
+            m = float(self.mpi.allgather_rows(np.array([[m]])).max())
+        return int(m)
 
     def _bury(self, tags):
         """Remove particles without a LIGGGHTS set-up: each is moved 1 m beyond the box along x
@@ -527,7 +564,7 @@ class Session:
                     pass
 
     def _perf_row(self, beads, contacts):
-        if not self.cfg.export.perf_log:
+        if not self.cfg.export.perf_log or self.rank:
             return
         now = time.time()
         self.state.wall_s += now - self.wall_mark
@@ -563,7 +600,11 @@ class Session:
         jpath = checkpoint_json(self.out_path)
         rname = os.path.basename(self.stem) + ".ckpt.%d.restart" % self.step
         rpath = os.path.join(os.path.dirname(jpath), rname)
-        self.cmd("write_restart %s" % (rpath + ".tmp"))
+        self.cmd("write_restart %s" % (rpath + ".tmp"))     # collective; rank 0 writes the file
+        if self.mpi is not None:
+            self.mpi.barrier()
+        if self.rank:
+            return
         os.replace(rpath + ".tmp", rpath)
         old = None
         if os.path.exists(jpath):
@@ -609,19 +650,25 @@ class Session:
         if diff is not None:
             raise ConfigError("--resume: the configuration differs from the run's in %s; only "
                               "time.duration_s, time.threads and time.ranks may change" % diff)
-        try:
-            w = schema.RunWriter(self.out_path, mode="a", xdmf=True)
-        except (OSError, schema.SchemaError, KeyError) as e:
-            raise ConfigError("--resume: the run file %s cannot be continued: %s; move it away and "
-                              "run again without --resume" % (self.out_path, str(e).splitlines()[0])) from None
-        w.truncate_frames(ck["time"])
-        w.truncate_passage(ck["time"])
-        self._perf_truncate(ck["time"])
-        times = sorted(float(g.attrs["time"]) for g in w.f["frames"].values())
-        if not times or abs(times[-1] - ck["time"]) > 1e-9:
-            w.close()
-            raise ConfigError("--resume: the run file %s has no frame at the checkpoint time t = %.6g s"
-                              % (self.out_path, ck["time"]))
+        if self.rank == 0:
+            try:
+                w = schema.RunWriter(self.out_path, mode="a", xdmf=True)
+            except (OSError, schema.SchemaError, KeyError) as e:
+                raise ConfigError("--resume: the run file %s cannot be continued: %s; move it away and "
+                                  "run again without --resume" % (self.out_path, str(e).splitlines()[0])) from None
+            w.truncate_frames(ck["time"])
+            w.truncate_passage(ck["time"])
+            self._perf_truncate(ck["time"])
+            times = sorted(float(g.attrs["time"]) for g in w.f["frames"].values())
+            if not times or abs(times[-1] - ck["time"]) > 1e-9:
+                w.close()
+                raise ConfigError("--resume: the run file %s has no frame at the checkpoint time t = %.6g s"
+                                  % (self.out_path, ck["time"]))
+        else:
+            w = _NullWriter()
+        if self.mpi is not None:        # rank 0's frame count, on every rank
+            w.next_index = int(self.mpi.allgather_rows(np.array([[w.next_index]], float) if self.rank == 0
+                                                       else np.zeros((0, 1)))[0, 0])
         self.state = RunState(**ck["state"])
         self.dead = set(int(t) for t in ck.get("dead", []))
         self.step = int(ck["iteration"])
@@ -678,8 +725,6 @@ class Session:
         self.log(self.progress_line(t_wall0, step0))
         return 0
 
-    def present(self):
-        return int(self.lmp.nlocal())
 
     def mass_balance(self):
         st = self.state
@@ -695,6 +740,25 @@ class Session:
         if self.lmp is not None:
             self.lmp.close()
             self.lmp = None
+        if self.mpi is not None:
+            self.mpi.finalize()
+
+
+class _NullWriter:
+    """The run file's stand-in on ranks > 0 (rank 0 writes the file)."""
+    next_index = 0
+
+    def write_frame(self, *a, **k):
+        return None
+
+    def append_passage(self, *a, **k):
+        return None
+
+    def set_status(self, *a, **k):
+        return None
+
+    def close(self):
+        return None
 
 
 def ctypes_int():
