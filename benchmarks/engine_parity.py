@@ -141,6 +141,27 @@ def measure(path, t0):
     return r
 
 
+def _from_accuracy_json(path, labels):
+    """YADE full-screen runs measured earlier by benchmarks/full_screen_accuracy.py with the same
+    windows, band, t0 and CG settings (its `along`/`profiles`; the seeds 1 and 2 of
+    examples/full_screen.toml are its rows "grid" and "grid (seed 2)")."""
+    with open(path) as fh:
+        d = json.load(fh)
+    out = []
+    for r in d["runs"]:
+        if r["label"] not in labels:
+            continue
+        prof = {}
+        for x in XS:
+            key = min(r["profiles"], key=lambda k: abs(float(k) - x))
+            prof["%.4f" % x] = r["profiles"][key]
+        out.append({"x": r["x"], "h_over_d": r["h_over_d"], "V": r["V"],
+                    "passage_small": r["passage_rate_small"], "frames": r["frames"],
+                    "profiles": prof, "wall_min": r.get("wall_min", float("nan")),
+                    "seed": r["config"]["seed"], "source": os.path.basename(path) + ": " + r["label"]})
+    return out
+
+
 def stats(values):
     a = np.array(values, float)
     return np.nanmean(a, axis=0), (np.nanstd(a, axis=0, ddof=1) if len(a) > 1 else np.full(a.shape[1:], np.nan))
@@ -159,6 +180,8 @@ def cmd_compare(a):
                     print("engine_parity: %s not finished, left out" % p)
                     continue
                 done.append(measure(p, a.t0))
+            if scene == "full" and eng == "yade" and a.yade_full_json:
+                done = _from_accuracy_json(a.yade_full_json, a.yade_full_labels.split("|")) + done
             if done:
                 res[(scene, eng)] = done
     lines = ["# YADE and LIGGGHTS on the same scene", "",
@@ -175,7 +198,12 @@ def cmd_compare(a):
             lines += ["## %s" % scene, "", "Not compared: %d YADE and %d LIGGGHTS finished runs." % (len(Y), len(Lg)), ""]
             continue
         x = np.array(Y[0]["x"])
-        lines += ["## %s (YADE: %d seeds, LIGGGHTS: %d seeds)" % (scene, len(Y), len(Lg)), "",
+        src = [r["source"] for r in Y if "source" in r]
+        lines += ["## %s (YADE: %d seeds, LIGGGHTS: %d seeds)" % (scene, len(Y), len(Lg)), ""]
+        if src:
+            lines += ["YADE seeds measured earlier, same definitions (%s): %s." % (
+                "benchmarks/full_screen_accuracy.py", "; ".join(src)), ""]
+        lines += [
                   "| engine | seeds | wall [min] each | frames used |", "|---|---|---|---|"]
         for eng, rr in (("YADE", Y), ("LIGGGHTS", Lg)):
             lines.append("| %s | %s | %s | %s |" % (eng, ",".join(str(r["seed"]) for r in rr),
@@ -268,6 +296,9 @@ def main():
     c = sub.add_parser("compare")
     c.add_argument("--t0", type=float, default=1.5)
     c.add_argument("--out", default=os.path.join(ROOT, "runs", "parity"))
+    c.add_argument("--yade-full-json", default=os.path.join(ROOT, "docs", "full-screen-accuracy.json"),
+                   help="earlier YADE full-screen measures to pool with the new runs ('' : none)")
+    c.add_argument("--yade-full-labels", default="grid|grid (seed 2)")
     a = ap.parse_args()
     return cmd_run(a) if a.cmd == "run" else cmd_compare(a)
 
