@@ -166,6 +166,20 @@ class Run:
         return plate_extent(self.run_config)
 
     @property
+    def deck(self):
+        """(length, width, side_walls) of the deck in screen coordinates [m]: the plate
+        (run.plate), with the periodic cell's lengths along periodic axes (the lengths the CG
+        wraps; for a run the scene built they are the plate's), side walls from the
+        configuration (none across a periodic width)."""
+        L, W, _, _ = self.plate
+        if self.cell[0] > 0:
+            L = float(self.cell[0])
+        if self.cell[1] > 0:
+            W = float(self.cell[1])
+        walls = bool(self.run_config.screen.side_walls) and not self.cell[1] > 0
+        return float(L), float(W), walls
+
+    @property
     def n_frames(self):
         return len(self._names)
 
@@ -192,6 +206,18 @@ class Run:
         """The passage log: dict of arrays (time, id, species, radius, pos, kind)."""
         g = self._f["passage"]
         return {k: g[k][:self._n_passage] for k in schema.PASSAGE_FIELDS}
+
+    @property
+    def screen_passage(self):
+        """The passage log with `pos` in screen coordinates (as Frame.to_screen: x down-slope
+        from the plate's feed end, y across, z normal), marked frame = "screen".  The stored
+        log (`passage`) is in the lab frame, whose origin is not the screen's on the open
+        strip (20 mm apart along x): compare positions with screen windows only through this."""
+        p = self.passage
+        R = np.asarray(self.screen_axes, float)
+        p["pos"] = (np.asarray(p["pos"], float).reshape(-1, 3) - np.asarray(self.screen_origin, float)) @ R.T
+        p["frame"] = "screen"
+        return p
 
     def fed(self, i=-1):
         """Particles fed per species up to frame i (None if the writer did not record it)."""

@@ -33,27 +33,13 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from . import figures, partition, rheology, scaling, screening
+from . import figures, partition, reference, rheology, scaling, screening
 from .io import open_run
-from .study import G, ProbeConfig, RunAnalysis, Study, _atomic_write, _cfg_get, _fmt
+from screenlib.schema import PASSAGE_THROUGH
+from .study import G, ProbeConfig, RunAnalysis, _atomic_write, _cfg_get, _fmt, pool_fits, study_figures
 
 REGIMES = ("quasi-static", "dense", "inertial")
-THESIS = {
-    "phi_exponential": {"phi_max": 0.58, "b": 1.84, "c": 0.60},
-    "mu_jop": {"mu_s": 0.382, "mu_2": 0.644, "I0": 0.279},
-    "scaling_velocity": {"n": 0.4017},
-    "scaling_flow_rate": {"n": 0.239},
-    "scaling_velocity_h_part": {"n": 0.4017},
-    "scaling_flow_rate_h_part": {"n": 0.239},
-    "shear_rate_scale": {"k": 1.7},
-}
-THESIS_TEXT = {"phi_exponential": "phi_max 0.58, b 1.84, c 0.60 (eq. 4.10, ch. 6)",
-               "mu_jop": "mu_s 0.382, mu_2 0.644, I0 0.279",
-               "scaling_velocity": "n = 0.4017 +- 0.03 (Fig. 3.7)",
-               "scaling_flow_rate": "n = 0.239 +- 0.03 (Fig. 3.6)",
-               "scaling_velocity_h_part": "n = 0.4017 +- 0.03 (Fig. 3.7)",
-               "scaling_flow_rate_h_part": "n = 0.239 +- 0.03 (Fig. 3.6)",
-               "shear_rate_scale": "k ~ 1.7 (Table 3.2)"}
+
 
 
 @dataclass
@@ -128,69 +114,23 @@ def segregation(z, phi_small, phi_large):
 
 
 def passage_rate(passage, t0, t1, x_window=None, y_window=None, n_species=2):
-    """Passage through the apertures (/passage rows with kind 0) in t0 <= t <= t1 removed under
-    the window: rate per deck area [1/(s m^2)] per species (the local screening rate)."""
+    """Passage through the apertures (/passage rows of kind PASSAGE_THROUGH) in t0 <= t <= t1
+    removed under the window (screen coordinates): rate per deck area [1/(s m^2)] per species
+    (the local screening rate).  passage: Run.screen_passage (the stored log is in the lab
+    frame, 20 mm off along x on the open strip: refused)."""
     if passage is None or t1 <= t0:
         return np.full(n_species, np.nan)
+    if passage.get("frame") != "screen":
+        raise ValueError("passage_rate: the passage positions must be in screen coordinates "
+                         "(Run.screen_passage), not the stored lab-frame log (Run.passage)")
     t, sp, kind, pos = (np.asarray(passage[k]) for k in ("time", "species", "kind", "pos"))
-    sel = (t >= t0) & (t <= t1) & (kind == 0)
+    sel = (t >= t0) & (t <= t1) & (kind == PASSAGE_THROUGH)
     area = 1.0
     for a, w in ((0, x_window), (1, y_window)):
         if w is not None:
             sel &= (pos[:, a] >= w[0]) & (pos[:, a] < w[1]) if len(pos) else sel
             area *= w[1] - w[0]
     return np.array([np.sum(sel & (sp == s)) for s in range(n_species)], float) / ((t1 - t0) * area)
-
-
-def fit_status(fit, bounds=None, rel_tol=1e-3, max_corr=0.99):
-    """Status per parameter of a fit (a _FitBase with .result): 'at a bound' if the value sits on
-    a finite bound (within rel_tol of the bound, or 1e-6 of the bounds' span), 'not identifiable' if its interval is not
-    finite, wider than the value itself (half-width > |value|) or the parameter is correlated
-    with another beyond |r| > max_corr (the data fix only a combination), else 'determined'.
-    Returns {name: (value, (lo, hi), stderr, status)}."""
-    res = fit.result
-    cov = np.atleast_2d(np.asarray(res.covariance, float))
-    sd = np.sqrt(np.abs(np.diag(cov)))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(sd, sd)
-    out = {}
-    for k, name in enumerate(res.names):
-        v = float(res.values[k])
-        lo, hi = (float(c) for c in res.ci[name])
-        se = float(res.stderr_values[k])
-        st = "determined"
-        if bounds is not None:
-            b0, b1 = float(np.ravel(bounds[0])[k]), float(np.ravel(bounds[1])[k])
-            span = (b1 - b0) if np.isfinite(b1 - b0) else max(abs(v), 1.0)
-            if any(np.isfinite(b) and abs(v - b) <= max(rel_tol * abs(b), 1e-6 * span) for b in (b0, b1)):
-                st = "at a bound"
-        others = np.delete(corr[k], k) if corr.shape[0] > 1 else np.zeros(0)
-        if st == "determined" and (not np.isfinite(lo + hi + se) or 0.5 * (hi - lo) > abs(v)
-                                   or (others.size and np.nanmax(np.abs(others)) > max_corr)):
-            st = "not identifiable"
-        out[name] = (v, (lo, hi), se, st)
-    return out
-
-
-def _y_extent(run):
-    """(y0, y1, has side walls) of the run's deck in screen coordinates."""
-    cfg = run.config
-    if run.cell[1] > 0:
-        return 0.0, float(run.cell[1]), False
-    if _cfg_get(cfg, "scene", "kind") == "strip":
-        W = float(_cfg_get(cfg, "scene", "strip_width_m", default=0.0)) or float(
-            _cfg_get(cfg, "screen", "width_m", default=0.308))
-    else:
-        W = float(_cfg_get(cfg, "screen", "width_m", default=0.308))
-    return 0.0, W, bool(_cfg_get(cfg, "screen", "side_walls", default=True))
-
-
-def _deck_length(run):
-    cfg = run.config
-    if run.cell[0] > 0:
-        return float(run.cell[0])
-    return float(_cfg_get(cfg, "scene", "strip_length_m", default=0.0) or 0.0) or float(
-        _cfg_get(cfg, "screen", "length_m", default=0.45))
 
 
 # ------------------------------------------------------------------ one profile
@@ -331,8 +271,7 @@ def profile_at(run, idx, x_window, y_window, probe, name, n_blocks=1):
         ex["layers_by_I"] = []
     ex["thickness_by_I_m"] = layer_thickness(ex["layers_by_I"])
     if ra.partition_fit is not None:
-        ex["partition_status"] = {k: v[3] for k, v in fit_status(
-            ra.partition_fit, tuple(zip(*(partition._FREE_BOUNDS[f] for f in ra.partition_fit.free)))).items()}
+        ex["partition_status"] = dict(ra.partition_fit.status)
     if ra.partition is not None:
         ex["dominant_shear"] = {k: [list(map(float, seg)) for seg in v] for k, v in
                                 ra.partition.dominance_ranges("shear").items()}
@@ -380,23 +319,17 @@ class PositionStudy:
             if run.cell[0] > 0:
                 raise ValueError("%s: the run is periodic along x; positions along the screen need a "
                                  "run open along the flow (kind = 'full' or the open strip)" % path)
-            L = _deck_length(run)
+            L, W, walls = run.deck
             bad = [x for x in c.positions_m if not 0 <= x <= L]
             if bad:
                 raise ValueError("positions: x = %g m is off the deck of %s (0..%g m)" % (bad[0], path, L))
-            y0, y1, walls = _y_extent(run)
-            W = y1 - y0
+            y0, y1 = 0.0, W
             if c.across == "central" and run.cell[1] <= 0:
                 cw = min(c.central_width_m, W)
                 yc = (y0 + 0.5 * (W - cw), y0 + 0.5 * (W + cw))
             else:
                 yc = (y0, y1)
-            t1 = times[-1] if pr.t_end_s is None or pr.t_end_s < 0 else pr.t_end_s
-            t0 = 0.5 * (times[0] + times[-1]) if pr.t_start_s is None or pr.t_start_s < 0 else pr.t_start_s
-            idx_s = run.indices(t0, t1, pr.stride) if t0 <= t1 else []
-            if len(idx_s) == 0:
-                raise ValueError("%s: no frame between t0 = %g and t1 = %g s (frames span %g..%g s)" % (
-                    path, t0, t1, times[0], times[-1]))
+            idx_s = run.window(pr.t_start_s, pr.t_end_s, pr.stride)
             ti, dt = c.t_instant_s, c.instant_half_window_s
             idx_i = run.indices(ti - dt, ti + dt) if times[0] - dt <= ti <= times[-1] + dt else []
             if len(idx_i) == 0:
@@ -419,7 +352,7 @@ class PositionStudy:
                 else:
                     xw = (max(0.0, wx - 0.5 * c.x_length_m), min(L, wx + 0.5 * c.x_length_m))
                     jobs.append(("wall", wx, xw, (y0, y0 + min(c.wall_band_m, W))))
-            passage = run.passage
+            passage = run.screen_passage
             fed = run.fed(int(idx_s[-1]))
             nsp = len(run.species["radius"])
             rinfo = {"name": rname, "path": os.fspath(path), "status": run.status,
@@ -467,16 +400,13 @@ class PositionStudy:
         return [p for p in self.profiles if p.kind == kind and p.when == when and (run is None or p.run == run)]
 
     def _pool(self):
-        """Fits across the steady centre profiles of all runs (Study._fit_across) + statuses."""
-        st = Study(self.config.probe)
-        st.runs = [p.analysis for p in self.select()]
-        st.failed = []
-        self.study = st
-        self.fits, self.fit_status = {}, {}
-        if not st.runs:
+        """Fits across the steady centre profiles of all runs (study.pool_fits, the same fits as
+        `screenflow study`), plus the scaling against h_part; statuses: fitting.Estimate."""
+        self.pool = pool_fits([p.analysis for p in self.select()], self.config.probe)
+        self.fits = self.pool.fits
+        self.phi_I_data = None
+        if not self.select():
             return
-        st._fit_across()
-        self.fits = st.fits
         # the same scaling with h_part (solid volume / area / 0.55): the threshold h of a sparse
         # layer of beads is its one-bead thickness whatever its coverage, h_part is not
         rows = [p.row() for p in self.select() if p.analysis.scaling is not None]
@@ -489,13 +419,8 @@ class PositionStudy:
                         x, np.array([r[key] for r in rows]))
                 except (ValueError, RuntimeError) as e:
                     self.fits["scaling_%s_h_part" % name] = e
-        bounds = {"phi_exponential": rheology.PHI_LAWS["exponential"].bounds, "mu_jop": rheology.MU_LAWS["jop"].bounds}
-        for k, f in self.fits.items():
-            if not isinstance(f, Exception):
-                self.fit_status[k] = fit_status(f, bounds.get(k))
-        self.phi_I_data = None
-        if hasattr(st, "rheology_points"):
-            I, mu, phi = st.rheology_points
+        if self.pool.rheology_points is not None:
+            I, mu, phi = self.pool.rheology_points
             info = {"n_points": int(I.size)}
             if I.size:
                 info.update(I_min=float(I.min()), I_max=float(I.max()),
@@ -515,9 +440,8 @@ class PositionStudy:
     def summary(self):
         return {"config": _jsonable(asdict(self.config)), "runs": self.runs, "notes": self.notes,
                 "profiles": [_jsonable(p.row()) for p in self.profiles],
-                "fits": {k: {n: {"value": v, "ci": list(ci), "stderr": se, "status": s,
-                                 "thesis": THESIS.get(k, {}).get(n)}
-                             for n, (v, ci, se, s) in st.items()} for k, st in self.fit_status.items()},
+                "fits": {k: {n: dict(e.as_dict(), thesis=reference.value(k, n)) for n, e in f.estimates.items()}
+                         for k, f in self.fits.items() if not isinstance(f, Exception)},
                 "fits_failed": {k: str(f) for k, f in self.fits.items() if isinstance(f, Exception)},
                 "phi_of_I_data": getattr(self, "phi_I_data", None)}
 
@@ -593,17 +517,20 @@ class PositionStudy:
                 "not fitted (too few sheared bed points below phi_c)" if p.analysis.partition_fit is None else
                 "; ".join("%s %s" % (k, ", ".join("%.1f-%.1f" % (a * 1e3, b * 1e3) for a, b in v)) for k, v in (dom or {}).items()) or "-"))
         L += ["", "## Pooled fits (steady centre profiles of all positions and runs)", "",
-              "Status: 'at a bound' = the value sits on a bound of the fit; 'not identifiable' = its 95 % "
-              "interval is wider than the value (half-width > |value|), not finite, or it is correlated with another parameter beyond |r| = 0.99.", "",
+              "Status (fitting.parameter_status, the one rule of every table and figure): 'at a bound' = "
+              "the value sits on a bound of the fit; 'not identifiable' = its 95 % interval is not finite "
+              "or its half-width reaches |value|.", "",
               "| fit | parameter | value | 95 % interval | stderr | status | thesis |", "|---|---|---|---|---|---|---|"]
-        for k, st in self.fit_status.items():
-            for n, (v, ci, se, s) in st.items():
-                L.append("| %s | %s | %s | %s .. %s | %s | %s | %s |" % (
-                    k, n, _fmt(v, ".4g"), _fmt(ci[0], ".4g"), _fmt(ci[1], ".4g"), _fmt(se), s,
-                    _fmt(THESIS.get(k, {}).get(n))))
         for k, f in self.fits.items():
             if isinstance(f, Exception):
-                L.append("| %s | - | not fitted: %s | | | | %s |" % (k, f, THESIS_TEXT.get(k, "")))
+                continue
+            for n, e in f.estimates.items():
+                L.append("| %s | %s | %s | %s .. %s | %s | %s | %s |" % (
+                    k, n, _fmt(e.fit_value, ".4g"), _fmt(e.ci[0], ".4g"), _fmt(e.ci[1], ".4g"), _fmt(e.stderr),
+                    e.status, _fmt(reference.value(k, n))))
+        for k, f in self.fits.items():
+            if isinstance(f, Exception):
+                L.append("| %s | - | not fitted: %s | | | | %s |" % (k, f, reference.text(k)))
         pi = getattr(self, "phi_I_data", None)
         if pi:
             L += ["", "phi(I) data: %d dense points (phi > %g, z > w), I = %s..%s (%s decades), phi = %s..%s%s. "
@@ -652,9 +579,9 @@ class PositionStudy:
         return paths
 
     def _figures(self, out):
-        """Per position (Study._figures: phi, u, stresses; plus per-constituent u), the along-x
+        """Per position (study.study_figures: phi, u, stresses; plus per-constituent u), the along-x
         figure, the position overlays, the scaling plots (Figs 3.6-3.7), phi(I) and mu(I)."""
-        figs = list(self.study._figures(out)) if self.study.runs else []
+        figs = study_figures([p.analysis for p in self.select()], self.pool, out) if self.select() else []
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
         for p in self.profiles:
@@ -712,7 +639,7 @@ class PositionStudy:
         fn = os.path.join(out, "along_x.png")
         figures.save_figure(fig, fn)
         figs.append(("h(x), <V>(x), passage along x, segregation (steady)", fn))
-        # Fig. 3.6 (flow rate) with the run as group; Study._figures gives Fig. 3.7
+        # Fig. 3.6 (flow rate) with the run as group; study_figures gives Fig. 3.7
         ps = [p for p in self.select() if p.analysis.scaling is not None]
         if len(ps) >= 2:
             rows = [p.row() for p in ps]

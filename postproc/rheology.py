@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import reference
 from .fitting import (Law, _FitBase, check_finite, check_min_points, check_positive,
                       fit_curve)
 
@@ -331,7 +332,7 @@ def _check_I(I):
 MU_LAWS = {law.name: law for law in (
     Law("jop", lambda I, mu_s, mu_2, I0: mu_jop(I, mu_s, mu_2, I0), ("mu_s", "mu_2", "I0"),
         (MU_S_GLASS, MU_2_GLASS, I0_GLASS), ((0.0, 0.0, 1e-6), (5.0, 5.0, 100.0)),
-        source="eq. 4.13, Jop et al. 2006", reference="mu_s = 0.382, mu_2 = 0.644, I0 = 0.279",
+        source="eq. 4.13, Jop et al. 2006", reference=reference.law_reference("mu_jop"),
         in_study=True),
     Law("linear", mu_linear, ("mu_min", "b"), (0.4, 0.5), ((-5.0, -100.0), (5.0, 100.0)),
         source="eq. 2.19"),
@@ -340,7 +341,7 @@ MU_LAWS = {law.name: law for law in (
 PHI_LAWS = {law.name: law for law in (
     Law("exponential", phi_exponential, ("phi_max", "b", "c"), (0.58, 1.84, 0.6),
         ((0.0, 0.0, 0.01), (1.0, 100.0, 5.0)), source="eq. 4.10",
-        reference="phi_max = 0.58, b = 1.84, c = 0.60", in_study=True),
+        reference=reference.law_reference("phi_exponential"), in_study=True),
     Law("hatano", phi_hatano, ("phi_max", "a", "delta"), (0.6, 0.3, 1.0),
         ((0.0, 0.0, 0.01), (1.0, 100.0, 5.0)), source="Hatano 2007"),
     Law("linear", phi_linear, ("phi_max", "a"), (0.6, 0.2), ((0.0, -100.0), (1.0, 100.0)),

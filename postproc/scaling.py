@@ -181,7 +181,7 @@ class PowerLawFit(_FitBase):
 
     ``space="log"`` (default) fits ln y = ln a + n ln x (multiplicative
     scatter); ``space="linear"`` fits y directly.  ``.params`` = {a, n};
-    thesis: n = 0.40 +- 0.03 (velocity), 0.239 +- 0.03 (sqrt(Q*)).
+    thesis (postproc.reference): n = 0.4017 +- 0.03 (velocity), 0.239 +- 0.03 (sqrt(Q*)).
     """
 
     def __init__(self, space="log", n_boot=200, level=0.95, seed=0):

@@ -20,9 +20,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import figures, partition, rheology, scaling, screening
+from . import figures, partition, reference, rheology, scaling, screening
 from .cg.config import CGConfig
 from .io import open_run
+from screenlib.schema import PASSAGE_THROUGH
 
 G = 9.81
 
@@ -95,7 +96,7 @@ class RunAnalysis:
                 view._one = lambda s: s
                 view.compute_series(series, keep_series=False)
             self.times = view.times
-            passage = run.passage
+            passage = run.screen_passage
             fed = self._fed(run, idx[-1])
             plate_l, plate_w, _, _ = run.plate          # the layout the scene built
             self.screen_length = float(plate_l)
@@ -194,7 +195,7 @@ class RunAnalysis:
             # screen area: meaningful also for periodic strips, where passed particles are re-fed
             t0, t1 = self.meta["t_window_s"]
             pt, sp, kind = (np.asarray(self.passage[k]) for k in ("time", "species", "kind"))
-            n = np.sum((pt >= t0) & (pt <= t1) & (sp == 0) & (kind == 0))
+            n = np.sum((pt >= t0) & (pt <= t1) & (sp == 0) & (kind == PASSAGE_THROUGH))
             if t1 > t0 and self.screen_area > 0:
                 m["passage_rate_small_per_s_m2"] = float(n / (t1 - t0) / self.screen_area)
         return m
@@ -260,8 +261,66 @@ def _law_of(name):
     return laws.get(law)
 
 
-_REFERENCE = {"scaling_velocity": "n = 0.40 +- 0.03", "scaling_flow_rate": "n = 0.239 +- 0.03",
-              "shear_rate_scale": "k ~ 1.7"}
+@dataclass
+class Pool:
+    """The fits across probes (runs, windows, positions): {name: fit or the exception}, the
+    pooled (I, mu, phi) points with each point's probe index, and the chapter-4 transitions per
+    probe.  Every fit's parameters carry fitting.Estimate's one status rule."""
+    fits: dict
+    rheology_points: tuple | None = None      # (I, mu, phi) of the dense points
+    rheology_runs: np.ndarray | None = None   # probe index of each point (cluster bootstrap)
+    transitions: dict = field(default_factory=dict)
+
+
+def pool_fits(analyses, probe):
+    """Fit across RunAnalysis objects (Study's runs, or a position study's steady centre
+    profiles): phi(I) and mu(I) of the law tables on the dense points (phi > fit_min_phi,
+    z > the kernel width), the scaling laws <V>/sqrt(gd) and sqrt(Q*) against h/d, the
+    shear-rate constant, and the chapter-4 transitions with each probe's fitted k_t."""
+    fits, points, labels = {}, None, None
+    I_all, mu_all, phi_all, lab = [], [], [], []
+    for k, ra in enumerate(analyses):
+        r = ra.rheology
+        if r is None:
+            continue
+        v = r.valid & (r.volume_fraction > probe.fit_min_phi) & (r.z > probe.width_m)
+        I_all.append(r.inertial_number[v]); mu_all.append(r.effective_friction[v])
+        phi_all.append(r.volume_fraction[v]); lab.append(np.full(v.sum(), k))
+    if I_all:
+        I, mu, phi, labels = map(np.concatenate, (I_all, mu_all, phi_all, lab))
+        points = (I, mu, phi)
+        # points of one probe are correlated (one profile, one kernel): the bootstrap resamples
+        # whole probes (cluster bootstrap), not single points
+        fits.update(_law_fits(I, {"phi": phi, "mu": mu}, labels))
+    pts = [ra.scaling for ra in analyses if ra.scaling is not None and ra.scaling.h > 0
+           and ra.scaling.mean_velocity > 0]
+    if len(pts) >= 3:
+        x = np.array([p.h_over_d for p in pts])
+        for name, y in (("velocity", np.array([p.scaled_velocity for p in pts])),
+                        ("flow_rate", np.sqrt(np.array([p.q_star_printed for p in pts])))):
+            try:
+                fits["scaling_" + name] = scaling.PowerLawFit().compute(x, y)
+            except (ValueError, RuntimeError) as e:
+                fits["scaling_" + name] = e
+    gd, dd = [], []
+    for ra in analyses:
+        r = ra.rheology
+        if r is not None and np.any(r.valid):
+            gd.append(r.shear_rate[r.valid]); dd.append(r.diameter[r.valid])
+    if gd:
+        try:
+            fits["shear_rate_scale"] = scaling.ShearRateScale().compute(np.concatenate(gd), np.concatenate(dd))
+        except (ValueError, RuntimeError, TypeError) as e:
+            fits["shear_rate_scale"] = e
+    # transitions (Tables 5.1/5.2 analogues): the chapter-4 model with each probe's fitted k_t
+    transitions = {}
+    for ra in analyses:
+        if ra.partition_fit is None:
+            continue
+        prm = ra.partition_fit.fitted_parameters
+        transitions[ra.meta["name"]] = {
+            v: partition.model_transitions(prm, variant=v) for v in ("printed", "consistent")}
+    return Pool(fits, points, labels, transitions)
 
 
 @dataclass
@@ -291,7 +350,7 @@ class Study:
                 ra.meta["name"] = "%s_%d" % (n, seen[n])
         if not self.runs:
             raise ValueError("no run could be analysed: " + "; ".join("%s (%s)" % f for f in self.failed))
-        self._fit_across()
+        self._pool()
         return self
 
     def _analyse(self, p, frame_map=None):
@@ -327,52 +386,12 @@ class Study:
         return [(replace(pr, x_window_m=(float(a), float(b))), "x%02d" % k)
                 for k, (a, b) in enumerate(zip(edges[:-1], edges[1:]))]
 
-    def _fit_across(self):
-        I_all, mu_all, phi_all, lab = [], [], [], []
-        for k, ra in enumerate(self.runs):
-            r = ra.rheology
-            if r is None:
-                continue
-            v = r.valid & (r.volume_fraction > self.probe.fit_min_phi) & (r.z > self.probe.width_m)
-            I_all.append(r.inertial_number[v]); mu_all.append(r.effective_friction[v])
-            phi_all.append(r.volume_fraction[v]); lab.append(np.full(v.sum(), k))
-        self.fits = {}
-        if I_all:
-            I, mu, phi, runs = map(np.concatenate, (I_all, mu_all, phi_all, lab))
-            self.rheology_points = (I, mu, phi)
-            self.rheology_runs = runs
-            # points of one run are correlated (one profile, one kernel): the bootstrap resamples
-            # whole runs (cluster bootstrap), not single points
-            for name, fit in _law_fits(I, {"phi": phi, "mu": mu}, runs).items():
-                self.fits[name] = fit
-        pts = [ra.scaling for ra in self.runs if ra.scaling is not None and ra.scaling.h > 0
-               and ra.scaling.mean_velocity > 0]
-        if len(pts) >= 3:
-            x = np.array([p.h_over_d for p in pts])
-            for name, y in (("velocity", np.array([p.scaled_velocity for p in pts])),
-                            ("flow_rate", np.sqrt(np.array([p.q_star_printed for p in pts])))):
-                try:
-                    self.fits["scaling_" + name] = scaling.PowerLawFit().compute(x, y)
-                except (ValueError, RuntimeError) as e:
-                    self.fits["scaling_" + name] = e
-        gd, dd = [], []
-        for ra in self.runs:
-            r = ra.rheology
-            if r is not None and np.any(r.valid):
-                gd.append(r.shear_rate[r.valid]); dd.append(r.diameter[r.valid])
-        if gd:
-            try:
-                self.fits["shear_rate_scale"] = scaling.ShearRateScale().compute(np.concatenate(gd), np.concatenate(dd))
-            except (ValueError, RuntimeError, TypeError) as e:
-                self.fits["shear_rate_scale"] = e
-        # transitions (Tables 5.1/5.2 analogues): the chapter-4 model with each run's fitted k_t
-        self.transitions = {}
-        for ra in self.runs:
-            if ra.partition_fit is None:
-                continue
-            prm = ra.partition_fit.fitted_parameters
-            self.transitions[ra.meta["name"]] = {
-                v: partition.model_transitions(prm, variant=v) for v in ("printed", "consistent")}
+    def _pool(self):
+        self.pool = pool_fits(self.runs, self.probe)
+        self.fits = self.pool.fits
+        self.transitions = self.pool.transitions
+        if self.pool.rheology_points is not None:
+            self.rheology_points, self.rheology_runs = self.pool.rheology_points, self.pool.rheology_runs
 
     # ------------------------------------------------------------------ report
     def write_report(self, out):
@@ -443,7 +462,7 @@ class Study:
         for name, fit in self.fits.items():
             law = _law_of(name)
             src = law.source if law else ""
-            ref = law.reference if law else _REFERENCE.get(name, "")
+            ref = law.reference if law else reference.text(name)
             if isinstance(fit, Exception):
                 L.append("| %s | not fitted: %s | - | - | %s | %s |" % (name, fit, src, ref))
                 continue
@@ -454,84 +473,90 @@ class Study:
         return L
 
     def _figures(self, out):
-        figs = []
-        for ra in self.runs:
-            name = str(ra.meta["name"])
-            p = ra.profile
-            d = ra.meta["d_mean_m"]
-            try:
-                fn = os.path.join(out, "phi_%s.png" % name)
-                figures.volume_fraction_profile_figure(p["z"], p["phi"], d, phi_species=p["phi_species"], path=fn)
-                figs.append(("phi against depth, %s" % name, fn))
-                fn = os.path.join(out, "velocity_%s.png" % name)
-                figures.velocity_profile_figure(p["z"], p["u"][:, 0], d, path=fn)
-                figs.append(("down-slope velocity against depth, %s" % name, fn))
-                if ra.partition is not None:
-                    fn = os.path.join(out, "stress_%s.png" % name)
-                    figures.stress_components_figure(ra.partition, d=d, path=fn, fit=ra.partition_fit)
-                    figs.append(("stress components against depth, %s" % name, fn))
-            except (ValueError, RuntimeError) as e:
-                figs.append(("figure for %s failed: %s" % (name, e), ""))
-        if hasattr(self, "rheology_points"):
-            I, mu, phi = self.rheology_points
-            try:
-                fn = os.path.join(out, "mu_of_I.png")
-                fits = self._law_fits_for("mu")
-                II = np.geomspace(1e-4, 3, 400)
-                curves = {"eq. 4.31 printed (Table 4.1)": (II, partition.effective_friction_model(II, variant="printed"))}
-                figures.mu_of_I_figure({"DEM (all runs)": (I, mu)}, fits=fits, model_curves=curves, path=fn)
-                figs.append(("mu(I)", fn))
-                fn = os.path.join(out, "phi_of_I.png")
-                fits = self._law_fits_for("phi")
-                figures.phi_of_I_figure(I, phi, fits=fits, path=fn)
-                figs.append(("phi(I)", fn))
-            except (ValueError, RuntimeError) as e:
-                figs.append(("rheology figures failed: %s" % e, ""))
-        pts = [(ra.meta, ra.scaling) for ra in self.runs if ra.scaling is not None]
-        if len(pts) >= 2:
-            try:
-                x = np.array([s.h_over_d for _, s in pts])
-                fn = os.path.join(out, "scaling_velocity.png")
-                fit = self.fits.get("scaling_velocity")
-                figures.scaling_figure(x, np.array([s.scaled_velocity for _, s in pts]),
-                                       fit=None if isinstance(fit, Exception) else fit, kind="velocity", path=fn)
-                figs.append(("<V>/sqrt(gd) against h/d", fn))
-            except (ValueError, RuntimeError, TypeError) as e:
-                figs.append(("scaling figure failed: %s" % e, ""))
-            figs.append(self._regime_map(out))
-        return [f for f in figs if f[1]]
+        return study_figures(self.runs, self.pool, out)
 
-    def _law_fits_for(self, quantity):
-        """{legend label: fit} of the across-run fits of one quantity (figures grey out the
-        ones not determined)."""
-        return {"%s fit (%s)" % (_law_of(n).name, _law_of(n).source): f for n, f in self.fits.items()
-                if n.startswith(quantity + "_") and _law_of(n) and not isinstance(f, Exception)}
 
-    def _regime_map(self, out):
-        """Regime map: each run's profile points in (Gamma, I), coloured by the phi regime."""
-        import matplotlib
-        matplotlib.use("Agg")
-        from matplotlib.figure import Figure
-        fig = Figure(figsize=(5, 3.6))
-        ax = fig.add_subplot(111)
-        cols = {0: "C0", 1: "C1", 2: "C3"}
-        names = {0: "quasi-static", 1: "dense", 2: "inertial"}
-        seen = set()
-        for ra in self.runs:
-            r = ra.rheology
-            if r is None or not np.any(r.valid):
-                continue
-            reg = partition.regime_by_volume_fraction(r.volume_fraction[r.valid])
-            for k in (0, 1, 2):
-                sel = np.asarray(reg) == k
-                if sel.any():
-                    ax.semilogy(np.full(sel.sum(), ra.meta["Gamma"]), r.inertial_number[r.valid][sel], "o",
-                                color=cols[k], ms=3, label=None if k in seen else names[k])
-                    seen.add(k)
-        ax.set_xlabel(r"vibration intensity $\Gamma = a\omega^2/g$")
-        ax.set_ylabel("inertial number I")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        fn = os.path.join(out, "regime_map.png")
-        figures.save_figure(fig, fn)
-        return ("regime map (phi regimes against Gamma and I)", fn)
+def study_figures(runs, pool, out):
+    """The per-probe figures (phi, u, stresses against depth), mu(I) and phi(I) with the pooled
+    fits, <V>/sqrt(gd) against h/d and the regime map: [(title, path)]."""
+    figs = []
+    for ra in runs:
+        name = str(ra.meta["name"])
+        p = ra.profile
+        d = ra.meta["d_mean_m"]
+        try:
+            fn = os.path.join(out, "phi_%s.png" % name)
+            figures.volume_fraction_profile_figure(p["z"], p["phi"], d, phi_species=p["phi_species"], path=fn)
+            figs.append(("phi against depth, %s" % name, fn))
+            fn = os.path.join(out, "velocity_%s.png" % name)
+            figures.velocity_profile_figure(p["z"], p["u"][:, 0], d, path=fn)
+            figs.append(("down-slope velocity against depth, %s" % name, fn))
+            if ra.partition is not None:
+                fn = os.path.join(out, "stress_%s.png" % name)
+                figures.stress_components_figure(ra.partition, d=d, path=fn, fit=ra.partition_fit)
+                figs.append(("stress components against depth, %s" % name, fn))
+        except (ValueError, RuntimeError) as e:
+            figs.append(("figure for %s failed: %s" % (name, e), ""))
+    if pool.rheology_points is not None:
+        I, mu, phi = pool.rheology_points
+        try:
+            fn = os.path.join(out, "mu_of_I.png")
+            fits = _law_fits_for(pool.fits, "mu")
+            II = np.geomspace(1e-4, 3, 400)
+            curves = {"eq. 4.31 printed (Table 4.1)": (II, partition.effective_friction_model(II, variant="printed"))}
+            figures.mu_of_I_figure({"DEM (all runs)": (I, mu)}, fits=fits, model_curves=curves, path=fn)
+            figs.append(("mu(I)", fn))
+            fn = os.path.join(out, "phi_of_I.png")
+            fits = _law_fits_for(pool.fits, "phi")
+            figures.phi_of_I_figure(I, phi, fits=fits, path=fn)
+            figs.append(("phi(I)", fn))
+        except (ValueError, RuntimeError) as e:
+            figs.append(("rheology figures failed: %s" % e, ""))
+    pts = [(ra.meta, ra.scaling) for ra in runs if ra.scaling is not None]
+    if len(pts) >= 2:
+        try:
+            x = np.array([s.h_over_d for _, s in pts])
+            fn = os.path.join(out, "scaling_velocity.png")
+            fit = pool.fits.get("scaling_velocity")
+            figures.scaling_figure(x, np.array([s.scaled_velocity for _, s in pts]),
+                                   fit=None if isinstance(fit, Exception) else fit, kind="velocity", path=fn)
+            figs.append(("<V>/sqrt(gd) against h/d", fn))
+        except (ValueError, RuntimeError, TypeError) as e:
+            figs.append(("scaling figure failed: %s" % e, ""))
+        figs.append(_regime_map(runs, out))
+    return [f for f in figs if f[1]]
+
+def _law_fits_for(fits, quantity):
+    """{legend label: fit} of the across-run fits of one quantity (figures grey out the
+    ones not determined)."""
+    return {"%s fit (%s)" % (_law_of(n).name, _law_of(n).source): f for n, f in fits.items()
+            if n.startswith(quantity + "_") and _law_of(n) and not isinstance(f, Exception)}
+
+def _regime_map(runs, out):
+    """Regime map: each run's profile points in (Gamma, I), coloured by the phi regime."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(5, 3.6))
+    ax = fig.add_subplot(111)
+    cols = {0: "C0", 1: "C1", 2: "C3"}
+    names = {0: "quasi-static", 1: "dense", 2: "inertial"}
+    seen = set()
+    for ra in runs:
+        r = ra.rheology
+        if r is None or not np.any(r.valid):
+            continue
+        reg = partition.regime_by_volume_fraction(r.volume_fraction[r.valid])
+        for k in (0, 1, 2):
+            sel = np.asarray(reg) == k
+            if sel.any():
+                ax.semilogy(np.full(sel.sum(), ra.meta["Gamma"]), r.inertial_number[r.valid][sel], "o",
+                            color=cols[k], ms=3, label=None if k in seen else names[k])
+                seen.add(k)
+    ax.set_xlabel(r"vibration intensity $\Gamma = a\omega^2/g$")
+    ax.set_ylabel("inertial number I")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fn = os.path.join(out, "regime_map.png")
+    figures.save_figure(fig, fn)
+    return ("regime map (phi regimes against Gamma and I)", fn)

@@ -32,7 +32,11 @@ PHI = math.pi / 6
 W_CG = 1.5e-3
 
 
-def make_full(path, nz=(10, 6), jitter=0.0, wall_slow=True, periodic_y=False, name="synth_full"):
+def make_full(path, nz=(10, 6), jitter=0.0, wall_slow=True, periodic_y=False, name="synth_full",
+              origin=(0.0, 0.0, 0.0)):
+    """origin: the screen origin in the lab frame (the open strip's is (20, 0, 30) mm); particle
+    and passage positions are stored in the lab frame, as the scene writes them."""
+    origin = np.asarray(origin, float)
     kind = "strip" if periodic_y else "full"
     cfg = {"name": name, "scene": {"kind": kind, "strip_length_m": NX * A if periodic_y else 0.0,
                                    "strip_width_m": NY * A},
@@ -40,7 +44,7 @@ def make_full(path, nz=(10, 6), jitter=0.0, wall_slow=True, periodic_y=False, na
            "vibration": {"frequency_hz": 4.0, "amplitude_m": 1e-3}}
     w = schema.RunWriter(path, config=cfg, dt=1e-6, species=[
         {"name": "small", "radius": R, "density": RHO}, {"name": "large", "radius": R, "density": RHO}],
-        cell=(0.0, NY * A if periodic_y else 0.0, 0.0), gravity=(4.15, 0, -8.89))
+        cell=(0.0, NY * A if periodic_y else 0.0, 0.0), gravity=(4.15, 0, -8.89), screen_origin=origin)
     parts = []
     for half, n in ((0, nz[0]), (1, nz[1])):
         p = lattice((NX // 2, NY, n), a=A, r=R, density=RHO, offset=(half * NX // 2 * A, 0, 0))
@@ -54,11 +58,12 @@ def make_full(path, nz=(10, 6), jitter=0.0, wall_slow=True, periodic_y=False, na
         if wall_slow:
             ux = np.where(p["pos"][:, 1] < Y_WALL, 0.5 * ux, ux)
         p["vel"][:, 0] = ux
+        p["pos"] = p["pos"] + origin
         w.write_frame(t, 1000 * (k + 1), p, schema.empty_contacts(0), fed=[20000, 20000])
     # passage: 60 small at (20, 30) mm and 20 at (20, 4) mm (wall band) in the steady window,
     # 10 at (60, 30) mm, 30 before it (t < 1.5) at (20, 30) mm
     rows = [(1.55, 0.02, 0.03, 60), (1.65, 0.02, 0.004, 20), (1.75, 0.06, 0.03, 10), (1.0, 0.02, 0.03, 30)]
-    pos = np.concatenate([np.tile([x, y, -0.01], (n, 1)) for _, x, y, n in rows])
+    pos = np.concatenate([np.tile([x, y, -0.01], (n, 1)) for _, x, y, n in rows]) + origin
     tt = np.concatenate([np.full(n, t) for t, _, _, n in rows])
     m = len(tt)
     w.append_passage({"time": tt, "id": np.arange(m) + 10**6, "species": np.zeros(m, int),
@@ -156,6 +161,21 @@ def test_local_passage_rates(study):
     assert total == pytest.approx(90)
 
 
+def test_passage_rates_in_screen_coordinates_with_an_offset_origin(tmp_path, study):
+    """The open strip's screen origin is 20 mm down-slope of the lab origin (and 30 mm up): the
+    stored /passage positions are lab-frame, the windows screen-frame.  The same run stored with
+    that origin must give the same local rates and passage along x (it gave 0 and rates shifted
+    by 20 mm when the lab x was compared with the screen windows)."""
+    path = make_full(tmp_path / "offset.h5", origin=(0.02, 0.0, 0.03))
+    off = P.PositionStudy(config()).compute([path], progress=False)
+    for kind, x in (("centre", 0.02), ("wall", 0.02), ("centre", 0.06)):
+        a, b = (_get(s, kind=kind, x=x).row() for s in (study, off))
+        assert b["passage_rate_small_per_s_m2"] == pytest.approx(a["passage_rate_small_per_s_m2"])
+        assert b["passage_rate_small_per_s_m2"] > 0
+        assert b["h_m"] == pytest.approx(a["h_m"], rel=1e-4)   # positions rounded by the shift
+    assert off.runs[0]["passage_along_x"] == study.runs[0]["passage_along_x"]
+
+
 def test_instant_profile_uses_the_frames_around_t(study):
     p = _get(study, when="instant")
     assert p.row()["n_frames"] == 1 and p.row()["t_window_s"] == [1.5, 1.5]
@@ -190,7 +210,8 @@ def test_report_files_and_cli(tmp_path):
     (["--positions", "0.02,abc"], "'abc' is not a number"),
     (["--positions", "0.5"], "off the deck"),
     (["--positions", "0.02", "--x-length", "-1"], "--x-length must be a positive number"),
-    (["--positions", "0.02", "--t0", "9"], "no frame between"),
+    (["--positions", "0.02", "--t0", "9"], "is before t0"),
+    (["--positions", "0.02", "--t0", "1.61", "--t1", "1.69"], "no frame in 1.61..1.69 s"),   # Run.window's words
 ])
 def test_cli_user_errors_are_one_line(tmp_path, args, msg):
     path = make_full(tmp_path / "full.h5")
@@ -289,29 +310,35 @@ def test_segregation_of_two_slabs(ns, nl):
 
 
 def test_passage_rate_edges():
-    empty = {"time": np.zeros(0), "species": np.zeros(0, int), "kind": np.zeros(0, int), "pos": np.zeros((0, 3))}
+    empty = {"time": np.zeros(0), "species": np.zeros(0, int), "kind": np.zeros(0, int), "pos": np.zeros((0, 3)),
+             "frame": "screen"}
     assert np.all(P.passage_rate(empty, 0.0, 1.0, (0, 1), (0, 1)) == 0)
     assert np.all(np.isnan(P.passage_rate(None, 0.0, 1.0)))
     assert np.all(np.isnan(P.passage_rate(empty, 1.0, 1.0)))
 
 
-def test_fit_status_determined_at_bound_not_identifiable():
-    from postproc.fitting import fit_curve
+def test_passage_rate_refuses_the_lab_frame_log():
+    lab = {"time": np.zeros(1), "species": np.zeros(1, int), "kind": np.zeros(1, int), "pos": np.zeros((1, 3))}
+    with pytest.raises(ValueError, match="screen coordinates"):
+        P.passage_rate(lab, 0.0, 1.0, (0, 1), (0, 1))
 
-    class F:
-        def __init__(self, r):
-            self.result = r
-    rng = np.random.default_rng(0)
-    x = np.linspace(1, 10, 30)
-    y = 2 * x ** 0.4 * (1 + 0.01 * rng.normal(size=x.size))
-    ok = P.fit_status(F(fit_curve(lambda x, a, n: a * x ** n, x, y, (1, 1), ("a", "n"))))
-    assert ok["n"][3] == "determined" and ok["n"][1][0] < 0.4 < ok["n"][1][1]
-    # slope 3 with the bound a <= 1: the fit sits on the bound
-    b = P.fit_status(F(fit_curve(lambda x, a: a * x, x, 3 * x, (0.5,), ("a",), bounds=((0,), (1,)))), ((0,), (1,)))
-    assert b["a"][3] == "at a bound"
-    # y = a b x: only the product is fixed by the data
-    d = P.fit_status(F(fit_curve(lambda x, a, b: a * b * x, x, y, (1, 1), ("a", "b"))))
-    assert d["a"][3] == "not identifiable" and d["b"][3] == "not identifiable"
+
+def test_one_status_rule_in_the_pooled_fits(tmp_path):
+    """The pooled-fit table and summary.json carry fitting.Estimate's statuses (no second rule)."""
+    study = P.PositionStudy(config(positions_m=(0.01, 0.03, 0.05, 0.07), wall_x_m=float("nan"))).compute(
+        [make_full(tmp_path / "full.h5")], progress=False)
+    s = study.summary()
+    assert "scaling_velocity" in s["fits"] and "scaling_velocity_h_part" in s["fits"]
+    assert s["fits"]["scaling_velocity"]["n"]["thesis"] == 0.4017
+    text = (tmp_path / "rep" / "report.md").read_text() if study.write_report(str(tmp_path / "rep")) else ""
+    for k, f in study.fits.items():
+        if isinstance(f, Exception):
+            continue
+        for n, e in f.estimates.items():
+            assert s["fits"][k][n]["status"] == e.status
+            assert s["fits"][k][n]["value"] == e.value          # None unless determined
+            assert "| %s | %s |" % (k, n) in text and e.status in text
+    assert not hasattr(P, "fit_status")
 
 
 # ------------------------------------------------------------------ one real YADE run
