@@ -234,11 +234,19 @@ def cmd_study(a):
     probe = ProbeConfig(t_start_s=a.t0, t_end_s=a.t1, x_window_m=xw,
                         cg=cg_config(a, CGConfig.for_rheology()),
                         **{k: v for k, v in given.items() if v is not None})
-    if a.positions:   # profiles at positions along the screen (postproc.positions)
-        from .positions import run_cli
-        return run_cli(a, probe)
     from screenlib import cluster
-    backend = cluster.backend_from_args(a)
+    backend = cluster.backend_from_args(a)     # the option checks hold for every layout
+    if a.positions:   # profiles at positions along the screen (postproc.positions)
+        for flag, v in (("--x-windows", a.x_windows), ("--x-window", a.x_window)):
+            if v is not None:
+                raise ValueError("%s and --positions are two probe layouts: give one (the positions' "
+                                 "windows are --x-length long)" % flag)
+        from .positions import run_cli
+        if backend is None:
+            return run_cli(a, probe)
+        from .cluster import ClusterMap
+        with cluster.dask_client(**backend) as client:
+            return run_cli(a, probe, ClusterMap(client, a.frames_per_task))
     if backend is None:
         st = Study(probe).compute(a.runs)
     else:

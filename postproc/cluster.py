@@ -4,7 +4,7 @@ Runs are analysed concurrently (client-side threads that mostly wait), and each 
 are cut into chunks that the workers coarse-grain (the CG of a frame is the cost; the fits
 are cheap and stay on the client).  A worker reads its frames from the run file itself (a
 shared file system on a cluster), so only the per-frame CG profiles (kB) travel.  The time
-average is then taken on the client by the view's own compute_series over the same per-frame
+average is then taken on the client by the view's own average() over the same per-frame
 results in the same order, so the numbers equal the serial path's (tests/test_cluster.py).
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ def _frame_chunk(path, view, idx):
     """On a worker: the view's per-frame results for frames idx of the run at path."""
     from .io import open_run
     with open_run(path) as run:
-        return [view._one(run.frame(i)) for i in idx]
+        return [view.compute_frame(run.frame(i)) for i in idx]
 
 
 class ClusterMap:

@@ -213,9 +213,11 @@ def _z_grid(run, idx, xw, yw, probe):
     return np.arange(0.0, max(top, 8 * probe.dz_m), probe.dz_m)
 
 
-def profile_at(run, idx, x_window, y_window, probe, name, n_blocks=1):
+def profile_at(run, idx, x_window, y_window, probe, name, n_blocks=1, frame_map=None):
     """CG depth profile of frames idx over the window x_window x y_window, analysed as
-    `screenflow study` does (RunAnalysis.analyse_view).  Returns (RunAnalysis, extras, blocks)."""
+    `screenflow study` does (RunAnalysis.analyse_view).  frame_map(path, view, idx): the
+    per-frame CG computed elsewhere (postproc.cluster, Dask workers), None: here.  Returns
+    (RunAnalysis, extras, blocks)."""
     from .cg import DepthProfile, time_average
     z = _z_grid(run, idx, x_window, y_window, probe)
     view = DepthProfile(z, x_window=tuple(x_window), y_window=tuple(y_window), config=probe.cg)
@@ -232,7 +234,12 @@ def profile_at(run, idx, x_window, y_window, probe, name, n_blocks=1):
             vol = 4.0 / 3.0 * np.pi * np.asarray(pp["radius"], float)[m] ** 3
             solid[:] += np.bincount(np.asarray(pp["species"])[m].astype(int), vol, minlength=nsp)[:nsp]
             yield fr
-    view.compute_series(frames(), keep_series=n_blocks > 1)
+    if frame_map is None:
+        view.compute_series(frames(), keep_series=n_blocks > 1)
+    else:   # the CG on the workers; the particles' solid volume (cheap) read here
+        for _ in frames():
+            pass
+        view.average(frame_map(run.path, view, idx), keep_series=n_blocks > 1)
     ra = RunAnalysis(probe)
     ra.status, ra.times = run.status, view.times
     ra.screen_length = float(x_window[1] - x_window[0])
@@ -299,17 +306,24 @@ class PositionStudy:
     def __init__(self, config: PositionsConfig | None = None):
         self.config = (config or PositionsConfig()).check()
 
-    def compute(self, paths, progress=True):
+    def compute(self, paths, progress=True, mapper=None):
+        """mapper: None (serial) or a postproc.cluster.ClusterMap: each profile's frames are
+        coarse-grained on the Dask workers (runs one after the other); the same numbers."""
         from tqdm.auto import tqdm
         self.profiles, self.runs, self.notes = [], [], []
-        for p in tqdm(list(paths), desc="runs", disable=not progress):
-            self._one_run(p, progress)
+        paths = list(paths)
+        frame_map = None
+        if mapper is not None:
+            mapper.n_runs = 1          # one profile's frames at a time: spread over every worker
+            frame_map = mapper.frame_map
+        for p in tqdm(paths, desc="runs", disable=not progress):
+            self._one_run(p, progress, frame_map)
         if not self.profiles:
             raise ValueError("no profile could be computed: " + "; ".join(self.notes))
         self._pool()
         return self
 
-    def _one_run(self, path, progress):
+    def _one_run(self, path, progress, frame_map=None):
         from tqdm.auto import tqdm
         c, pr = self.config, self.config.probe
         with open_run(path) as run:
@@ -380,7 +394,8 @@ class PositionStudy:
                     label = "%s_x%03d%s" % (kind, int(round(x * 1e3)), "" if when == "steady" else "_t%g" % ti)
                     try:
                         ra, ex, blocks = profile_at(run, idx, xw, yw, pr, "%s_%s" % (rname, label),
-                                                    n_blocks=c.n_blocks if when == "steady" else 1)
+                                                    n_blocks=c.n_blocks if when == "steady" else 1,
+                                                    frame_map=frame_map)
                     except (ValueError, RuntimeError) as e:
                         self.notes.append("%s %s: %s" % (rname, label, e))
                         bar.update()
@@ -823,8 +838,9 @@ def parse_positions(text):
     return tuple(out)
 
 
-def run_cli(a, probe):
-    """`screenflow study RUN.h5 ... --positions ...` (a: argparse namespace, probe: ProbeConfig)."""
+def run_cli(a, probe, mapper=None):
+    """`screenflow study RUN.h5 ... --positions ...` (a: argparse namespace, probe: ProbeConfig,
+    mapper: None or a postproc.cluster.ClusterMap for --cluster/--scheduler)."""
     import sys
     given = {k: getattr(a, arg) for k, arg in (
         ("x_length_m", "x_length"), ("across", "across"), ("central_width_m", "central_width"),
@@ -836,7 +852,7 @@ def run_cli(a, probe):
     if getattr(a, "dz", None) is not None:
         pr["dz_m"] = a.dz
     cfg = PositionsConfig(positions_m=parse_positions(a.positions), probe=replace(probe, **pr), **given)
-    st = PositionStudy(cfg).compute(a.runs)
+    st = PositionStudy(cfg).compute(a.runs, mapper=mapper)
     path = st.write_report(a.out)
     print("report: %s (%d runs, %d profiles)" % (path, len(st.runs), len(st.profiles)))
     for r in st.select():
@@ -844,7 +860,7 @@ def run_cli(a, probe):
         print("  %s x = %5.0f mm  h = %.2f mm (h/d %.2f)  <V> = %.3f m/s" % (
             r.run, q["x_m"] * 1e3, q["h_m"] * 1e3, q["h_over_d"], q["mean_velocity_m_s"]))
     if a.compare_strip:
-        strip = PositionStudy(replace(cfg, wall_x_m=float("nan"))).compute(a.compare_strip)
+        strip = PositionStudy(replace(cfg, wall_x_m=float("nan"))).compute(a.compare_strip, mapper=mapper)
         strip.write_report(os.path.join(a.out, "strip"))
         cp = write_comparison(a.out, compare_scenes(st, strip), [r["name"] for r in st.runs],
                               [r["name"] for r in strip.runs])

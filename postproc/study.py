@@ -91,10 +91,8 @@ class RunAnalysis:
             view = DepthProfile(z, x_window=pr.x_window_m, config=pr.cg.replace(progress=progress))
             if frame_map is None:
                 view.compute_series((run.frame(i) for i in idx), keep_series=False)
-            else:   # per-frame CG done on the workers; compute_series's own time average here
-                series = frame_map(path, view, idx)
-                view._one = lambda s: s
-                view.compute_series(series, keep_series=False)
+            else:   # per-frame CG done on the workers; the view's own time average here
+                view.average(frame_map(path, view, idx), keep_series=False)
             self.times = view.times
             passage = run.screen_passage
             fed = self._fed(run, idx[-1])

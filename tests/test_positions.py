@@ -372,3 +372,36 @@ def test_real_reduced_full_screen(tmp_path):
     assert counted == pytest.approx(n) and n > 0
     st.write_report(str(tmp_path / "rep"))
     assert (tmp_path / "rep" / "report.md").exists()
+
+
+# ------------------------------------------------------------------ --positions with --cluster
+@pytest.mark.timeout(600)
+def test_positions_on_a_local_cluster_equal_the_serial_study(tmp_path, study):
+    """`--positions` honours --cluster: each profile's frames go to the workers (2 frames a
+    task) and the time average is the view's own, so every number equals the serial study's."""
+    pytest.importorskip("distributed")
+    from postproc.cluster import ClusterMap
+    from screenlib import cluster
+    path = make_full(tmp_path / "full.h5")
+    with cluster.dask_client(cluster="local:1") as client:
+        dist = P.PositionStudy(config()).compute([path], progress=False, mapper=ClusterMap(client, 2))
+    assert [p.label for p in dist.profiles] == [p.label for p in study.profiles]
+    for a, b in zip(study.profiles, dist.profiles):
+        ra, rb = a.row(), b.row()
+        for k, v in ra.items():
+            if isinstance(v, float):
+                assert (math.isnan(v) and math.isnan(rb[k])) or rb[k] == pytest.approx(v, rel=1e-12, abs=1e-300), k
+        np.testing.assert_allclose(a.analysis.profile["phi"], b.analysis.profile["phi"], rtol=1e-12)
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["--x-windows", "3"], "--x-windows and --positions are two probe layouts"),
+    (["--x-window", "0", "0.04"], "--x-window and --positions are two probe layouts"),
+    (["--cluster", "local:2", "--queue", "q"], "--queue needs --cluster slurm"),
+])
+def test_positions_with_study_only_options_is_one_line(tmp_path, args, msg):
+    path = make_full(tmp_path / "full.h5")
+    p = subprocess.run([sys.executable, "-m", "screenlib.cli", "study", str(path), "--out", str(tmp_path / "o"),
+                        "--positions", "0.02"] + args, capture_output=True, text=True, timeout=120)
+    errors = [ln for ln in p.stderr.splitlines() if "error" in ln]
+    assert p.returncode == 2 and len(errors) == 1 and msg in errors[0], p.stderr[-1500:]

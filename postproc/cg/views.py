@@ -77,7 +77,10 @@ class _View(Compute):
                 raise ValueError("windows: coordinate %d has no window and the frame is empty" % a)
         return win
 
-    def _one(self, frame):
+    def compute_frame(self, frame):
+        """The per-frame result (time, CGFields, [partial CGFields per species]) of one frame,
+        without storing it: what compute_series averages, and what a parallel mapper computes on
+        its workers (postproc.cluster) before average() on the client."""
         parts, cont, cell, corg, t = _frame_parts(frame)
         cg = CoarseGrainer(axes=self.axes, windows=self._windows_for(parts, cell, corg), **self.config.kwargs())
         cg.compute(parts, cont, self.points, cell=cell, cell_origin=corg)
@@ -87,7 +90,7 @@ class _View(Compute):
     def compute(self, frame):
         """Fields of one frame (a postproc.io.Frame, or (particles, contacts[, cell]) in
         screen coordinates).  Returns self."""
-        t, f, p = self._one(frame)
+        t, f, p = self.compute_frame(frame)
         self._fields, self._partial = f, p
         self.times = np.array([t])
         self.series = [(t, f, p)]
@@ -97,9 +100,14 @@ class _View(Compute):
         """Every frame of an iterable (e.g. run.frames(t0, t1)): the time-resolved series
         (self.series, self.times) and its uniform time average (self.fields).  Returns self."""
         from tqdm.auto import tqdm
-        series = []
-        for fr in tqdm(frames, desc=type(self).__name__, leave=False, disable=not self.config.progress):
-            series.append(self._one(fr))
+        return self.average((self.compute_frame(fr) for fr in tqdm(
+            frames, desc=type(self).__name__, leave=False, disable=not self.config.progress)), keep_series)
+
+    def average(self, per_frame, keep_series=True):
+        """The uniform time average of per-frame results (compute_frame's, in frame order; e.g.
+        computed elsewhere): self.fields, self.partial, self.times (and self.series if
+        keep_series).  Returns self."""
+        series = list(per_frame)
         if not series:
             raise ValueError("frames: the time window holds no frame")
         self.times = np.array([s[0] for s in series])
