@@ -358,6 +358,19 @@ class PartitionFit(_FitBase):
                                           self.fitted_parameters, d=dd, h=h)
         return self
 
+    def compute_profile(self, rheology, h=None, frames=None):
+        """Fit to a rheology.RheologyProfile (e.g. rheology_from_profile(view)): its points with
+        a valid I, sheared (gamma_dot > 0) and below phi_c, with their local diameter; h the
+        bed depth for the turbulent length (None: params.h).  ValueError if fewer than
+        len(free) + 2 such points."""
+        r = rheology
+        ok = r.valid & (r.volume_fraction < self.base.phi_c) & (r.shear_rate > 0)
+        check_min_points("sheared profile points below phi_c = %g" % self.base.phi_c, int(ok.sum()),
+                         len(self.free) + 2)
+        return self.compute(r.z[ok], r.shear_stress[ok], r.pressure[ok], r.shear_rate[ok],
+                            r.volume_fraction[ok], d=r.diameter[ok], h=h,
+                            frames=None if frames is None else np.asarray(frames)[ok])
+
 
 # --------------------------------------------------------------------------
 # regimes

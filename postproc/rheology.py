@@ -271,36 +271,45 @@ class RheologyProfile:
                 & np.isfinite(self.effective_friction))
 
 
-def _get(profile, name, default=None):
-    if isinstance(profile, dict):
-        return profile.get(name, default)
-    return getattr(profile, name, default)
-
-
 def rheology_from_profile(profile, diameter=None, particle_density=None, pressure="normal",
-                          min_pressure=0.0):
+                          min_pressure=0.0, min_phi=None):
     """I, mu and friends from a CG depth profile.
 
-    ``profile`` is any object (or dict) with ``z`` (n,), ``phi`` (n,),
-    ``rho`` (n,), ``u`` (n, 3) and ``stress`` (n, 3, 3) in screen axes.
+    ``profile``: a computed DepthProfile view (or its time average) as it is, or any dict or
+    object with the CG fields' names (postproc.profiles): ``z`` (n,), ``volume_fraction``
+    (n,), ``density`` (n,), ``velocity`` (n, 3), ``stress`` (n, 3, 3) in screen axes, and
+    ``diameter``; the short names ``phi``, ``rho``, ``u``, ``d`` are accepted too.  A missing
+    field is a ValueError naming it.
     ``diameter``: scalar or (n,) local volume-weighted mean diameter (see
-    :func:`volume_weighted_mean_diameter`); if None, ``profile.d`` is used.
+    :func:`volume_weighted_mean_diameter`); if None, the profile's ``diameter`` (a view's: from
+    its partial fields).  Points without solid (no diameter) get I = NaN.
     ``particle_density``: if None, estimated as median(rho / phi) (eq. 2.14).
+    ``min_phi``: keep only the points with volume_fraction > min_phi (the bed); None: all.
     Points with P <= ``min_pressure`` get I = mu = NaN.
     """
-    z = check_finite("profile.z", _get(profile, "z"))
-    phi = check_finite("profile.phi", _get(profile, "phi"))
-    u = check_finite("profile.u", _get(profile, "u"))
-    stress = check_finite("profile.stress", _get(profile, "stress"))
-    n = len(z)
-    check_min_points("profile.z", n, 3)
+    from . import profiles as F
+    if F.is_view(profile):
+        profile = F.as_profile(profile)
+    z = check_finite("profile.z", F.field(profile, "z"))
+    phi = check_finite("profile.volume_fraction", F.field(profile, "volume_fraction"))
+    u = check_finite("profile.velocity", F.field(profile, "velocity"))
+    stress = check_finite("profile.stress", F.field(profile, "stress"))
     if diameter is None:
-        diameter = _get(profile, "d", _get(profile, "diameter"))
-        if diameter is None:
-            raise ValueError("diameter is None and the profile has no 'd' field")
-    d = np.broadcast_to(check_positive("diameter", diameter), (n,)).astype(float)
+        diameter = F.field(profile, "diameter")
+    rho = F.field(profile, "density", required=particle_density is None)
+    n = len(z)
+    d = np.broadcast_to(np.asarray(diameter, float), (n,)).astype(float)
+    if min_phi is not None:
+        keep = phi > min_phi
+        check_min_points("profile.z with volume_fraction > min_phi = %g" % min_phi, int(keep.sum()), 3)
+        z, phi, u, stress, d = z[keep], phi[keep], u[keep], stress[keep], d[keep]
+        rho = None if rho is None else np.asarray(rho, float)[keep]
+        n = len(z)
+    check_min_points("profile.z", n, 3)
+    no_solid = ~np.isfinite(d) & (phi <= 0)          # above the bed: no diameter, no I
+    d = check_positive("diameter", np.where(no_solid, 1.0, d))
     if particle_density is None:
-        rho = check_finite("profile.rho", _get(profile, "rho"))
+        rho = check_finite("profile.density", rho)
         ok = phi > 1e-6
         if not np.any(ok):
             raise ValueError("cannot estimate particle_density: phi is zero everywhere")
@@ -309,11 +318,11 @@ def rheology_from_profile(profile, diameter=None, particle_density=None, pressur
     check_positive("particle_density", particle_density)
     gd = np.abs(shear_rate(z, u))
     P, tau = pressure_and_shear_stress(stress, pressure)
-    Pm = np.where(P > min_pressure, P, 0.0)   # P <= min_pressure -> I = mu = NaN below
+    Pm = np.where((P > min_pressure) & ~no_solid, P, 0.0)   # P <= min_pressure -> I = mu = NaN below
     I = inertial_number(gd, d, Pm, particle_density, invalid="nan")
     mu = effective_friction(tau, Pm, invalid="nan")
     return RheologyProfile(z=z, volume_fraction=phi, shear_rate=gd, pressure=P,
-                           shear_stress=tau, diameter=d,
+                           shear_stress=tau, diameter=np.where(no_solid, np.nan, d),
                            particle_density=float(particle_density),
                            inertial_number=I, effective_friction=mu)
 

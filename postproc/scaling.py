@@ -357,10 +357,17 @@ class ScalingPoint:
     q_star_consistent: float
 
 
-def scaling_from_profile(profile, d, method="threshold", fraction=0.5, g=G):
-    """h, <V>, Q and the scaled groups of one CG profile (needs z, phi, u)."""
-    get = (lambda k: profile[k]) if isinstance(profile, dict) else (lambda k: getattr(profile, k))
-    z, phi, u = get("z"), get("phi"), get("u")
+def scaling_from_profile(profile, d=None, method="threshold", fraction=0.5, g=G):
+    """h, <V>, Q and the scaled groups of one CG profile: a computed DepthProfile view, or a
+    dict/object with z, volume_fraction (phi) and velocity (u) (postproc.profiles).  d: the
+    mean diameter [m]; None: the profile's volume-weighted mean diameter (a view's from its
+    partial fields, profiles.bed_mean_diameter)."""
+    from . import profiles as F
+    if F.is_view(profile):
+        profile = F.as_profile(profile)
+    z, phi, u = (F.field(profile, k) for k in ("z", "volume_fraction", "velocity"))
+    if d is None:
+        d = F.bed_mean_diameter(profile)
     h = bed_depth(z, phi, method, fraction)
     V = depth_averaged_velocity(z, u, h)
     Q = flow_rate(z, u, h)

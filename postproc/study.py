@@ -143,18 +143,14 @@ class RunAnalysis:
         self.partition_fit = None
         r = self.rheology
         if r is not None and pr.fit_partition:
-            ok = r.valid & (r.volume_fraction < partition.DEFAULTS.phi_c) & (r.shear_rate > 0)
-            if ok.sum() >= 4:
-                h = self.scaling.h if self.scaling is not None else None
-                try:
-                    fit = partition.PartitionFit(free=("k_t", "k"), params=partition.DEFAULTS.with_(
-                        d=d_mean, rho_p=rho_p)).compute(
-                        r.z[ok], r.shear_stress[ok], r.pressure[ok], r.shear_rate[ok],
-                        r.volume_fraction[ok], d=r.diameter[ok], h=h)
-                    self.partition_fit = fit
-                    self.partition = fit.partition
-                except (ValueError, RuntimeError):
-                    self.partition_fit = None
+            h = self.scaling.h if self.scaling is not None else None
+            try:
+                fit = partition.PartitionFit(free=("k_t", "k"), params=partition.DEFAULTS.with_(
+                    d=d_mean, rho_p=rho_p)).compute_profile(r, h=h)
+                self.partition_fit = fit
+                self.partition = fit.partition
+            except (ValueError, RuntimeError):   # too few sheared points below phi_c, or no fit
+                self.partition_fit = None
         self.screening = None
         self.passage = passage
         self.fed = fed

@@ -124,7 +124,7 @@ def test_profile_bad_input():
     prof, _ = _inclined_profile()
     prof["phi"] = prof["phi"].copy()
     prof["phi"][3] = np.nan
-    with pytest.raises(ValueError, match="profile.phi"):
+    with pytest.raises(ValueError, match="profile.volume_fraction"):
         rh.rheology_from_profile(prof, diameter=0.003)
     with pytest.raises(ValueError, match="pressure must be"):
         rh.pressure_and_shear_stress(np.eye(3), pressure="max")

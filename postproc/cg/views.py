@@ -57,6 +57,7 @@ class _View(Compute):
         self._fields = None
         self._partial = None
         self.series = []            # [(time, CGFields, [partial CGFields])] from compute_series
+        self.species_diameters = None   # (G,) mean diameter per species index seen [m]
         self.times = np.zeros(0)
 
     def _windows_for(self, parts, cell, corg):
@@ -85,7 +86,26 @@ class _View(Compute):
         cg = CoarseGrainer(axes=self.axes, windows=self._windows_for(parts, cell, corg), **self.config.kwargs())
         cg.compute(parts, cont, self.points, cell=cell, cell_origin=corg)
         self._last = {"windows": {"xyz"[a]: list(w) for a, w in cg.windows.items()}, "line_rule": cg.line_rule}
+        self._note_species(parts)
         return t, cg.fields, cg.partial
+
+    def _note_species(self, parts):
+        """species_diameters: the mean diameter of each species index seen so far (NaN: not
+        seen), for the local mean diameter of the partial fields (postproc.profiles)."""
+        sp, rad = parts.get("species"), parts.get("radius")
+        if sp is None or rad is None or len(sp) == 0:
+            return
+        sp = np.asarray(sp).astype(int)
+        n = int(sp.max()) + 1
+        s2 = np.bincount(sp, 2.0 * np.asarray(rad, float), minlength=n)
+        cnt = np.bincount(sp, minlength=n)
+        new = np.where(cnt > 0, s2 / np.maximum(cnt, 1), np.nan)
+        old = self.species_diameters
+        if old is not None:
+            m = max(old.size, new.size)
+            old, new = (np.pad(a, (0, m - a.size), constant_values=np.nan) for a in (old, new))
+            new = np.where(np.isfinite(old), old, new)
+        self.species_diameters = new
 
     def compute(self, frame):
         """Fields of one frame (a postproc.io.Frame, or (particles, contacts[, cell]) in
@@ -151,7 +171,7 @@ class _View(Compute):
 
     def __getattr__(self, name):
         # density, volume_fraction, velocity, stress, shear_rate, ... of the mixture
-        if name.startswith("_") or name in ("config", "series", "times", "points"):
+        if name.startswith("_") or name in ("config", "series", "times", "points", "species_diameters"):
             raise AttributeError(name)
         f = self.__dict__.get("_fields")
         if f is not None and (hasattr(type(f), name) or name in f.__dict__):
