@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from . import figures, partition, reference, rheology, scaling, screening
+from . import probes as layouts
 from .io import open_run
 from screenlib.schema import PASSAGE_THROUGH
 from .study import G, ProbeConfig, RunAnalysis, _atomic_write, _cfg_get, _fmt, pool_fits, study_figures
@@ -330,42 +331,16 @@ class PositionStudy:
             if run.n_frames == 0:
                 raise ValueError("%s: the run has no complete frame" % path)
             times = np.asarray(run.times)
-            if run.cell[0] > 0:
-                raise ValueError("%s: the run is periodic along x; positions along the screen need a "
-                                 "run open along the flow (kind = 'full' or the open strip)" % path)
-            L, W, walls = run.deck
-            bad = [x for x in c.positions_m if not 0 <= x <= L]
-            if bad:
-                raise ValueError("positions: x = %g m is off the deck of %s (0..%g m)" % (bad[0], path, L))
+            probes, notes = layouts.positions(run, c)      # the layout: errors for bad positions first
+            self.notes.extend(notes)
+            L, W, _ = run.deck
             y0, y1 = 0.0, W
-            if c.across == "central" and run.cell[1] <= 0:
-                cw = min(c.central_width_m, W)
-                yc = (y0 + 0.5 * (W - cw), y0 + 0.5 * (W + cw))
-            else:
-                yc = (y0, y1)
-            idx_s = run.window(pr.t_start_s, pr.t_end_s, pr.stride)
-            ti, dt = c.t_instant_s, c.instant_half_window_s
-            idx_i = run.indices(ti - dt, ti + dt) if times[0] - dt <= ti <= times[-1] + dt else []
-            if len(idx_i) == 0:
-                self.notes.append("%s: no frame within %g +- %g s (frames %g..%g s): no instant profiles" % (
-                    path, ti, dt, times[0], times[-1]))
+            yc = layouts.central_band(run, c)
+            idx_s = [p.frames for p in probes if p.when == "steady"][0]
             rname = str(_cfg_get(run.config, "name", default=os.path.splitext(os.path.basename(os.fspath(path)))[0]))
             names = [r["name"] for r in self.runs]
             if rname in names:
                 rname = "%s_%d" % (rname, len(names) + 1)
-            jobs = []
-            for x in c.positions_m:
-                xw = (max(0.0, x - 0.5 * c.x_length_m), min(L, x + 0.5 * c.x_length_m))
-                jobs.append(("centre", x, xw, yc))
-            wx = c.positions_m[0] if c.wall_x_m is None else c.wall_x_m
-            if wx is not None and np.isfinite(wx):
-                if not walls:
-                    self.notes.append("%s: no side walls (periodic across or none): no wall profile" % path)
-                elif not 0 <= wx <= L:
-                    raise ValueError("wall_x: x = %g m is off the deck (0..%g m)" % (wx, L))
-                else:
-                    xw = (max(0.0, wx - 0.5 * c.x_length_m), min(L, wx + 0.5 * c.x_length_m))
-                    jobs.append(("wall", wx, xw, (y0, y0 + min(c.wall_band_m, W))))
             passage = run.screen_passage
             fed = run.fed(int(idx_s[-1]))
             nsp = len(run.species["radius"])
@@ -387,28 +362,25 @@ class PositionStudy:
                 "rate_per_s_m2": [passage_rate(passage, ts0, ts1, (a, b), (y0, y1), nsp).tolist()
                                   for a, b in zip(edges[:-1], edges[1:])]}
             self.runs.append(rinfo)
-            sets = [("steady", idx_s)] + ([("instant", idx_i)] if len(idx_i) else [])
-            bar = tqdm(total=len(jobs) * len(sets), desc="profiles", disable=not progress, leave=False)
-            for when, idx in sets:
-                for kind, x, xw, yw in jobs:
-                    label = "%s_x%03d%s" % (kind, int(round(x * 1e3)), "" if when == "steady" else "_t%g" % ti)
-                    try:
-                        ra, ex, blocks = profile_at(run, idx, xw, yw, pr, "%s_%s" % (rname, label),
-                                                    n_blocks=c.n_blocks if when == "steady" else 1,
-                                                    frame_map=frame_map)
-                    except (ValueError, RuntimeError) as e:
-                        self.notes.append("%s %s: %s" % (rname, label, e))
-                        bar.update()
-                        continue
-                    tw = ra.meta["t_window_s"]
-                    rate = passage_rate(passage, tw[0], tw[1], xw, yw, nsp) if when == "steady" else \
-                        passage_rate(passage, ti - dt, ti + dt, xw, yw, nsp)
-                    ex["passage_rate_small_per_s_m2"] = float(rate[0])
-                    if nsp > 1:
-                        ex["passage_rate_large_per_s_m2"] = float(rate[1])
-                    self.profiles.append(PositionProfile(rname, label, kind, when, float(x), tuple(xw),
-                                                         tuple(yw), ra, ex, blocks))
+            bar = tqdm(total=len(probes), desc="profiles", disable=not progress, leave=False)
+            for pb in probes:
+                try:
+                    ra, ex, blocks = profile_at(run, pb.frames, pb.x_window, pb.y_window, pr,
+                                                "%s_%s" % (rname, pb.label),
+                                                n_blocks=c.n_blocks if pb.when == "steady" else 1,
+                                                frame_map=frame_map)
+                except (ValueError, RuntimeError) as e:
+                    self.notes.append("%s %s: %s" % (rname, pb.label, e))
                     bar.update()
+                    continue
+                t0, t1 = pb.passage_span or ra.meta["t_window_s"]
+                rate = passage_rate(passage, t0, t1, pb.x_window, pb.y_window, nsp)
+                ex["passage_rate_small_per_s_m2"] = float(rate[0])
+                if nsp > 1:
+                    ex["passage_rate_large_per_s_m2"] = float(rate[1])
+                self.profiles.append(PositionProfile(rname, pb.label, pb.kind, pb.when, pb.x_m, pb.x_window,
+                                                     pb.y_window, ra, ex, blocks))
+                bar.update()
             bar.close()
 
     def select(self, kind="centre", when="steady", run=None):

@@ -362,23 +362,18 @@ class Study:
         return ras, None
 
     def _probes_for(self, path):
-        """[(ProbeConfig, name tag)]: one probe, or n_x_windows along a plate open along x."""
+        """[(ProbeConfig, name tag)]: the layout postproc.probes.whole, or x_windows(n) along a
+        plate open along x."""
         from dataclasses import replace
+        from . import probes
         pr = self.probe
         if pr.n_x_windows <= 1 or pr.x_window_m is not None:
             return [(pr, "")]
         with open_run(path) as run:
-            if run.cell[0] > 0 or run.n_frames == 0:
-                return [(pr, "")]
-            L = float(run.plate[0])
-            fr = run.frame(-1).to_screen()
-            x = np.asarray(fr.particles["pos"])[:, 0]
-        if x.size == 0:
+            windows = probes.x_windows(run, pr, pr.n_x_windows)
+        if not windows:
             return [(pr, "")]
-        x0 = float(np.min(x))
-        edges = np.linspace(x0, x0 + L, pr.n_x_windows + 1)
-        return [(replace(pr, x_window_m=(float(a), float(b))), "x%02d" % k)
-                for k, (a, b) in enumerate(zip(edges[:-1], edges[1:]))]
+        return [(replace(pr, x_window_m=p.x_window), p.label) for p in windows]
 
     def _pool(self):
         self.pool = pool_fits(self.runs, self.probe)

@@ -1,0 +1,111 @@
+"""Where and when a run is probed: the probe layouts of the study.
+
+A `Probe` is one depth profile to compute: an x window and a y window (screen coordinates; None
+= the whole extent, the CG's default), a set of frames and the time span over which the passage
+under it is counted.  A layout makes the probes of one open run:
+
+- `whole(run, probe)`: one probe, the configured x window (default the whole plate) over the
+  steady window (`Run.window`);
+- `x_windows(run, probe, n)`: n windows along a plate open along x (none if periodic along x);
+- `positions(run, config)`: windows centred on positions along the deck, across the central
+  band, plus one near-wall band, each over the steady window and at the instant (the thesis's
+  Fig. 3.2a layout; postproc.positions).
+
+The deck's extent is `Run.deck` (the plate the scene built) and every steady window is
+`Run.window`: there is no second default.  `screenflow study` uses whole/x_windows,
+`screenflow study --positions` uses positions.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Probe:
+    """One depth profile to compute (lengths in m, screen coordinates; times in s)."""
+    label: str                      # the name tag ("" for the whole run, "x01", "centre_x025_t1.5")
+    kind: str                       # "whole", "window", "centre" or "wall"
+    when: str                       # "steady" or "instant"
+    frames: tuple                   # frame indices to average over
+    x_window: tuple | None = None   # None: the whole length (the CG's default)
+    y_window: tuple | None = None   # None: the whole width
+    x_m: float | None = None        # the position the window is centred on
+    passage_span: tuple | None = None   # (t0, t1) of the passage count; None: the frames' times
+
+
+def whole(run, probe):
+    """The one probe of `screenflow study` (probe: a study.ProbeConfig)."""
+    idx = tuple(int(i) for i in run.window(probe.t_start_s, probe.t_end_s, probe.stride))
+    return [Probe("", "whole", "steady", idx, x_window=probe.x_window_m)]
+
+
+def x_windows(run, probe, n):
+    """n equal windows along a plate open along x, from the upstream end of the last frame's
+    particles over the plate's length (run.plate); [] if the run is periodic along x, has no
+    frame or no particle (the caller then probes the whole run)."""
+    if n <= 1 or run.cell[0] > 0 or run.n_frames == 0:
+        return []
+    L = float(run.plate[0])
+    x = np.asarray(run.frame(-1).to_screen().particles["pos"])[:, 0]
+    if x.size == 0:
+        return []
+    idx = tuple(int(i) for i in run.window(probe.t_start_s, probe.t_end_s, probe.stride))
+    x0 = float(np.min(x))
+    edges = np.linspace(x0, x0 + L, n + 1)
+    return [Probe("x%02d" % k, "window", "steady", idx, x_window=(float(a), float(b)))
+            for k, (a, b) in enumerate(zip(edges[:-1], edges[1:]))]
+
+
+def central_band(run, config):
+    """(y0, y1) of the probes across the deck: the central band of config.central_width_m, or
+    the whole width (config.across = "full", or a run periodic across)."""
+    _, W, _ = run.deck
+    if config.across == "central" and run.cell[1] <= 0:
+        cw = min(config.central_width_m, W)
+        return (0.5 * (W - cw), 0.5 * (W + cw))
+    return (0.0, W)
+
+
+def positions(run, config):
+    """The probes of the position layout (config: a positions.PositionsConfig) and the notes
+    (one line each) on what could not be probed: ([Probe], [str]).  ValueError for a position
+    off the deck or a run periodic along x."""
+    path, c, pr = run.path, config, config.probe
+    notes = []
+    if run.cell[0] > 0:
+        raise ValueError("%s: the run is periodic along x; positions along the screen need a "
+                         "run open along the flow (kind = 'full' or the open strip)" % path)
+    L, W, walls = run.deck
+    bad = [x for x in c.positions_m if not 0 <= x <= L]
+    if bad:
+        raise ValueError("positions: x = %g m is off the deck of %s (0..%g m)" % (bad[0], path, L))
+    yc = central_band(run, c)
+    idx_s = tuple(int(i) for i in run.window(pr.t_start_s, pr.t_end_s, pr.stride))
+    times = np.asarray(run.times)
+    ti, dt = c.t_instant_s, c.instant_half_window_s
+    idx_i = tuple(int(i) for i in run.indices(ti - dt, ti + dt)) if times[0] - dt <= ti <= times[-1] + dt else ()
+    if not idx_i:
+        notes.append("%s: no frame within %g +- %g s (frames %g..%g s): no instant profiles" % (
+            path, ti, dt, times[0], times[-1]))
+
+    def xwin(x):
+        return (max(0.0, x - 0.5 * c.x_length_m), min(L, x + 0.5 * c.x_length_m))
+    windows = [("centre", x, xwin(x), yc) for x in c.positions_m]
+    wx = c.positions_m[0] if c.wall_x_m is None else c.wall_x_m
+    if wx is not None and np.isfinite(wx):
+        if not walls:
+            notes.append("%s: no side walls (periodic across or none): no wall profile" % path)
+        elif not 0 <= wx <= L:
+            raise ValueError("wall_x: x = %g m is off the deck (0..%g m)" % (wx, L))
+        else:
+            windows.append(("wall", wx, xwin(wx), (0.0, min(c.wall_band_m, W))))
+    out = []
+    for when, idx, span in (("steady", idx_s, None), ("instant", idx_i, (ti - dt, ti + dt))):
+        if not idx:
+            continue
+        for kind, x, xw, yw in windows:
+            label = "%s_x%03d%s" % (kind, int(round(x * 1e3)), "" if when == "steady" else "_t%g" % ti)
+            out.append(Probe(label, kind, when, idx, tuple(xw), tuple(yw), float(x), span))
+    return out, notes
