@@ -24,7 +24,6 @@ z normal to the deck), lab frame, SI units.
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -37,7 +36,8 @@ from . import figures, partition, reference, rheology, scaling, screening
 from . import probes as layouts
 from .io import open_run
 from screenlib.schema import PASSAGE_THROUGH
-from .study import G, ProbeConfig, RunAnalysis, _atomic_write, _cfg_get, _fmt, pool_fits, study_figures
+from .report import cfg_get, figure_section, fmt, json_default, jsonable, write_csv, write_text
+from .study import ProbeConfig, RunAnalysis, pool_fits, study_figures
 
 REGIMES = ("quasi-static", "dense", "inertial")
 
@@ -337,7 +337,7 @@ class PositionStudy:
             y0, y1 = 0.0, W
             yc = layouts.central_band(run, c)
             idx_s = [p.frames for p in probes if p.when == "steady"][0]
-            rname = str(_cfg_get(run.config, "name", default=os.path.splitext(os.path.basename(os.fspath(path)))[0]))
+            rname = str(cfg_get(run.config, "name", default=os.path.splitext(os.path.basename(os.fspath(path)))[0]))
             names = [r["name"] for r in self.runs]
             if rname in names:
                 rname = "%s_%d" % (rname, len(names) + 1)
@@ -345,9 +345,9 @@ class PositionStudy:
             fed = run.fed(int(idx_s[-1]))
             nsp = len(run.species["radius"])
             rinfo = {"name": rname, "path": os.fspath(path), "status": run.status,
-                     "scene": _cfg_get(run.config, "scene", "kind", default="?"),
-                     "frequency_hz": float(_cfg_get(run.config, "vibration", "frequency_hz", default=np.nan)),
-                     "amplitude_m": float(_cfg_get(run.config, "vibration", "amplitude_m", default=np.nan)),
+                     "scene": cfg_get(run.config, "scene", "kind", default="?"),
+                     "frequency_hz": float(cfg_get(run.config, "vibration", "frequency_hz", default=np.nan)),
+                     "amplitude_m": float(cfg_get(run.config, "vibration", "amplitude_m", default=np.nan)),
                      "deck_length_m": L, "deck_width_m": W, "central_band_m": list(yc),
                      "t_steady_s": [float(times[idx_s[0]]), float(times[idx_s[-1]])],
                      "n_frames_steady": int(len(idx_s)), "t_last_frame_s": float(times[-1]),
@@ -425,8 +425,8 @@ class PositionStudy:
 
     # ------------------------------------------------------------------ output
     def summary(self):
-        return {"config": _jsonable(asdict(self.config)), "runs": self.runs, "notes": self.notes,
-                "profiles": [_jsonable(p.row()) for p in self.profiles],
+        return {"config": jsonable(asdict(self.config)), "runs": self.runs, "notes": self.notes,
+                "profiles": [jsonable(p.row()) for p in self.profiles],
                 "fits": {k: {n: dict(e.as_dict(), thesis=reference.value(k, n)) for n, e in f.estimates.items()}
                          for k, f in self.fits.items() if not isinstance(f, Exception)},
                 "fits_failed": {k: str(f) for k, f in self.fits.items() if isinstance(f, Exception)},
@@ -447,7 +447,7 @@ class PositionStudy:
                  c.x_length_m * 1e3, c.across,
                  "central %g mm of the width" % (c.central_width_m * 1e3) if c.across == "central" else "the whole width",
                  c.wall_band_m * 1e3, "%g" % ((c.positions_m[0] if c.wall_x_m is None else c.wall_x_m) * 1e3),
-                 c.t_instant_s, c.instant_half_window_s, _fmt(c.probe.t_start_s), c.probe.width_m * 1e3,
+                 c.t_instant_s, c.instant_half_window_s, fmt(c.probe.t_start_s), c.probe.width_m * 1e3,
                  c.probe.cg.cutoff, c.probe.dz_m * 1e3, c.probe.bed_method,
                  100 * c.probe.width_m / (c.wall_band_m * math.sqrt(2 * math.pi))), ""]
         if self.notes:
@@ -456,9 +456,9 @@ class PositionStudy:
               "|---|---|---|---|---|---|---|---|---|---|"]
         for r in self.runs:
             L.append("| %s | %s | %s | %s | %s | %s-%s | %d | %s | %s | %s |" % (
-                r["name"], r["scene"], r["status"], _fmt(r["frequency_hz"]), _fmt(r["amplitude_m"] * 1e3),
-                _fmt(r["t_steady_s"][0]), _fmt(r["t_steady_s"][1]), r["n_frames_steady"], _fmt(r["t_last_frame_s"]),
-                _fmt(r.get("undersize_recovery")), _fmt(r.get("newton_efficiency"))))
+                r["name"], r["scene"], r["status"], fmt(r["frequency_hz"]), fmt(r["amplitude_m"] * 1e3),
+                fmt(r["t_steady_s"][0]), fmt(r["t_steady_s"][1]), r["n_frames_steady"], fmt(r["t_last_frame_s"]),
+                fmt(r.get("undersize_recovery")), fmt(r.get("newton_efficiency"))))
         for when in ("steady", "instant"):
             rows = [p.row() for p in self.profiles if p.when == when]
             if not rows:
@@ -472,13 +472,13 @@ class PositionStudy:
             rows.sort(key=lambda r: (r["run"], r["kind"] != "centre", r["x_m"]))
             for r in rows:
                 L.append("| %s | %s | %s | %d | %s | %s | %s | %s | %s | %s / %s | %s | %s | %s | %s | %s | %s / %s | %s | %s | %s | %s |" % (
-                    r["run"], r["kind"], _fmt(r["x_m"] * 1e3), r["n_frames"], _pm(r["h_m"], r.get("h_m_se"), 1e3),
-                    _fmt(r["h_integral_m"] * 1e3), _fmt(r["h_particles_m"] * 1e3), _fmt(r["h_over_d"]), _pm(r["mean_velocity_m_s"], r.get("mean_velocity_m_s_se")),
-                    _fmt(r.get("mean_velocity_small_m_s")), _fmt(r.get("mean_velocity_large_m_s")),
-                    _fmt(r["scaled_velocity"]), _fmt(r["sqrt_q_star"]), _fmt(r.get("phi_bed_mean")),
-                    _fmt(r["phi_max_measured"]), _fmt(r.get("passage_rate_small_per_s_m2")),
-                    _fmt(_mm(r.get("z_com_small"))), _fmt(_mm(r.get("z_com_large"))), _fmt(r.get("segregation_index"), ".2f"),
-                    _fmt(r.get("small_volume_share"), ".2f"), _fmt(r["I_median"]), _fmt(r["mu_median"])))
+                    r["run"], r["kind"], fmt(r["x_m"] * 1e3), r["n_frames"], _pm(r["h_m"], r.get("h_m_se"), 1e3),
+                    fmt(r["h_integral_m"] * 1e3), fmt(r["h_particles_m"] * 1e3), fmt(r["h_over_d"]), _pm(r["mean_velocity_m_s"], r.get("mean_velocity_m_s_se")),
+                    fmt(r.get("mean_velocity_small_m_s")), fmt(r.get("mean_velocity_large_m_s")),
+                    fmt(r["scaled_velocity"]), fmt(r["sqrt_q_star"]), fmt(r.get("phi_bed_mean")),
+                    fmt(r["phi_max_measured"]), fmt(r.get("passage_rate_small_per_s_m2")),
+                    fmt(_mm(r.get("z_com_small"))), fmt(_mm(r.get("z_com_large"))), fmt(r.get("segregation_index"), ".2f"),
+                    fmt(r.get("small_volume_share"), ".2f"), fmt(r["I_median"]), fmt(r["mu_median"])))
         L += ["", "Values +- are the standard error of the mean over %d time blocks of the steady window." % c.n_blocks,
               "", "## Regime layers (steady; thesis thresholds: phi >= 0.58 quasi-static, 0.4-0.58 dense, < 0.4 "
               "inertial; I <= 0.018 quasi-static, 0.018-0.5 dense, > 0.5 inertial)", "",
@@ -489,7 +489,7 @@ class PositionStudy:
                 continue
             e = p.extras
             L.append("| %s | %s | %s | %s | %s | %s | %s |" % (
-                p.run, p.kind, _fmt(p.x_m * 1e3), _thick(e["thickness_by_phi_m"]), _layers(e["layers_by_phi"]),
+                p.run, p.kind, fmt(p.x_m * 1e3), _thick(e["thickness_by_phi_m"]), _layers(e["layers_by_phi"]),
                 _thick(e["thickness_by_I_m"]), _layers(e["layers_by_I"])))
         L += ["", "## Stress partition (eq. 4.16-4.31, k_t and k fitted per profile; Figs 5.1-5.3)", "",
               "| run | profile | x [mm] | k_t | k (eq. 4.17) | dominant shear component (z ranges, mm) |", "|---|---|---|---|---|---|"]
@@ -499,7 +499,7 @@ class PositionStudy:
             r = p.row()
             dom = p.extras.get("dominant_shear")
             L.append("| %s | %s | %s | %s | %s | %s |" % (
-                p.run, p.kind, _fmt(p.x_m * 1e3), _pm(r.get("k_t"), r.get("k_t_stderr")) + _st(p, "k_t"),
+                p.run, p.kind, fmt(p.x_m * 1e3), _pm(r.get("k_t"), r.get("k_t_stderr")) + _st(p, "k_t"),
                 _pm(r.get("k"), r.get("k_stderr")) + _st(p, "k"),
                 "not fitted (too few sheared bed points below phi_c)" if p.analysis.partition_fit is None else
                 "; ".join("%s %s" % (k, ", ".join("%.1f-%.1f" % (a * 1e3, b * 1e3) for a, b in v)) for k, v in (dom or {}).items()) or "-"))
@@ -513,8 +513,8 @@ class PositionStudy:
                 continue
             for n, e in f.estimates.items():
                 L.append("| %s | %s | %s | %s .. %s | %s | %s | %s |" % (
-                    k, n, _fmt(e.fit_value, ".4g"), _fmt(e.ci[0], ".4g"), _fmt(e.ci[1], ".4g"), _fmt(e.stderr),
-                    e.status, _fmt(reference.value(k, n))))
+                    k, n, fmt(e.fit_value, ".4g"), fmt(e.ci[0], ".4g"), fmt(e.ci[1], ".4g"), fmt(e.stderr),
+                    e.status, fmt(reference.value(k, n))))
         for k, f in self.fits.items():
             if isinstance(f, Exception):
                 L.append("| %s | - | not fitted: %s | | | | %s |" % (k, f, reference.text(k)))
@@ -523,9 +523,9 @@ class PositionStudy:
             L += ["", "phi(I) data: %d dense points (phi > %g, z > w), I = %s..%s (%s decades), phi = %s..%s%s. "
                   "The thesis's fit spans I ~ 1e-3..1 (3 decades); b and c are separated only if I spans "
                   "well over one decade (their correlation is given)." % (
-                      pi["n_points"], c.probe.fit_min_phi, _fmt(pi.get("I_min")), _fmt(pi.get("I_max")),
-                      _fmt(pi.get("I_decades"), ".2f"), _fmt(pi.get("phi_min")), _fmt(pi.get("phi_max")),
-                      "; corr(b, c) = %s, corr(phi_max, b) = %s" % (_fmt(pi.get("corr_b_c"), ".3f"), _fmt(pi.get("corr_phi_max_b"), ".3f"))
+                      pi["n_points"], c.probe.fit_min_phi, fmt(pi.get("I_min")), fmt(pi.get("I_max")),
+                      fmt(pi.get("I_decades"), ".2f"), fmt(pi.get("phi_min")), fmt(pi.get("phi_max")),
+                      "; corr(b, c) = %s, corr(phi_max, b) = %s" % (fmt(pi.get("corr_b_c"), ".3f"), fmt(pi.get("corr_phi_max_b"), ".3f"))
                       if "corr_b_c" in pi else "")]
         L += ["", "## Passage through the deck along x (full width, steady window)", "",
               "| run | x [mm] | small [1/(s m^2)] | large [1/(s m^2)] |", "|---|---|---|---|"]
@@ -533,37 +533,20 @@ class PositionStudy:
             pa = r["passage_along_x"]
             e = pa["x_edges_m"]
             for i, rate in enumerate(pa["rate_per_s_m2"]):
-                L.append("| %s | %s-%s | %s | %s |" % (r["name"], _fmt(e[i] * 1e3), _fmt(e[i + 1] * 1e3),
-                                                      _fmt(rate[0]), _fmt(rate[1] if len(rate) > 1 else None)))
-        figs = self._figures(out)
-        L += ["", "## Figures", ""]
-        for title, fn in figs:
-            L += ["### " + title, "", "![%s](%s)" % (title, os.path.basename(fn)), ""]
+                L.append("| %s | %s-%s | %s | %s |" % (r["name"], fmt(e[i] * 1e3), fmt(e[i + 1] * 1e3),
+                                                      fmt(rate[0]), fmt(rate[1] if len(rate) > 1 else None)))
+        L += figure_section(self._figures(out))
         csvs = self._csvs(out)
         L += ["## Files", "", "Per-profile CSV (z, phi, phi and u_x per constituent, shear rate, P, tau, I, mu, "
               "regime codes 0/1/2 = quasi-static/dense/inertial, -1 = outside the bed): " +
               ", ".join("`%s`" % os.path.basename(f) for f in csvs), ""]
         path = os.path.join(out, "report.md")
-        _atomic_write(path, "\n".join(L) + "\n")
-        _atomic_write(os.path.join(out, "summary.json"), json.dumps(self.summary(), indent=1, default=_json_default))
+        write_text(path, "\n".join(L) + "\n")
+        write_text(os.path.join(out, "summary.json"), json.dumps(self.summary(), indent=1, default=json_default))
         return path
 
     def _csvs(self, out):
-        from .vtkio import _atomic
-        paths = []
-        for p in self.profiles:
-            cols = p.table()
-            fn = os.path.join(out, "profile_%s.csv" % p.name)
-
-            def w(tmp, cols=cols):
-                with open(tmp, "w", newline="") as fh:
-                    wr = csv.writer(fh)
-                    wr.writerow(list(cols))
-                    for row in zip(*cols.values()):
-                        wr.writerow(["%.6g" % v for v in row])
-            _atomic(fn, w)
-            paths.append(fn)
-        return paths
+        return [write_csv(os.path.join(out, "profile_%s.csv" % p.name), p.table()) for p in self.profiles]
 
     def _figures(self, out):
         """Per position (study.study_figures: phi, u, stresses; plus per-constituent u), the along-x
@@ -736,18 +719,18 @@ def write_comparison(out, rows, full_names=(), strip_names=()):
             q = r[key]
             name = {"h_m": "h [mm]", "mean_velocity_m_s": "<V> [m/s]", "phi_bed_mean": "mean phi in bed",
                     "passage_rate_small_per_s_m2": "small passage [1/(s m^2)]"}[key]
-            L.append("| %s | %s | %s | %s | %s | %s | %s |" % (_fmt(r["x_m"] * 1e3), name, _fmt(q["full"] * unit),
-                                                             _fmt(q["strip"] * unit), _fmt(q["diff"] * unit),
-                                                             _fmt(q["scatter"] * unit), q["verdict"]))
+            L.append("| %s | %s | %s | %s | %s | %s | %s |" % (fmt(r["x_m"] * 1e3), name, fmt(q["full"] * unit),
+                                                             fmt(q["strip"] * unit), fmt(q["diff"] * unit),
+                                                             fmt(q["scatter"] * unit), q["verdict"]))
             flat.append([r["x_m"], key, q["full"], q["strip"], q["diff"], q["scatter"], q["verdict"]])
         L.append("| %s | rms phi(z) diff / rms u_x(z) diff [m/s] | | | %s / %s | | |" % (
-            _fmt(r["x_m"] * 1e3), _fmt(r["rms_diff_phi"]), _fmt(r["rms_diff_u"])))
+            fmt(r["x_m"] * 1e3), fmt(r["rms_diff_phi"]), fmt(r["rms_diff_u"])))
         flat.append([r["x_m"], "rms_diff_phi", "", "", r["rms_diff_phi"], "", ""])
         flat.append([r["x_m"], "rms_diff_u_m_s", "", "", r["rms_diff_u"], "", ""])
     path = os.path.join(out, "comparison.md")
-    _atomic_write(path, "\n".join(L) + "\n")
+    write_text(path, "\n".join(L) + "\n")
     lines = ["x_m,quantity,full,strip,diff,scatter,verdict"] + [",".join(str(v) for v in f) for f in flat]
-    _atomic_write(os.path.join(out, "comparison.csv"), "\n".join(lines) + "\n")
+    write_text(os.path.join(out, "comparison.csv"), "\n".join(lines) + "\n")
     return path
 
 
@@ -759,9 +742,9 @@ def _mm(v):
 def _pm(v, se=None, scale=1.0):
     if v is None or not np.isfinite(v):
         return "-"
-    s = _fmt(v * scale)
+    s = fmt(v * scale)
     if se is not None and np.isfinite(se):
-        s += " +- " + _fmt(se * scale, ".2g")
+        s += " +- " + fmt(se * scale, ".2g")
     return s
 
 
@@ -776,18 +759,6 @@ def _thick(t):
 
 def _layers(layers):
     return "; ".join("%s %.1f-%.1f" % (r, lo * 1e3, hi * 1e3) for r, lo, hi in layers) or "-"
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
-
-
-def _jsonable(d):
-    return json.loads(json.dumps(d, default=_json_default))
 
 
 # ------------------------------------------------------------------ CLI glue (postproc.cli)

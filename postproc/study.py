@@ -14,7 +14,6 @@ efficiency per case.
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import asdict, dataclass, field
 
@@ -23,6 +22,7 @@ import numpy as np
 from . import figures, partition, reference, rheology, scaling, screening
 from .cg.config import CGConfig
 from .io import open_run
+from .report import cfg_get, figure_section, fmt, write_text
 from screenlib.schema import PASSAGE_THROUGH
 
 G = 9.81
@@ -53,15 +53,6 @@ class ProbeConfig:
     def width_m(self):
         """The CG kernel width [m] (cg.width)."""
         return self.cg.width
-
-
-def _cfg_get(cfg, *path, default=None):
-    c = cfg
-    for p in path:
-        if not isinstance(c, dict) or p not in c:
-            return default
-        c = c[p]
-    return c
 
 
 class RunAnalysis:
@@ -117,18 +108,18 @@ class RunAnalysis:
             "u": np.nan_to_num(f.velocity), "stress": f.stress, "shear_rate": f.shear_rate,
             "temperature": f.temperature, "d": d_local,
         }
-        vib_f = float(_cfg_get(cfg, "vibration", "frequency_hz", default=np.nan))
-        vib_a = float(_cfg_get(cfg, "vibration", "amplitude_m", default=np.nan))
+        vib_f = float(cfg_get(cfg, "vibration", "frequency_hz", default=np.nan))
+        vib_a = float(cfg_get(cfg, "vibration", "amplitude_m", default=np.nan))
         d_mean = float(np.nanmean(d_local[f.volume_fraction > pr.min_phi])) if np.any(
             f.volume_fraction > pr.min_phi) else float(2 * rad.mean())
         rho_p = float(np.median(np.asarray(species["density"], float)))
         self.meta = {
-            "path": os.fspath(path), "name": _cfg_get(cfg, "name", default=os.path.basename(os.fspath(path))),
+            "path": os.fspath(path), "name": cfg_get(cfg, "name", default=os.path.basename(os.fspath(path))),
             "status": self.status,
             "frequency_hz": vib_f, "amplitude_m": vib_a,
             "Gamma": float(scaling.vibration_intensity(vib_a, vib_f)) if np.isfinite(vib_f * vib_a) else np.nan,
-            "direction": _cfg_get(cfg, "vibration", "direction", default="?"),
-            "scene": _cfg_get(cfg, "scene", "kind", default="?"),
+            "direction": cfg_get(cfg, "vibration", "direction", default="?"),
+            "scene": cfg_get(cfg, "scene", "kind", default="?"),
             "t_window_s": (float(self.times[0]), float(self.times[-1])), "n_frames": int(len(self.times)),
             "d_mean_m": d_mean, "particle_density": rho_p,
         }
@@ -203,33 +194,13 @@ def _estimate_columns(name, e):
             name + "_status": d["status"]}
 
 
-def _atomic_write(path, text):
-    """Write text atomically (temp file in the same folder + os.replace; no temp left on error)."""
-    from .vtkio import _atomic
-
-    def w(tmp):
-        with open(tmp, "w") as fh:
-            fh.write(text)
-    return _atomic(path, w)
-
-
 def _fmt_est(ra, name):
     """A per-run fitted constant for the report: value when determined, else its status."""
     f = ra.partition_fit
     if f is None or name not in f.estimates:
         return "-"
     e = f.estimates[name]
-    return _fmt(e.fit_value) if e.determined else e.status
-
-
-def _fmt(v, spec=".3g"):
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "-"
-    if isinstance(v, (int, np.integer)):
-        return str(v)
-    if isinstance(v, (float, np.floating)):
-        return format(float(v), spec)
-    return str(v)
+    return fmt(e.fit_value) if e.determined else e.status
 
 
 # the across-run rheology fits: every law of these tables marked in_study
@@ -404,11 +375,11 @@ class Study:
         for ra in self.runs:
             s = ra.summary()
             L.append("| %s | %s | %s | %s | %d | %s-%s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
-                s["name"], _fmt(s["frequency_hz"]), _fmt(s["amplitude_m"] * 1e3), _fmt(s["Gamma"]),
-                s["n_frames"], _fmt(s["t_window_s"][0]), _fmt(s["t_window_s"][1]), _fmt(s.get("h_over_d")),
-                _fmt(s.get("mean_velocity_m_s")), _fmt(s.get("scaled_velocity")), _fmt(s.get("I_median")),
-                _fmt(s.get("mu_median")), _fmt_est(ra, "k_t"), _fmt_est(ra, "k"), _fmt(s.get("undersize_recovery")),
-                _fmt(s.get("newton_efficiency")), _fmt(s.get("passage_rate_small_per_s_m2"))))
+                s["name"], fmt(s["frequency_hz"]), fmt(s["amplitude_m"] * 1e3), fmt(s["Gamma"]),
+                s["n_frames"], fmt(s["t_window_s"][0]), fmt(s["t_window_s"][1]), fmt(s.get("h_over_d")),
+                fmt(s.get("mean_velocity_m_s")), fmt(s.get("scaled_velocity")), fmt(s.get("I_median")),
+                fmt(s.get("mu_median")), _fmt_est(ra, "k_t"), _fmt_est(ra, "k"), fmt(s.get("undersize_recovery")),
+                fmt(s.get("newton_efficiency")), fmt(s.get("passage_rate_small_per_s_m2"))))
         L += ["", "## Transition inertial numbers (Tables 5.1 / 5.2 analogues)", "",
               "Measured: the range of I over the bed and the share of bed points in each phi regime "
               "(quasi-static phi >= 0.58, dense 0.4-0.58, inertial < 0.4). Model: the chapter-4 mu(I) "
@@ -423,24 +394,21 @@ class Study:
                 continue
             sm = ra.summary()
             L.append("| %s | %s | %s | %s | %s-%s | %s / %s / %s | %s | %s | %s | %s |" % (
-                ra.meta["name"], _fmt(ra.meta["frequency_hz"]), _fmt(ra.meta["amplitude_m"] * 1e3),
-                _fmt(ra.meta["Gamma"]), _fmt(sm.get("I_min")), _fmt(sm.get("I_max")),
-                _fmt(sm.get("share_quasi_static"), ".2f"), _fmt(sm.get("share_dense"), ".2f"),
-                _fmt(sm.get("share_inertial"), ".2f"),
-                _fmt(tr["printed"].quasi_static_to_dense), _fmt(tr["printed"].dense_to_inertial),
-                _fmt(tr["consistent"].quasi_static_to_dense), _fmt(tr["consistent"].dense_to_inertial)))
+                ra.meta["name"], fmt(ra.meta["frequency_hz"]), fmt(ra.meta["amplitude_m"] * 1e3),
+                fmt(ra.meta["Gamma"]), fmt(sm.get("I_min")), fmt(sm.get("I_max")),
+                fmt(sm.get("share_quasi_static"), ".2f"), fmt(sm.get("share_dense"), ".2f"),
+                fmt(sm.get("share_inertial"), ".2f"),
+                fmt(tr["printed"].quasi_static_to_dense), fmt(tr["printed"].dense_to_inertial),
+                fmt(tr["consistent"].quasi_static_to_dense), fmt(tr["consistent"].dense_to_inertial)))
         L += self._fits_table()
-        L += ["", "## Figures", ""]
-        figs = self._figures(out)
-        for title, fn in figs:
-            L += ["### " + title, "", "![%s](%s)" % (title, os.path.basename(fn)), ""]
+        L += figure_section(self._figures(out))
         path = os.path.join(out, "report.md")
-        _atomic_write(path, "\n".join(L) + "\n")
+        write_text(path, "\n".join(L) + "\n")
         rows = [dict((k, (v if not isinstance(v, tuple) else list(v))) for k, v in ra.summary().items()) for ra in self.runs]
-        _atomic_write(os.path.join(out, "summary.json"), json.dumps(rows, indent=1, default=float))
+        write_text(os.path.join(out, "summary.json"), json.dumps(rows, indent=1, default=float))
         fits = {name: ({"error": str(f)} if isinstance(f, Exception) else f.result.as_dict())
                 for name, f in self.fits.items()}
-        _atomic_write(os.path.join(out, "fits.json"), json.dumps(fits, indent=1, default=float))
+        write_text(os.path.join(out, "fits.json"), json.dumps(fits, indent=1, default=float))
         return path
 
     def _fits_table(self):
@@ -457,7 +425,7 @@ class Study:
                 continue
             ps = ", ".join("%s = %s" % (k, e.text()) for k, e in fit.estimates.items())
             nruns = len(np.unique(self.rheology_runs)) if law else fit.result.n_points
-            L.append("| %s | %s | %s | %d (%d) | %s | %s |" % (name, ps, _fmt(fit.r2), fit.result.n_points,
+            L.append("| %s | %s | %s | %d (%d) | %s | %s |" % (name, ps, fmt(fit.r2), fit.result.n_points,
                                                                nruns, src, ref))
         return L
 

@@ -727,12 +727,12 @@ def test_vtk_outputs_are_atomic(tmp_path, monkeypatch):
 
 
 def test_report_writer_is_atomic(tmp_path, monkeypatch):
-    from postproc import study
+    from postproc import report       # the study and positions reports' one writer
     p = str(tmp_path / "report.md")
-    study._atomic_write(p, "old report\n")
-    _fail_rename(monkeypatch, study)
+    report.write_text(p, "old report\n")
+    _fail_rename(monkeypatch, report)
     with pytest.raises(Boom):
-        study._atomic_write(p, "new report\n")
+        report.write_text(p, "new report\n")
     monkeypatch.undo()
     assert open(p).read() == "old report\n"
 
