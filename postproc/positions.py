@@ -242,10 +242,8 @@ def profile_at(run, idx, x_window, y_window, probe, name, n_blocks=1, frame_map=
             pass
         view.average(frame_map(run.path, view, idx), keep_series=n_blocks > 1)
     ra = RunAnalysis(probe)
-    ra.status, ra.times = run.status, view.times
-    ra.screen_length = float(x_window[1] - x_window[0])
-    ra.screen_area = ra.screen_length * float(y_window[1] - y_window[0])
-    ra.analyse_view(run.path, z, view, run.species, run.config)
+    ra.analyse_view(run.path, z, view, run.species, run.config, status=run.status,
+                    screen_area=float(x_window[1] - x_window[0]) * float(y_window[1] - y_window[0]))
     ra.meta["name"] = name
     names = [("small", "large")[g] if nsp == 2 else str(run.species["name"][g]) for g in range(nsp)]
     phi_s = np.zeros((z.size, nsp))

@@ -72,7 +72,7 @@ class RunAnalysis:
             idx = [int(i) for i in run.window(pr.t_start_s, pr.t_end_s, pr.stride)]
             cfg = run.config
             species = run.species
-            self.status = run.status
+            status = run.status
             zmax = pr.z_max_m
             if zmax <= 0:
                 last = run.frame(idx[-1]).to_screen()
@@ -84,20 +84,22 @@ class RunAnalysis:
                 view.compute_series((run.frame(i) for i in idx), keep_series=False)
             else:   # per-frame CG done on the workers; the view's own time average here
                 view.average(frame_map(path, view, idx), keep_series=False)
-            self.times = view.times
             passage = run.screen_passage
             fed = self._fed(run, idx[-1])
             plate_l, plate_w, _, _ = run.plate          # the layout the scene built
-            self.screen_length = float(plate_l)
-            self.screen_area = float(plate_l * plate_w)
+            area = float(plate_l * plate_w)
             self.screen_origin = np.asarray(run.screen_origin)
             self.screen_axes = np.asarray(run.screen_axes)
-        return self.analyse_view(path, z, view, species, cfg, passage, fed)
+        return self.analyse_view(path, z, view, species, cfg, passage, fed, status=status,
+                                 screen_area=area)
 
-    def analyse_view(self, path, z, view, species, cfg, passage=None, fed=None):
+    def analyse_view(self, path, z, view, species, cfg, passage=None, fed=None, status=None,
+                     screen_area=float("nan")):
         """The rheology, scaling, partition and screening of a computed DepthProfile `view` on
         depths z (also used by postproc.positions for profiles at positions along the screen).
-        Needs self.times and self.status.  Returns self."""
+        passage: Run.screen_passage; screen_area [m^2]: the deck area under the probe (for the
+        passage rate); status: the run's.  Returns self."""
+        self.status, self.times, self.screen_area = status, view.times, float(screen_area)
         pr = self.probe
         f = view.fields
         rad = np.asarray(species["radius"], float)
@@ -315,8 +317,7 @@ class Study:
                 ra.meta["name"] = "%s_%d" % (n, seen[n])
         if not self.runs:
             raise ValueError("no run could be analysed: " + "; ".join("%s (%s)" % f for f in self.failed))
-        self._pool()
-        return self
+        return self.fit_across()
 
     def _analyse(self, p, frame_map=None):
         """([RunAnalysis] of one run's probes, None), or the probes done before it broke and
@@ -346,12 +347,14 @@ class Study:
             return [(pr, "")]
         return [(replace(pr, x_window_m=p.x_window), p.label) for p in windows]
 
-    def _pool(self):
+    def fit_across(self):
+        """The fits across self.runs (pool_fits; compute() calls it).  Returns self."""
         self.pool = pool_fits(self.runs, self.probe)
         self.fits = self.pool.fits
         self.transitions = self.pool.transitions
         if self.pool.rheology_points is not None:
             self.rheology_points, self.rheology_runs = self.pool.rheology_points, self.pool.rheology_runs
+        return self
 
     # ------------------------------------------------------------------ report
     def write_report(self, out):

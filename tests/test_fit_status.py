@@ -96,7 +96,7 @@ def fake_runs(n_runs=8, n_points=30, run_sd=0.03, point_sd=0.003, seed=4):
 def test_study_bootstrap_resamples_runs_and_widens_the_interval():
     st_ = Study(ProbeConfig())                       # fits use z > cg.width (5 mm)
     st_.runs = fake_runs()
-    st_._fit_across()
+    st_.fit_across()
     I, mu, phi = st_.rheology_points
     assert len(np.unique(st_.rheology_runs)) == 8 and len(st_.rheology_runs) == len(I)
     clustered = st_.fits["mu_jop"].result
@@ -116,7 +116,7 @@ def test_study_bootstrap_resamples_runs_and_widens_the_interval():
 def test_every_study_law_comes_from_the_law_tables():
     st_ = Study(ProbeConfig())
     st_.runs = fake_runs(n_runs=3, n_points=12)
-    st_._fit_across()
+    st_.fit_across()
     expected = {"mu_" + n for n, law in rheology.MU_LAWS.items() if law.in_study} | {
         "phi_" + n for n, law in rheology.PHI_LAWS.items() if law.in_study}
     assert expected <= set(st_.fits) and "mu_jop" in expected and "phi_exponential" in expected
@@ -147,7 +147,7 @@ def test_report_and_json_carry_statuses_and_no_placeholder(tmp_path):
 def test_fits_table_gives_intervals_or_statuses_never_bare_numbers():
     st_ = Study(ProbeConfig())
     st_.runs = fake_runs(n_runs=4, n_points=15)
-    st_._fit_across()
+    st_.fit_across()
     st_.fits["flat"] = rheology.MuIFit(n_boot=0).compute(np.geomspace(1e-3, 1, 40), np.full(40, 0.4) +
                                                          0.001 * np.sin(np.arange(40)))
     rows = [l for l in st_._fits_table() if l.startswith("| mu_jop") or l.startswith("| phi_exponential")
