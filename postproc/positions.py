@@ -37,7 +37,7 @@ from . import probes as layouts
 from .io import open_run
 from screenlib.schema import PASSAGE_THROUGH
 from .report import cfg_get, figure_section, fmt, json_default, jsonable, write_csv, write_text
-from .study import ProbeConfig, RunAnalysis, pool_fits, study_figures
+from .study import ProbeConfig, RunAnalysis, pool_fits, scaling_fits, study_figures
 
 REGIMES = ("quasi-static", "dense", "inertial")
 
@@ -394,16 +394,9 @@ class PositionStudy:
             return
         # the same scaling with h_part (solid volume / area / 0.55): the threshold h of a sparse
         # layer of beads is its one-bead thickness whatever its coverage, h_part is not
-        rows = [p.row() for p in self.select() if p.analysis.scaling is not None]
-        rows = [r for r in rows if r["h_particles_m"] > 0 and r["mean_velocity_m_s"] > 0]
-        if len(rows) >= 3:
-            x = np.array([r["h_particles_m"] / r["d_mean_m"] for r in rows])
-            for name, key in (("velocity", "scaled_velocity"), ("flow_rate", "sqrt_q_star")):
-                try:
-                    self.fits["scaling_%s_h_part" % name] = scaling.PowerLawFit().compute(
-                        x, np.array([r[key] for r in rows]))
-                except (ValueError, RuntimeError) as e:
-                    self.fits["scaling_%s_h_part" % name] = e
+        rows = [dict(r, h_part_over_d=r["h_particles_m"] / r["d_mean_m"]) for r in
+                (p.row() for p in self.select() if p.analysis.scaling is not None)]
+        self.fits.update(scaling_fits(rows, ("scaling_velocity_h_part", "scaling_flow_rate_h_part")))
         if self.pool.rheology_points is not None:
             I, mu, phi = self.pool.rheology_points
             info = {"n_points": int(I.size)}

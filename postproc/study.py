@@ -239,6 +239,41 @@ class Pool:
     transitions: dict = field(default_factory=dict)
 
 
+# The scaling laws fitted across probes, a (x)^n (Figs 3.6-3.7): name -> (x, y) columns of a
+# probe's row (scaling_row, or a position profile's row with h_part_over_d); the thesis's values:
+# postproc.reference.  h is the threshold bed depth; h_part the particles' solid volume / (window
+# area x 0.55) (postproc.positions), which a sparse layer of beads does not pin to one bead.
+SCALING_FITS = {
+    "scaling_velocity": ("h_over_d", "scaled_velocity"),
+    "scaling_flow_rate": ("h_over_d", "sqrt_q_star"),
+    "scaling_velocity_h_part": ("h_part_over_d", "scaled_velocity"),
+    "scaling_flow_rate_h_part": ("h_part_over_d", "sqrt_q_star"),
+}
+
+
+def scaling_row(s):
+    """The scaling columns of one probe from its scaling.ScalingPoint."""
+    q = s.q_star_printed
+    return {"h_over_d": s.h_over_d, "scaled_velocity": s.scaled_velocity, "mean_velocity_m_s": s.mean_velocity,
+            "sqrt_q_star": float(np.sqrt(q)) if np.isfinite(q) and q > 0 else float("nan")}
+
+
+def scaling_fits(rows, names):
+    """{name: PowerLawFit or the exception} of the SCALING_FITS entries `names` over the probes'
+    rows with x > 0 and a down-slope flow (<V> > 0); a fit needs three such probes."""
+    out = {}
+    for name in names:
+        xk, yk = SCALING_FITS[name]
+        ok = [r for r in rows if r.get(xk, 0) > 0 and r.get("mean_velocity_m_s", 0) > 0]
+        if len(ok) < 3:
+            continue
+        try:
+            out[name] = scaling.PowerLawFit().compute(np.array([r[xk] for r in ok]), np.array([r[yk] for r in ok]))
+        except (ValueError, RuntimeError) as e:
+            out[name] = e
+    return out
+
+
 def pool_fits(analyses, probe):
     """Fit across RunAnalysis objects (Study's runs, or a position study's steady centre
     profiles): phi(I) and mu(I) of the law tables on the dense points (phi > fit_min_phi,
@@ -259,16 +294,8 @@ def pool_fits(analyses, probe):
         # points of one probe are correlated (one profile, one kernel): the bootstrap resamples
         # whole probes (cluster bootstrap), not single points
         fits.update(_law_fits(I, {"phi": phi, "mu": mu}, labels))
-    pts = [ra.scaling for ra in analyses if ra.scaling is not None and ra.scaling.h > 0
-           and ra.scaling.mean_velocity > 0]
-    if len(pts) >= 3:
-        x = np.array([p.h_over_d for p in pts])
-        for name, y in (("velocity", np.array([p.scaled_velocity for p in pts])),
-                        ("flow_rate", np.sqrt(np.array([p.q_star_printed for p in pts])))):
-            try:
-                fits["scaling_" + name] = scaling.PowerLawFit().compute(x, y)
-            except (ValueError, RuntimeError) as e:
-                fits["scaling_" + name] = e
+    fits.update(scaling_fits([scaling_row(ra.scaling) for ra in analyses if ra.scaling is not None],
+                             ("scaling_velocity", "scaling_flow_rate")))
     gd, dd = [], []
     for ra in analyses:
         r = ra.rheology
