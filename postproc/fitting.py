@@ -96,13 +96,16 @@ NOT_IDENTIFIABLE = "not identifiable"  # the data do not fix it (no finite inter
 BOUND_RTOL = 1e-6                      # "on a bound": within this fraction of the bounds' range
 
 
-def parameter_status(value, stderr, ci, lower=-np.inf, upper=np.inf) -> str:
+def parameter_status(value, stderr, ci, lower=-np.inf, upper=np.inf, ci_t=None) -> str:
     """Status of one fitted parameter (DETERMINED / AT_BOUND / NOT_IDENTIFIABLE).
 
     Not identifiable: no finite standard error or interval; at a bound: within BOUND_RTOL of
     the bounds' range (or of the bound's size when the other side is open) of a finite bound;
     else not identifiable if the interval's half-width reaches |value| (the data cannot tell
-    the value from zero), else determined."""
+    the value from zero), else determined.  ci_t: the Student-t interval from the covariance
+    when `ci` is a bootstrap interval; its half-width reaching |value| also means not
+    identifiable (the local curvature does not fix the parameter, e.g. I0 = 4.9 +- 1480 with a
+    bootstrap interval 0.0004..9.6 that a bound keeps positive)."""
     lo, hi = float(ci[0]), float(ci[1])
     if not (np.isfinite(value) and np.isfinite(stderr) and np.isfinite(lo) and np.isfinite(hi)):
         return NOT_IDENTIFIABLE
@@ -113,6 +116,8 @@ def parameter_status(value, stderr, ci, lower=-np.inf, upper=np.inf) -> str:
             if abs(value - b) <= tol:
                 return AT_BOUND
     if 0.5 * (hi - lo) >= abs(value):
+        return NOT_IDENTIFIABLE
+    if ci_t is not None and not 0.5 * (float(ci_t[1]) - float(ci_t[0])) < abs(value):
         return NOT_IDENTIFIABLE
     return DETERMINED
 
@@ -208,8 +213,9 @@ class FitResult:
         lo = np.full(k, -np.inf) if self.lower is None else np.asarray(self.lower, float)
         hi = np.full(k, np.inf) if self.upper is None else np.asarray(self.upper, float)
         ci = self.ci
+        ci_t = self.ci_t if self.ci_boot_values is not None else {}
         return {n: Estimate(n, float(v), float(se), tuple(ci[n]),
-                            parameter_status(v, se, ci[n], lo[i], hi[i]), self.level)
+                            parameter_status(v, se, ci[n], lo[i], hi[i], ci_t.get(n)), self.level)
                 for i, (n, v, se) in enumerate(zip(self.names, self.values, self.stderr_values))}
 
     @property

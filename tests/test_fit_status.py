@@ -192,3 +192,22 @@ def test_first_order_rate_has_a_status():
     from postproc.screening import FirstOrderRate
     assert FirstOrderRate(10.0, 1.0, (8.0, 12.0), 100, 200).status == DETERMINED
     assert FirstOrderRate(0.5, 0.5, (0.01, 2.8), 1, 200).status == NOT_IDENTIFIABLE
+
+
+def test_a_narrow_bootstrap_does_not_fix_what_the_covariance_does_not():
+    """One rule for every table (positions' correlation criterion is gone): a bootstrap interval
+    that is narrow only because few clusters were resampled (here: one run) or a bound keeps it
+    on one side does not make a parameter determined while its Student-t interval from the
+    covariance spans zero."""
+    assert parameter_status(4.879, 1480.0, (3.7e-4, 9.604), 1e-6, 100.0) == DETERMINED   # bootstrap alone
+    assert parameter_status(4.879, 1480.0, (3.7e-4, 9.604), 1e-6, 100.0,
+                            ci_t=(-2900.0, 2910.0)) == NOT_IDENTIFIABLE
+    assert parameter_status(0.38, 0.01, (0.36, 0.40), ci_t=(0.36, 0.40)) == DETERMINED
+    # through a fit: the points of one "run" resampled as one cluster give a zero-width interval
+    rng = np.random.default_rng(1)
+    I = np.geomspace(0.05, 0.2, 6)
+    mu = rheology.mu_jop(I) + 0.02 * rng.standard_normal(I.size)
+    f = rheology.MuIFit().compute(I, mu, frames=np.zeros(I.size, int))
+    lo, hi = f.result.ci["I0"]
+    assert hi - lo < 1e-9 * max(1.0, abs(f.result.params["I0"]))     # the degenerate bootstrap
+    assert f.status["I0"] != DETERMINED
