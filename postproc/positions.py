@@ -24,7 +24,6 @@ z normal to the deck), lab frame, SI units.
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -33,27 +32,15 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from . import figures, partition, rheology, scaling, screening
+from . import figures, partition, reference, rheology, scaling, screening
+from . import probes as layouts
 from .io import open_run
-from .study import G, ProbeConfig, RunAnalysis, Study, _atomic_write, _cfg_get, _fmt
+from screenlib.schema import PASSAGE_THROUGH
+from .report import cfg_get, figure_section, fmt, json_default, jsonable, write_csv, write_text
+from .study import ProbeConfig, RunAnalysis, pool_fits, scaling_fits, study_figures
 
 REGIMES = ("quasi-static", "dense", "inertial")
-THESIS = {
-    "phi_exponential": {"phi_max": 0.58, "b": 1.84, "c": 0.60},
-    "mu_jop": {"mu_s": 0.382, "mu_2": 0.644, "I0": 0.279},
-    "scaling_velocity": {"n": 0.4017},
-    "scaling_flow_rate": {"n": 0.239},
-    "scaling_velocity_h_part": {"n": 0.4017},
-    "scaling_flow_rate_h_part": {"n": 0.239},
-    "shear_rate_scale": {"k": 1.7},
-}
-THESIS_TEXT = {"phi_exponential": "phi_max 0.58, b 1.84, c 0.60 (eq. 4.10, ch. 6)",
-               "mu_jop": "mu_s 0.382, mu_2 0.644, I0 0.279",
-               "scaling_velocity": "n = 0.4017 +- 0.03 (Fig. 3.7)",
-               "scaling_flow_rate": "n = 0.239 +- 0.03 (Fig. 3.6)",
-               "scaling_velocity_h_part": "n = 0.4017 +- 0.03 (Fig. 3.7)",
-               "scaling_flow_rate_h_part": "n = 0.239 +- 0.03 (Fig. 3.6)",
-               "shear_rate_scale": "k ~ 1.7 (Table 3.2)"}
+
 
 
 @dataclass
@@ -128,69 +115,23 @@ def segregation(z, phi_small, phi_large):
 
 
 def passage_rate(passage, t0, t1, x_window=None, y_window=None, n_species=2):
-    """Passage through the apertures (/passage rows with kind 0) in t0 <= t <= t1 removed under
-    the window: rate per deck area [1/(s m^2)] per species (the local screening rate)."""
+    """Passage through the apertures (/passage rows of kind PASSAGE_THROUGH) in t0 <= t <= t1
+    removed under the window (screen coordinates): rate per deck area [1/(s m^2)] per species
+    (the local screening rate).  passage: Run.screen_passage (the stored log is in the lab
+    frame, 20 mm off along x on the open strip: refused)."""
     if passage is None or t1 <= t0:
         return np.full(n_species, np.nan)
+    if passage.get("frame") != "screen":
+        raise ValueError("passage_rate: the passage positions must be in screen coordinates "
+                         "(Run.screen_passage), not the stored lab-frame log (Run.passage)")
     t, sp, kind, pos = (np.asarray(passage[k]) for k in ("time", "species", "kind", "pos"))
-    sel = (t >= t0) & (t <= t1) & (kind == 0)
+    sel = (t >= t0) & (t <= t1) & (kind == PASSAGE_THROUGH)
     area = 1.0
     for a, w in ((0, x_window), (1, y_window)):
         if w is not None:
             sel &= (pos[:, a] >= w[0]) & (pos[:, a] < w[1]) if len(pos) else sel
             area *= w[1] - w[0]
     return np.array([np.sum(sel & (sp == s)) for s in range(n_species)], float) / ((t1 - t0) * area)
-
-
-def fit_status(fit, bounds=None, rel_tol=1e-3, max_corr=0.99):
-    """Status per parameter of a fit (a _FitBase with .result): 'at a bound' if the value sits on
-    a finite bound (within rel_tol of the bound, or 1e-6 of the bounds' span), 'not identifiable' if its interval is not
-    finite, wider than the value itself (half-width > |value|) or the parameter is correlated
-    with another beyond |r| > max_corr (the data fix only a combination), else 'determined'.
-    Returns {name: (value, (lo, hi), stderr, status)}."""
-    res = fit.result
-    cov = np.atleast_2d(np.asarray(res.covariance, float))
-    sd = np.sqrt(np.abs(np.diag(cov)))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(sd, sd)
-    out = {}
-    for k, name in enumerate(res.names):
-        v = float(res.values[k])
-        lo, hi = (float(c) for c in res.ci[name])
-        se = float(res.stderr_values[k])
-        st = "determined"
-        if bounds is not None:
-            b0, b1 = float(np.ravel(bounds[0])[k]), float(np.ravel(bounds[1])[k])
-            span = (b1 - b0) if np.isfinite(b1 - b0) else max(abs(v), 1.0)
-            if any(np.isfinite(b) and abs(v - b) <= max(rel_tol * abs(b), 1e-6 * span) for b in (b0, b1)):
-                st = "at a bound"
-        others = np.delete(corr[k], k) if corr.shape[0] > 1 else np.zeros(0)
-        if st == "determined" and (not np.isfinite(lo + hi + se) or 0.5 * (hi - lo) > abs(v)
-                                   or (others.size and np.nanmax(np.abs(others)) > max_corr)):
-            st = "not identifiable"
-        out[name] = (v, (lo, hi), se, st)
-    return out
-
-
-def _y_extent(run):
-    """(y0, y1, has side walls) of the run's deck in screen coordinates."""
-    cfg = run.config
-    if run.cell[1] > 0:
-        return 0.0, float(run.cell[1]), False
-    if _cfg_get(cfg, "scene", "kind") == "strip":
-        W = float(_cfg_get(cfg, "scene", "strip_width_m", default=0.0)) or float(
-            _cfg_get(cfg, "screen", "width_m", default=0.308))
-    else:
-        W = float(_cfg_get(cfg, "screen", "width_m", default=0.308))
-    return 0.0, W, bool(_cfg_get(cfg, "screen", "side_walls", default=True))
-
-
-def _deck_length(run):
-    cfg = run.config
-    if run.cell[0] > 0:
-        return float(run.cell[0])
-    return float(_cfg_get(cfg, "scene", "strip_length_m", default=0.0) or 0.0) or float(
-        _cfg_get(cfg, "screen", "length_m", default=0.45))
 
 
 # ------------------------------------------------------------------ one profile
@@ -273,9 +214,11 @@ def _z_grid(run, idx, xw, yw, probe):
     return np.arange(0.0, max(top, 8 * probe.dz_m), probe.dz_m)
 
 
-def profile_at(run, idx, x_window, y_window, probe, name, n_blocks=1):
+def profile_at(run, idx, x_window, y_window, probe, name, n_blocks=1, frame_map=None):
     """CG depth profile of frames idx over the window x_window x y_window, analysed as
-    `screenflow study` does (RunAnalysis.analyse_view).  Returns (RunAnalysis, extras, blocks)."""
+    `screenflow study` does (RunAnalysis.analyse_view).  frame_map(path, view, idx): the
+    per-frame CG computed elsewhere (postproc.cluster, Dask workers), None: here.  Returns
+    (RunAnalysis, extras, blocks)."""
     from .cg import DepthProfile, time_average
     z = _z_grid(run, idx, x_window, y_window, probe)
     view = DepthProfile(z, x_window=tuple(x_window), y_window=tuple(y_window), config=probe.cg)
@@ -292,12 +235,15 @@ def profile_at(run, idx, x_window, y_window, probe, name, n_blocks=1):
             vol = 4.0 / 3.0 * np.pi * np.asarray(pp["radius"], float)[m] ** 3
             solid[:] += np.bincount(np.asarray(pp["species"])[m].astype(int), vol, minlength=nsp)[:nsp]
             yield fr
-    view.compute_series(frames(), keep_series=n_blocks > 1)
+    if frame_map is None:
+        view.compute_series(frames(), keep_series=n_blocks > 1)
+    else:   # the CG on the workers; the particles' solid volume (cheap) read here
+        for _ in frames():
+            pass
+        view.average(frame_map(run.path, view, idx), keep_series=n_blocks > 1)
     ra = RunAnalysis(probe)
-    ra.status, ra.times = run.status, view.times
-    ra.screen_length = float(x_window[1] - x_window[0])
-    ra.screen_area = ra.screen_length * float(y_window[1] - y_window[0])
-    ra.analyse_view(run.path, z, view, run.species, run.config)
+    ra.analyse_view(run.path, z, view, run.species, run.config, status=run.status,
+                    screen_area=float(x_window[1] - x_window[0]) * float(y_window[1] - y_window[0]))
     ra.meta["name"] = name
     names = [("small", "large")[g] if nsp == 2 else str(run.species["name"][g]) for g in range(nsp)]
     phi_s = np.zeros((z.size, nsp))
@@ -331,8 +277,7 @@ def profile_at(run, idx, x_window, y_window, probe, name, n_blocks=1):
         ex["layers_by_I"] = []
     ex["thickness_by_I_m"] = layer_thickness(ex["layers_by_I"])
     if ra.partition_fit is not None:
-        ex["partition_status"] = {k: v[3] for k, v in fit_status(
-            ra.partition_fit, tuple(zip(*(partition._FREE_BOUNDS[f] for f in ra.partition_fit.free)))).items()}
+        ex["partition_status"] = dict(ra.partition_fit.status)
     if ra.partition is not None:
         ex["dominant_shear"] = {k: [list(map(float, seg)) for seg in v] for k, v in
                                 ra.partition.dominance_ranges("shear").items()}
@@ -360,72 +305,47 @@ class PositionStudy:
     def __init__(self, config: PositionsConfig | None = None):
         self.config = (config or PositionsConfig()).check()
 
-    def compute(self, paths, progress=True):
+    def compute(self, paths, progress=True, mapper=None):
+        """mapper: None (serial) or a postproc.cluster.ClusterMap: each profile's frames are
+        coarse-grained on the Dask workers (runs one after the other); the same numbers."""
         from tqdm.auto import tqdm
         self.profiles, self.runs, self.notes = [], [], []
-        for p in tqdm(list(paths), desc="runs", disable=not progress):
-            self._one_run(p, progress)
+        paths = list(paths)
+        frame_map = None
+        if mapper is not None:
+            mapper.n_runs = 1          # one profile's frames at a time: spread over every worker
+            frame_map = mapper.frame_map
+        for p in tqdm(paths, desc="runs", disable=not progress):
+            self._one_run(p, progress, frame_map)
         if not self.profiles:
             raise ValueError("no profile could be computed: " + "; ".join(self.notes))
         self._pool()
         return self
 
-    def _one_run(self, path, progress):
+    def _one_run(self, path, progress, frame_map=None):
         from tqdm.auto import tqdm
         c, pr = self.config, self.config.probe
         with open_run(path) as run:
             if run.n_frames == 0:
                 raise ValueError("%s: the run has no complete frame" % path)
             times = np.asarray(run.times)
-            if run.cell[0] > 0:
-                raise ValueError("%s: the run is periodic along x; positions along the screen need a "
-                                 "run open along the flow (kind = 'full' or the open strip)" % path)
-            L = _deck_length(run)
-            bad = [x for x in c.positions_m if not 0 <= x <= L]
-            if bad:
-                raise ValueError("positions: x = %g m is off the deck of %s (0..%g m)" % (bad[0], path, L))
-            y0, y1, walls = _y_extent(run)
-            W = y1 - y0
-            if c.across == "central" and run.cell[1] <= 0:
-                cw = min(c.central_width_m, W)
-                yc = (y0 + 0.5 * (W - cw), y0 + 0.5 * (W + cw))
-            else:
-                yc = (y0, y1)
-            t1 = times[-1] if pr.t_end_s is None or pr.t_end_s < 0 else pr.t_end_s
-            t0 = 0.5 * (times[0] + times[-1]) if pr.t_start_s is None or pr.t_start_s < 0 else pr.t_start_s
-            idx_s = run.indices(t0, t1, pr.stride) if t0 <= t1 else []
-            if len(idx_s) == 0:
-                raise ValueError("%s: no frame between t0 = %g and t1 = %g s (frames span %g..%g s)" % (
-                    path, t0, t1, times[0], times[-1]))
-            ti, dt = c.t_instant_s, c.instant_half_window_s
-            idx_i = run.indices(ti - dt, ti + dt) if times[0] - dt <= ti <= times[-1] + dt else []
-            if len(idx_i) == 0:
-                self.notes.append("%s: no frame within %g +- %g s (frames %g..%g s): no instant profiles" % (
-                    path, ti, dt, times[0], times[-1]))
-            rname = str(_cfg_get(run.config, "name", default=os.path.splitext(os.path.basename(os.fspath(path)))[0]))
+            probes, notes = layouts.positions(run, c)      # the layout: errors for bad positions first
+            self.notes.extend(notes)
+            L, W, _ = run.deck
+            y0, y1 = 0.0, W
+            yc = layouts.central_band(run, c)
+            idx_s = [p.frames for p in probes if p.when == "steady"][0]
+            rname = str(cfg_get(run.config, "name", default=os.path.splitext(os.path.basename(os.fspath(path)))[0]))
             names = [r["name"] for r in self.runs]
             if rname in names:
                 rname = "%s_%d" % (rname, len(names) + 1)
-            jobs = []
-            for x in c.positions_m:
-                xw = (max(0.0, x - 0.5 * c.x_length_m), min(L, x + 0.5 * c.x_length_m))
-                jobs.append(("centre", x, xw, yc))
-            wx = c.positions_m[0] if c.wall_x_m is None else c.wall_x_m
-            if wx is not None and np.isfinite(wx):
-                if not walls:
-                    self.notes.append("%s: no side walls (periodic across or none): no wall profile" % path)
-                elif not 0 <= wx <= L:
-                    raise ValueError("wall_x: x = %g m is off the deck (0..%g m)" % (wx, L))
-                else:
-                    xw = (max(0.0, wx - 0.5 * c.x_length_m), min(L, wx + 0.5 * c.x_length_m))
-                    jobs.append(("wall", wx, xw, (y0, y0 + min(c.wall_band_m, W))))
-            passage = run.passage
+            passage = run.screen_passage
             fed = run.fed(int(idx_s[-1]))
             nsp = len(run.species["radius"])
             rinfo = {"name": rname, "path": os.fspath(path), "status": run.status,
-                     "scene": _cfg_get(run.config, "scene", "kind", default="?"),
-                     "frequency_hz": float(_cfg_get(run.config, "vibration", "frequency_hz", default=np.nan)),
-                     "amplitude_m": float(_cfg_get(run.config, "vibration", "amplitude_m", default=np.nan)),
+                     "scene": cfg_get(run.config, "scene", "kind", default="?"),
+                     "frequency_hz": float(cfg_get(run.config, "vibration", "frequency_hz", default=np.nan)),
+                     "amplitude_m": float(cfg_get(run.config, "vibration", "amplitude_m", default=np.nan)),
                      "deck_length_m": L, "deck_width_m": W, "central_band_m": list(yc),
                      "t_steady_s": [float(times[idx_s[0]]), float(times[idx_s[-1]])],
                      "n_frames_steady": int(len(idx_s)), "t_last_frame_s": float(times[-1]),
@@ -440,62 +360,45 @@ class PositionStudy:
                 "rate_per_s_m2": [passage_rate(passage, ts0, ts1, (a, b), (y0, y1), nsp).tolist()
                                   for a, b in zip(edges[:-1], edges[1:])]}
             self.runs.append(rinfo)
-            sets = [("steady", idx_s)] + ([("instant", idx_i)] if len(idx_i) else [])
-            bar = tqdm(total=len(jobs) * len(sets), desc="profiles", disable=not progress, leave=False)
-            for when, idx in sets:
-                for kind, x, xw, yw in jobs:
-                    label = "%s_x%03d%s" % (kind, int(round(x * 1e3)), "" if when == "steady" else "_t%g" % ti)
-                    try:
-                        ra, ex, blocks = profile_at(run, idx, xw, yw, pr, "%s_%s" % (rname, label),
-                                                    n_blocks=c.n_blocks if when == "steady" else 1)
-                    except (ValueError, RuntimeError) as e:
-                        self.notes.append("%s %s: %s" % (rname, label, e))
-                        bar.update()
-                        continue
-                    tw = ra.meta["t_window_s"]
-                    rate = passage_rate(passage, tw[0], tw[1], xw, yw, nsp) if when == "steady" else \
-                        passage_rate(passage, ti - dt, ti + dt, xw, yw, nsp)
-                    ex["passage_rate_small_per_s_m2"] = float(rate[0])
-                    if nsp > 1:
-                        ex["passage_rate_large_per_s_m2"] = float(rate[1])
-                    self.profiles.append(PositionProfile(rname, label, kind, when, float(x), tuple(xw),
-                                                         tuple(yw), ra, ex, blocks))
+            bar = tqdm(total=len(probes), desc="profiles", disable=not progress, leave=False)
+            for pb in probes:
+                try:
+                    ra, ex, blocks = profile_at(run, pb.frames, pb.x_window, pb.y_window, pr,
+                                                "%s_%s" % (rname, pb.label),
+                                                n_blocks=c.n_blocks if pb.when == "steady" else 1,
+                                                frame_map=frame_map)
+                except (ValueError, RuntimeError) as e:
+                    self.notes.append("%s %s: %s" % (rname, pb.label, e))
                     bar.update()
+                    continue
+                t0, t1 = pb.passage_span or ra.meta["t_window_s"]
+                rate = passage_rate(passage, t0, t1, pb.x_window, pb.y_window, nsp)
+                ex["passage_rate_small_per_s_m2"] = float(rate[0])
+                if nsp > 1:
+                    ex["passage_rate_large_per_s_m2"] = float(rate[1])
+                self.profiles.append(PositionProfile(rname, pb.label, pb.kind, pb.when, pb.x_m, pb.x_window,
+                                                     pb.y_window, ra, ex, blocks))
+                bar.update()
             bar.close()
 
     def select(self, kind="centre", when="steady", run=None):
         return [p for p in self.profiles if p.kind == kind and p.when == when and (run is None or p.run == run)]
 
     def _pool(self):
-        """Fits across the steady centre profiles of all runs (Study._fit_across) + statuses."""
-        st = Study(self.config.probe)
-        st.runs = [p.analysis for p in self.select()]
-        st.failed = []
-        self.study = st
-        self.fits, self.fit_status = {}, {}
-        if not st.runs:
+        """Fits across the steady centre profiles of all runs (study.pool_fits, the same fits as
+        `screenflow study`), plus the scaling against h_part; statuses: fitting.Estimate."""
+        self.pool = pool_fits([p.analysis for p in self.select()], self.config.probe)
+        self.fits = self.pool.fits
+        self.phi_I_data = None
+        if not self.select():
             return
-        st._fit_across()
-        self.fits = st.fits
         # the same scaling with h_part (solid volume / area / 0.55): the threshold h of a sparse
         # layer of beads is its one-bead thickness whatever its coverage, h_part is not
-        rows = [p.row() for p in self.select() if p.analysis.scaling is not None]
-        rows = [r for r in rows if r["h_particles_m"] > 0 and r["mean_velocity_m_s"] > 0]
-        if len(rows) >= 3:
-            x = np.array([r["h_particles_m"] / r["d_mean_m"] for r in rows])
-            for name, key in (("velocity", "scaled_velocity"), ("flow_rate", "sqrt_q_star")):
-                try:
-                    self.fits["scaling_%s_h_part" % name] = scaling.PowerLawFit().compute(
-                        x, np.array([r[key] for r in rows]))
-                except (ValueError, RuntimeError) as e:
-                    self.fits["scaling_%s_h_part" % name] = e
-        bounds = {"phi_exponential": rheology.PHI_LAWS["exponential"].bounds, "mu_jop": rheology.MU_LAWS["jop"].bounds}
-        for k, f in self.fits.items():
-            if not isinstance(f, Exception):
-                self.fit_status[k] = fit_status(f, bounds.get(k))
-        self.phi_I_data = None
-        if hasattr(st, "rheology_points"):
-            I, mu, phi = st.rheology_points
+        rows = [dict(r, h_part_over_d=r["h_particles_m"] / r["d_mean_m"]) for r in
+                (p.row() for p in self.select() if p.analysis.scaling is not None)]
+        self.fits.update(scaling_fits(rows, ("scaling_velocity_h_part", "scaling_flow_rate_h_part")))
+        if self.pool.rheology_points is not None:
+            I, mu, phi = self.pool.rheology_points
             info = {"n_points": int(I.size)}
             if I.size:
                 info.update(I_min=float(I.min()), I_max=float(I.max()),
@@ -513,11 +416,10 @@ class PositionStudy:
 
     # ------------------------------------------------------------------ output
     def summary(self):
-        return {"config": _jsonable(asdict(self.config)), "runs": self.runs, "notes": self.notes,
-                "profiles": [_jsonable(p.row()) for p in self.profiles],
-                "fits": {k: {n: {"value": v, "ci": list(ci), "stderr": se, "status": s,
-                                 "thesis": THESIS.get(k, {}).get(n)}
-                             for n, (v, ci, se, s) in st.items()} for k, st in self.fit_status.items()},
+        return {"config": jsonable(asdict(self.config)), "runs": self.runs, "notes": self.notes,
+                "profiles": [jsonable(p.row()) for p in self.profiles],
+                "fits": {k: {n: dict(e.as_dict(), thesis=reference.value(k, n)) for n, e in f.estimates.items()}
+                         for k, f in self.fits.items() if not isinstance(f, Exception)},
                 "fits_failed": {k: str(f) for k, f in self.fits.items() if isinstance(f, Exception)},
                 "phi_of_I_data": getattr(self, "phi_I_data", None)}
 
@@ -536,7 +438,7 @@ class PositionStudy:
                  c.x_length_m * 1e3, c.across,
                  "central %g mm of the width" % (c.central_width_m * 1e3) if c.across == "central" else "the whole width",
                  c.wall_band_m * 1e3, "%g" % ((c.positions_m[0] if c.wall_x_m is None else c.wall_x_m) * 1e3),
-                 c.t_instant_s, c.instant_half_window_s, _fmt(c.probe.t_start_s), c.probe.width_m * 1e3,
+                 c.t_instant_s, c.instant_half_window_s, fmt(c.probe.t_start_s), c.probe.width_m * 1e3,
                  c.probe.cg.cutoff, c.probe.dz_m * 1e3, c.probe.bed_method,
                  100 * c.probe.width_m / (c.wall_band_m * math.sqrt(2 * math.pi))), ""]
         if self.notes:
@@ -545,9 +447,9 @@ class PositionStudy:
               "|---|---|---|---|---|---|---|---|---|---|"]
         for r in self.runs:
             L.append("| %s | %s | %s | %s | %s | %s-%s | %d | %s | %s | %s |" % (
-                r["name"], r["scene"], r["status"], _fmt(r["frequency_hz"]), _fmt(r["amplitude_m"] * 1e3),
-                _fmt(r["t_steady_s"][0]), _fmt(r["t_steady_s"][1]), r["n_frames_steady"], _fmt(r["t_last_frame_s"]),
-                _fmt(r.get("undersize_recovery")), _fmt(r.get("newton_efficiency"))))
+                r["name"], r["scene"], r["status"], fmt(r["frequency_hz"]), fmt(r["amplitude_m"] * 1e3),
+                fmt(r["t_steady_s"][0]), fmt(r["t_steady_s"][1]), r["n_frames_steady"], fmt(r["t_last_frame_s"]),
+                fmt(r.get("undersize_recovery")), fmt(r.get("newton_efficiency"))))
         for when in ("steady", "instant"):
             rows = [p.row() for p in self.profiles if p.when == when]
             if not rows:
@@ -561,13 +463,13 @@ class PositionStudy:
             rows.sort(key=lambda r: (r["run"], r["kind"] != "centre", r["x_m"]))
             for r in rows:
                 L.append("| %s | %s | %s | %d | %s | %s | %s | %s | %s | %s / %s | %s | %s | %s | %s | %s | %s / %s | %s | %s | %s | %s |" % (
-                    r["run"], r["kind"], _fmt(r["x_m"] * 1e3), r["n_frames"], _pm(r["h_m"], r.get("h_m_se"), 1e3),
-                    _fmt(r["h_integral_m"] * 1e3), _fmt(r["h_particles_m"] * 1e3), _fmt(r["h_over_d"]), _pm(r["mean_velocity_m_s"], r.get("mean_velocity_m_s_se")),
-                    _fmt(r.get("mean_velocity_small_m_s")), _fmt(r.get("mean_velocity_large_m_s")),
-                    _fmt(r["scaled_velocity"]), _fmt(r["sqrt_q_star"]), _fmt(r.get("phi_bed_mean")),
-                    _fmt(r["phi_max_measured"]), _fmt(r.get("passage_rate_small_per_s_m2")),
-                    _fmt(_mm(r.get("z_com_small"))), _fmt(_mm(r.get("z_com_large"))), _fmt(r.get("segregation_index"), ".2f"),
-                    _fmt(r.get("small_volume_share"), ".2f"), _fmt(r["I_median"]), _fmt(r["mu_median"])))
+                    r["run"], r["kind"], fmt(r["x_m"] * 1e3), r["n_frames"], _pm(r["h_m"], r.get("h_m_se"), 1e3),
+                    fmt(r["h_integral_m"] * 1e3), fmt(r["h_particles_m"] * 1e3), fmt(r["h_over_d"]), _pm(r["mean_velocity_m_s"], r.get("mean_velocity_m_s_se")),
+                    fmt(r.get("mean_velocity_small_m_s")), fmt(r.get("mean_velocity_large_m_s")),
+                    fmt(r["scaled_velocity"]), fmt(r["sqrt_q_star"]), fmt(r.get("phi_bed_mean")),
+                    fmt(r["phi_max_measured"]), fmt(r.get("passage_rate_small_per_s_m2")),
+                    fmt(_mm(r.get("z_com_small"))), fmt(_mm(r.get("z_com_large"))), fmt(r.get("segregation_index"), ".2f"),
+                    fmt(r.get("small_volume_share"), ".2f"), fmt(r["I_median"]), fmt(r["mu_median"])))
         L += ["", "Values +- are the standard error of the mean over %d time blocks of the steady window." % c.n_blocks,
               "", "## Regime layers (steady; thesis thresholds: phi >= 0.58 quasi-static, 0.4-0.58 dense, < 0.4 "
               "inertial; I <= 0.018 quasi-static, 0.018-0.5 dense, > 0.5 inertial)", "",
@@ -578,7 +480,7 @@ class PositionStudy:
                 continue
             e = p.extras
             L.append("| %s | %s | %s | %s | %s | %s | %s |" % (
-                p.run, p.kind, _fmt(p.x_m * 1e3), _thick(e["thickness_by_phi_m"]), _layers(e["layers_by_phi"]),
+                p.run, p.kind, fmt(p.x_m * 1e3), _thick(e["thickness_by_phi_m"]), _layers(e["layers_by_phi"]),
                 _thick(e["thickness_by_I_m"]), _layers(e["layers_by_I"])))
         L += ["", "## Stress partition (eq. 4.16-4.31, k_t and k fitted per profile; Figs 5.1-5.3)", "",
               "| run | profile | x [mm] | k_t | k (eq. 4.17) | dominant shear component (z ranges, mm) |", "|---|---|---|---|---|---|"]
@@ -588,30 +490,33 @@ class PositionStudy:
             r = p.row()
             dom = p.extras.get("dominant_shear")
             L.append("| %s | %s | %s | %s | %s | %s |" % (
-                p.run, p.kind, _fmt(p.x_m * 1e3), _pm(r.get("k_t"), r.get("k_t_stderr")) + _st(p, "k_t"),
+                p.run, p.kind, fmt(p.x_m * 1e3), _pm(r.get("k_t"), r.get("k_t_stderr")) + _st(p, "k_t"),
                 _pm(r.get("k"), r.get("k_stderr")) + _st(p, "k"),
                 "not fitted (too few sheared bed points below phi_c)" if p.analysis.partition_fit is None else
                 "; ".join("%s %s" % (k, ", ".join("%.1f-%.1f" % (a * 1e3, b * 1e3) for a, b in v)) for k, v in (dom or {}).items()) or "-"))
         L += ["", "## Pooled fits (steady centre profiles of all positions and runs)", "",
-              "Status: 'at a bound' = the value sits on a bound of the fit; 'not identifiable' = its 95 % "
-              "interval is wider than the value (half-width > |value|), not finite, or it is correlated with another parameter beyond |r| = 0.99.", "",
+              "Status (fitting.parameter_status, the one rule of every table and figure): 'at a bound' = "
+              "the value sits on a bound of the fit; 'not identifiable' = its 95 % interval is not finite "
+              "or its half-width reaches |value|.", "",
               "| fit | parameter | value | 95 % interval | stderr | status | thesis |", "|---|---|---|---|---|---|---|"]
-        for k, st in self.fit_status.items():
-            for n, (v, ci, se, s) in st.items():
-                L.append("| %s | %s | %s | %s .. %s | %s | %s | %s |" % (
-                    k, n, _fmt(v, ".4g"), _fmt(ci[0], ".4g"), _fmt(ci[1], ".4g"), _fmt(se), s,
-                    _fmt(THESIS.get(k, {}).get(n))))
         for k, f in self.fits.items():
             if isinstance(f, Exception):
-                L.append("| %s | - | not fitted: %s | | | | %s |" % (k, f, THESIS_TEXT.get(k, "")))
+                continue
+            for n, e in f.estimates.items():
+                L.append("| %s | %s | %s | %s .. %s | %s | %s | %s |" % (
+                    k, n, fmt(e.fit_value, ".4g"), fmt(e.ci[0], ".4g"), fmt(e.ci[1], ".4g"), fmt(e.stderr),
+                    e.status, fmt(reference.value(k, n))))
+        for k, f in self.fits.items():
+            if isinstance(f, Exception):
+                L.append("| %s | - | not fitted: %s | | | | %s |" % (k, f, reference.text(k)))
         pi = getattr(self, "phi_I_data", None)
         if pi:
             L += ["", "phi(I) data: %d dense points (phi > %g, z > w), I = %s..%s (%s decades), phi = %s..%s%s. "
                   "The thesis's fit spans I ~ 1e-3..1 (3 decades); b and c are separated only if I spans "
                   "well over one decade (their correlation is given)." % (
-                      pi["n_points"], c.probe.fit_min_phi, _fmt(pi.get("I_min")), _fmt(pi.get("I_max")),
-                      _fmt(pi.get("I_decades"), ".2f"), _fmt(pi.get("phi_min")), _fmt(pi.get("phi_max")),
-                      "; corr(b, c) = %s, corr(phi_max, b) = %s" % (_fmt(pi.get("corr_b_c"), ".3f"), _fmt(pi.get("corr_phi_max_b"), ".3f"))
+                      pi["n_points"], c.probe.fit_min_phi, fmt(pi.get("I_min")), fmt(pi.get("I_max")),
+                      fmt(pi.get("I_decades"), ".2f"), fmt(pi.get("phi_min")), fmt(pi.get("phi_max")),
+                      "; corr(b, c) = %s, corr(phi_max, b) = %s" % (fmt(pi.get("corr_b_c"), ".3f"), fmt(pi.get("corr_phi_max_b"), ".3f"))
                       if "corr_b_c" in pi else "")]
         L += ["", "## Passage through the deck along x (full width, steady window)", "",
               "| run | x [mm] | small [1/(s m^2)] | large [1/(s m^2)] |", "|---|---|---|---|"]
@@ -619,42 +524,25 @@ class PositionStudy:
             pa = r["passage_along_x"]
             e = pa["x_edges_m"]
             for i, rate in enumerate(pa["rate_per_s_m2"]):
-                L.append("| %s | %s-%s | %s | %s |" % (r["name"], _fmt(e[i] * 1e3), _fmt(e[i + 1] * 1e3),
-                                                      _fmt(rate[0]), _fmt(rate[1] if len(rate) > 1 else None)))
-        figs = self._figures(out)
-        L += ["", "## Figures", ""]
-        for title, fn in figs:
-            L += ["### " + title, "", "![%s](%s)" % (title, os.path.basename(fn)), ""]
+                L.append("| %s | %s-%s | %s | %s |" % (r["name"], fmt(e[i] * 1e3), fmt(e[i + 1] * 1e3),
+                                                      fmt(rate[0]), fmt(rate[1] if len(rate) > 1 else None)))
+        L += figure_section(self._figures(out))
         csvs = self._csvs(out)
         L += ["## Files", "", "Per-profile CSV (z, phi, phi and u_x per constituent, shear rate, P, tau, I, mu, "
               "regime codes 0/1/2 = quasi-static/dense/inertial, -1 = outside the bed): " +
               ", ".join("`%s`" % os.path.basename(f) for f in csvs), ""]
         path = os.path.join(out, "report.md")
-        _atomic_write(path, "\n".join(L) + "\n")
-        _atomic_write(os.path.join(out, "summary.json"), json.dumps(self.summary(), indent=1, default=_json_default))
+        write_text(path, "\n".join(L) + "\n")
+        write_text(os.path.join(out, "summary.json"), json.dumps(self.summary(), indent=1, default=json_default))
         return path
 
     def _csvs(self, out):
-        from .vtkio import _atomic
-        paths = []
-        for p in self.profiles:
-            cols = p.table()
-            fn = os.path.join(out, "profile_%s.csv" % p.name)
-
-            def w(tmp, cols=cols):
-                with open(tmp, "w", newline="") as fh:
-                    wr = csv.writer(fh)
-                    wr.writerow(list(cols))
-                    for row in zip(*cols.values()):
-                        wr.writerow(["%.6g" % v for v in row])
-            _atomic(fn, w)
-            paths.append(fn)
-        return paths
+        return [write_csv(os.path.join(out, "profile_%s.csv" % p.name), p.table()) for p in self.profiles]
 
     def _figures(self, out):
-        """Per position (Study._figures: phi, u, stresses; plus per-constituent u), the along-x
+        """Per position (study.study_figures: phi, u, stresses; plus per-constituent u), the along-x
         figure, the position overlays, the scaling plots (Figs 3.6-3.7), phi(I) and mu(I)."""
-        figs = list(self.study._figures(out)) if self.study.runs else []
+        figs = study_figures([p.analysis for p in self.select()], self.pool, out) if self.select() else []
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
         for p in self.profiles:
@@ -712,7 +600,7 @@ class PositionStudy:
         fn = os.path.join(out, "along_x.png")
         figures.save_figure(fig, fn)
         figs.append(("h(x), <V>(x), passage along x, segregation (steady)", fn))
-        # Fig. 3.6 (flow rate) with the run as group; Study._figures gives Fig. 3.7
+        # Fig. 3.6 (flow rate) with the run as group; study_figures gives Fig. 3.7
         ps = [p for p in self.select() if p.analysis.scaling is not None]
         if len(ps) >= 2:
             rows = [p.row() for p in ps]
@@ -822,18 +710,18 @@ def write_comparison(out, rows, full_names=(), strip_names=()):
             q = r[key]
             name = {"h_m": "h [mm]", "mean_velocity_m_s": "<V> [m/s]", "phi_bed_mean": "mean phi in bed",
                     "passage_rate_small_per_s_m2": "small passage [1/(s m^2)]"}[key]
-            L.append("| %s | %s | %s | %s | %s | %s | %s |" % (_fmt(r["x_m"] * 1e3), name, _fmt(q["full"] * unit),
-                                                             _fmt(q["strip"] * unit), _fmt(q["diff"] * unit),
-                                                             _fmt(q["scatter"] * unit), q["verdict"]))
+            L.append("| %s | %s | %s | %s | %s | %s | %s |" % (fmt(r["x_m"] * 1e3), name, fmt(q["full"] * unit),
+                                                             fmt(q["strip"] * unit), fmt(q["diff"] * unit),
+                                                             fmt(q["scatter"] * unit), q["verdict"]))
             flat.append([r["x_m"], key, q["full"], q["strip"], q["diff"], q["scatter"], q["verdict"]])
         L.append("| %s | rms phi(z) diff / rms u_x(z) diff [m/s] | | | %s / %s | | |" % (
-            _fmt(r["x_m"] * 1e3), _fmt(r["rms_diff_phi"]), _fmt(r["rms_diff_u"])))
+            fmt(r["x_m"] * 1e3), fmt(r["rms_diff_phi"]), fmt(r["rms_diff_u"])))
         flat.append([r["x_m"], "rms_diff_phi", "", "", r["rms_diff_phi"], "", ""])
         flat.append([r["x_m"], "rms_diff_u_m_s", "", "", r["rms_diff_u"], "", ""])
     path = os.path.join(out, "comparison.md")
-    _atomic_write(path, "\n".join(L) + "\n")
+    write_text(path, "\n".join(L) + "\n")
     lines = ["x_m,quantity,full,strip,diff,scatter,verdict"] + [",".join(str(v) for v in f) for f in flat]
-    _atomic_write(os.path.join(out, "comparison.csv"), "\n".join(lines) + "\n")
+    write_text(os.path.join(out, "comparison.csv"), "\n".join(lines) + "\n")
     return path
 
 
@@ -845,9 +733,9 @@ def _mm(v):
 def _pm(v, se=None, scale=1.0):
     if v is None or not np.isfinite(v):
         return "-"
-    s = _fmt(v * scale)
+    s = fmt(v * scale)
     if se is not None and np.isfinite(se):
-        s += " +- " + _fmt(se * scale, ".2g")
+        s += " +- " + fmt(se * scale, ".2g")
     return s
 
 
@@ -862,18 +750,6 @@ def _thick(t):
 
 def _layers(layers):
     return "; ".join("%s %.1f-%.1f" % (r, lo * 1e3, hi * 1e3) for r, lo, hi in layers) or "-"
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
-
-
-def _jsonable(d):
-    return json.loads(json.dumps(d, default=_json_default))
 
 
 # ------------------------------------------------------------------ CLI glue (postproc.cli)
@@ -896,8 +772,9 @@ def parse_positions(text):
     return tuple(out)
 
 
-def run_cli(a, probe):
-    """`screenflow study RUN.h5 ... --positions ...` (a: argparse namespace, probe: ProbeConfig)."""
+def run_cli(a, probe, mapper=None):
+    """`screenflow study RUN.h5 ... --positions ...` (a: argparse namespace, probe: ProbeConfig,
+    mapper: None or a postproc.cluster.ClusterMap for --cluster/--scheduler)."""
     import sys
     given = {k: getattr(a, arg) for k, arg in (
         ("x_length_m", "x_length"), ("across", "across"), ("central_width_m", "central_width"),
@@ -909,7 +786,7 @@ def run_cli(a, probe):
     if getattr(a, "dz", None) is not None:
         pr["dz_m"] = a.dz
     cfg = PositionsConfig(positions_m=parse_positions(a.positions), probe=replace(probe, **pr), **given)
-    st = PositionStudy(cfg).compute(a.runs)
+    st = PositionStudy(cfg).compute(a.runs, mapper=mapper)
     path = st.write_report(a.out)
     print("report: %s (%d runs, %d profiles)" % (path, len(st.runs), len(st.profiles)))
     for r in st.select():
@@ -917,7 +794,7 @@ def run_cli(a, probe):
         print("  %s x = %5.0f mm  h = %.2f mm (h/d %.2f)  <V> = %.3f m/s" % (
             r.run, q["x_m"] * 1e3, q["h_m"] * 1e3, q["h_over_d"], q["mean_velocity_m_s"]))
     if a.compare_strip:
-        strip = PositionStudy(replace(cfg, wall_x_m=float("nan"))).compute(a.compare_strip)
+        strip = PositionStudy(replace(cfg, wall_x_m=float("nan"))).compute(a.compare_strip, mapper=mapper)
         strip.write_report(os.path.join(a.out, "strip"))
         cp = write_comparison(a.out, compare_scenes(st, strip), [r["name"] for r in st.runs],
                               [r["name"] for r in strip.runs])

@@ -14,15 +14,16 @@ efficiency per case.
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import figures, partition, rheology, scaling, screening
+from . import figures, partition, reference, rheology, scaling, screening
 from .cg.config import CGConfig
 from .io import open_run
+from .report import cfg_get, figure_section, fmt, write_text
+from screenlib.schema import PASSAGE_THROUGH
 
 G = 9.81
 
@@ -54,15 +55,6 @@ class ProbeConfig:
         return self.cg.width
 
 
-def _cfg_get(cfg, *path, default=None):
-    c = cfg
-    for p in path:
-        if not isinstance(c, dict) or p not in c:
-            return default
-        c = c[p]
-    return c
-
-
 class RunAnalysis:
     """One run at its probe (freud style: configure, compute(path), read properties)."""
 
@@ -80,7 +72,7 @@ class RunAnalysis:
             idx = [int(i) for i in run.window(pr.t_start_s, pr.t_end_s, pr.stride)]
             cfg = run.config
             species = run.species
-            self.status = run.status
+            status = run.status
             zmax = pr.z_max_m
             if zmax <= 0:
                 last = run.frame(idx[-1]).to_screen()
@@ -90,24 +82,24 @@ class RunAnalysis:
             view = DepthProfile(z, x_window=pr.x_window_m, config=pr.cg.replace(progress=progress))
             if frame_map is None:
                 view.compute_series((run.frame(i) for i in idx), keep_series=False)
-            else:   # per-frame CG done on the workers; compute_series's own time average here
-                series = frame_map(path, view, idx)
-                view._one = lambda s: s
-                view.compute_series(series, keep_series=False)
-            self.times = view.times
-            passage = run.passage
+            else:   # per-frame CG done on the workers; the view's own time average here
+                view.average(frame_map(path, view, idx), keep_series=False)
+            passage = run.screen_passage
             fed = self._fed(run, idx[-1])
             plate_l, plate_w, _, _ = run.plate          # the layout the scene built
-            self.screen_length = float(plate_l)
-            self.screen_area = float(plate_l * plate_w)
+            area = float(plate_l * plate_w)
             self.screen_origin = np.asarray(run.screen_origin)
             self.screen_axes = np.asarray(run.screen_axes)
-        return self.analyse_view(path, z, view, species, cfg, passage, fed)
+        return self.analyse_view(path, z, view, species, cfg, passage, fed, status=status,
+                                 screen_area=area)
 
-    def analyse_view(self, path, z, view, species, cfg, passage=None, fed=None):
+    def analyse_view(self, path, z, view, species, cfg, passage=None, fed=None, status=None,
+                     screen_area=float("nan")):
         """The rheology, scaling, partition and screening of a computed DepthProfile `view` on
         depths z (also used by postproc.positions for profiles at positions along the screen).
-        Needs self.times and self.status.  Returns self."""
+        passage: Run.screen_passage; screen_area [m^2]: the deck area under the probe (for the
+        passage rate); status: the run's.  Returns self."""
+        self.status, self.times, self.screen_area = status, view.times, float(screen_area)
         pr = self.probe
         f = view.fields
         rad = np.asarray(species["radius"], float)
@@ -118,18 +110,18 @@ class RunAnalysis:
             "u": np.nan_to_num(f.velocity), "stress": f.stress, "shear_rate": f.shear_rate,
             "temperature": f.temperature, "d": d_local,
         }
-        vib_f = float(_cfg_get(cfg, "vibration", "frequency_hz", default=np.nan))
-        vib_a = float(_cfg_get(cfg, "vibration", "amplitude_m", default=np.nan))
+        vib_f = float(cfg_get(cfg, "vibration", "frequency_hz", default=np.nan))
+        vib_a = float(cfg_get(cfg, "vibration", "amplitude_m", default=np.nan))
         d_mean = float(np.nanmean(d_local[f.volume_fraction > pr.min_phi])) if np.any(
             f.volume_fraction > pr.min_phi) else float(2 * rad.mean())
         rho_p = float(np.median(np.asarray(species["density"], float)))
         self.meta = {
-            "path": os.fspath(path), "name": _cfg_get(cfg, "name", default=os.path.basename(os.fspath(path))),
+            "path": os.fspath(path), "name": cfg_get(cfg, "name", default=os.path.basename(os.fspath(path))),
             "status": self.status,
             "frequency_hz": vib_f, "amplitude_m": vib_a,
             "Gamma": float(scaling.vibration_intensity(vib_a, vib_f)) if np.isfinite(vib_f * vib_a) else np.nan,
-            "direction": _cfg_get(cfg, "vibration", "direction", default="?"),
-            "scene": _cfg_get(cfg, "scene", "kind", default="?"),
+            "direction": cfg_get(cfg, "vibration", "direction", default="?"),
+            "scene": cfg_get(cfg, "scene", "kind", default="?"),
             "t_window_s": (float(self.times[0]), float(self.times[-1])), "n_frames": int(len(self.times)),
             "d_mean_m": d_mean, "particle_density": rho_p,
         }
@@ -144,18 +136,14 @@ class RunAnalysis:
         self.partition_fit = None
         r = self.rheology
         if r is not None and pr.fit_partition:
-            ok = r.valid & (r.volume_fraction < partition.DEFAULTS.phi_c) & (r.shear_rate > 0)
-            if ok.sum() >= 4:
-                h = self.scaling.h if self.scaling is not None else None
-                try:
-                    fit = partition.PartitionFit(free=("k_t", "k"), params=partition.DEFAULTS.with_(
-                        d=d_mean, rho_p=rho_p)).compute(
-                        r.z[ok], r.shear_stress[ok], r.pressure[ok], r.shear_rate[ok],
-                        r.volume_fraction[ok], d=r.diameter[ok], h=h)
-                    self.partition_fit = fit
-                    self.partition = fit.partition
-                except (ValueError, RuntimeError):
-                    self.partition_fit = None
+            h = self.scaling.h if self.scaling is not None else None
+            try:
+                fit = partition.PartitionFit(free=("k_t", "k"), params=partition.DEFAULTS.with_(
+                    d=d_mean, rho_p=rho_p)).compute_profile(r, h=h)
+                self.partition_fit = fit
+                self.partition = fit.partition
+            except (ValueError, RuntimeError):   # too few sheared points below phi_c, or no fit
+                self.partition_fit = None
         self.screening = None
         self.passage = passage
         self.fed = fed
@@ -194,7 +182,7 @@ class RunAnalysis:
             # screen area: meaningful also for periodic strips, where passed particles are re-fed
             t0, t1 = self.meta["t_window_s"]
             pt, sp, kind = (np.asarray(self.passage[k]) for k in ("time", "species", "kind"))
-            n = np.sum((pt >= t0) & (pt <= t1) & (sp == 0) & (kind == 0))
+            n = np.sum((pt >= t0) & (pt <= t1) & (sp == 0) & (kind == PASSAGE_THROUGH))
             if t1 > t0 and self.screen_area > 0:
                 m["passage_rate_small_per_s_m2"] = float(n / (t1 - t0) / self.screen_area)
         return m
@@ -208,33 +196,13 @@ def _estimate_columns(name, e):
             name + "_status": d["status"]}
 
 
-def _atomic_write(path, text):
-    """Write text atomically (temp file in the same folder + os.replace; no temp left on error)."""
-    from .vtkio import _atomic
-
-    def w(tmp):
-        with open(tmp, "w") as fh:
-            fh.write(text)
-    return _atomic(path, w)
-
-
 def _fmt_est(ra, name):
     """A per-run fitted constant for the report: value when determined, else its status."""
     f = ra.partition_fit
     if f is None or name not in f.estimates:
         return "-"
     e = f.estimates[name]
-    return _fmt(e.fit_value) if e.determined else e.status
-
-
-def _fmt(v, spec=".3g"):
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "-"
-    if isinstance(v, (int, np.integer)):
-        return str(v)
-    if isinstance(v, (float, np.floating)):
-        return format(float(v), spec)
-    return str(v)
+    return fmt(e.fit_value) if e.determined else e.status
 
 
 # the across-run rheology fits: every law of these tables marked in_study
@@ -260,8 +228,93 @@ def _law_of(name):
     return laws.get(law)
 
 
-_REFERENCE = {"scaling_velocity": "n = 0.40 +- 0.03", "scaling_flow_rate": "n = 0.239 +- 0.03",
-              "shear_rate_scale": "k ~ 1.7"}
+@dataclass
+class Pool:
+    """The fits across probes (runs, windows, positions): {name: fit or the exception}, the
+    pooled (I, mu, phi) points with each point's probe index, and the chapter-4 transitions per
+    probe.  Every fit's parameters carry fitting.Estimate's one status rule."""
+    fits: dict
+    rheology_points: tuple | None = None      # (I, mu, phi) of the dense points
+    rheology_runs: np.ndarray | None = None   # probe index of each point (cluster bootstrap)
+    transitions: dict = field(default_factory=dict)
+
+
+# The scaling laws fitted across probes, a (x)^n (Figs 3.6-3.7): name -> (x, y) columns of a
+# probe's row (scaling_row, or a position profile's row with h_part_over_d); the thesis's values:
+# postproc.reference.  h is the threshold bed depth; h_part the particles' solid volume / (window
+# area x 0.55) (postproc.positions), which a sparse layer of beads does not pin to one bead.
+SCALING_FITS = {
+    "scaling_velocity": ("h_over_d", "scaled_velocity"),
+    "scaling_flow_rate": ("h_over_d", "sqrt_q_star"),
+    "scaling_velocity_h_part": ("h_part_over_d", "scaled_velocity"),
+    "scaling_flow_rate_h_part": ("h_part_over_d", "sqrt_q_star"),
+}
+
+
+def scaling_row(s):
+    """The scaling columns of one probe from its scaling.ScalingPoint."""
+    q = s.q_star_printed
+    return {"h_over_d": s.h_over_d, "scaled_velocity": s.scaled_velocity, "mean_velocity_m_s": s.mean_velocity,
+            "sqrt_q_star": float(np.sqrt(q)) if np.isfinite(q) and q > 0 else float("nan")}
+
+
+def scaling_fits(rows, names):
+    """{name: PowerLawFit or the exception} of the SCALING_FITS entries `names` over the probes'
+    rows with x > 0 and a down-slope flow (<V> > 0); a fit needs three such probes."""
+    out = {}
+    for name in names:
+        xk, yk = SCALING_FITS[name]
+        ok = [r for r in rows if r.get(xk, 0) > 0 and r.get("mean_velocity_m_s", 0) > 0]
+        if len(ok) < 3:
+            continue
+        try:
+            out[name] = scaling.PowerLawFit().compute(np.array([r[xk] for r in ok]), np.array([r[yk] for r in ok]))
+        except (ValueError, RuntimeError) as e:
+            out[name] = e
+    return out
+
+
+def pool_fits(analyses, probe):
+    """Fit across RunAnalysis objects (Study's runs, or a position study's steady centre
+    profiles): phi(I) and mu(I) of the law tables on the dense points (phi > fit_min_phi,
+    z > the kernel width), the scaling laws <V>/sqrt(gd) and sqrt(Q*) against h/d, the
+    shear-rate constant, and the chapter-4 transitions with each probe's fitted k_t."""
+    fits, points, labels = {}, None, None
+    I_all, mu_all, phi_all, lab = [], [], [], []
+    for k, ra in enumerate(analyses):
+        r = ra.rheology
+        if r is None:
+            continue
+        v = r.valid & (r.volume_fraction > probe.fit_min_phi) & (r.z > probe.width_m)
+        I_all.append(r.inertial_number[v]); mu_all.append(r.effective_friction[v])
+        phi_all.append(r.volume_fraction[v]); lab.append(np.full(v.sum(), k))
+    if I_all:
+        I, mu, phi, labels = map(np.concatenate, (I_all, mu_all, phi_all, lab))
+        points = (I, mu, phi)
+        # points of one probe are correlated (one profile, one kernel): the bootstrap resamples
+        # whole probes (cluster bootstrap), not single points
+        fits.update(_law_fits(I, {"phi": phi, "mu": mu}, labels))
+    fits.update(scaling_fits([scaling_row(ra.scaling) for ra in analyses if ra.scaling is not None],
+                             ("scaling_velocity", "scaling_flow_rate")))
+    gd, dd = [], []
+    for ra in analyses:
+        r = ra.rheology
+        if r is not None and np.any(r.valid):
+            gd.append(r.shear_rate[r.valid]); dd.append(r.diameter[r.valid])
+    if gd:
+        try:
+            fits["shear_rate_scale"] = scaling.ShearRateScale().compute(np.concatenate(gd), np.concatenate(dd))
+        except (ValueError, RuntimeError, TypeError) as e:
+            fits["shear_rate_scale"] = e
+    # transitions (Tables 5.1/5.2 analogues): the chapter-4 model with each probe's fitted k_t
+    transitions = {}
+    for ra in analyses:
+        if ra.partition_fit is None:
+            continue
+        prm = ra.partition_fit.fitted_parameters
+        transitions[ra.meta["name"]] = {
+            v: partition.model_transitions(prm, variant=v) for v in ("printed", "consistent")}
+    return Pool(fits, points, labels, transitions)
 
 
 @dataclass
@@ -291,8 +344,7 @@ class Study:
                 ra.meta["name"] = "%s_%d" % (n, seen[n])
         if not self.runs:
             raise ValueError("no run could be analysed: " + "; ".join("%s (%s)" % f for f in self.failed))
-        self._fit_across()
-        return self
+        return self.fit_across()
 
     def _analyse(self, p, frame_map=None):
         """([RunAnalysis] of one run's probes, None), or the probes done before it broke and
@@ -309,70 +361,27 @@ class Study:
         return ras, None
 
     def _probes_for(self, path):
-        """[(ProbeConfig, name tag)]: one probe, or n_x_windows along a plate open along x."""
+        """[(ProbeConfig, name tag)]: the layout postproc.probes.whole, or x_windows(n) along a
+        plate open along x."""
         from dataclasses import replace
+        from . import probes
         pr = self.probe
         if pr.n_x_windows <= 1 or pr.x_window_m is not None:
             return [(pr, "")]
         with open_run(path) as run:
-            if run.cell[0] > 0 or run.n_frames == 0:
-                return [(pr, "")]
-            L = float(run.plate[0])
-            fr = run.frame(-1).to_screen()
-            x = np.asarray(fr.particles["pos"])[:, 0]
-        if x.size == 0:
+            windows = probes.x_windows(run, pr, pr.n_x_windows)
+        if not windows:
             return [(pr, "")]
-        x0 = float(np.min(x))
-        edges = np.linspace(x0, x0 + L, pr.n_x_windows + 1)
-        return [(replace(pr, x_window_m=(float(a), float(b))), "x%02d" % k)
-                for k, (a, b) in enumerate(zip(edges[:-1], edges[1:]))]
+        return [(replace(pr, x_window_m=p.x_window), p.label) for p in windows]
 
-    def _fit_across(self):
-        I_all, mu_all, phi_all, lab = [], [], [], []
-        for k, ra in enumerate(self.runs):
-            r = ra.rheology
-            if r is None:
-                continue
-            v = r.valid & (r.volume_fraction > self.probe.fit_min_phi) & (r.z > self.probe.width_m)
-            I_all.append(r.inertial_number[v]); mu_all.append(r.effective_friction[v])
-            phi_all.append(r.volume_fraction[v]); lab.append(np.full(v.sum(), k))
-        self.fits = {}
-        if I_all:
-            I, mu, phi, runs = map(np.concatenate, (I_all, mu_all, phi_all, lab))
-            self.rheology_points = (I, mu, phi)
-            self.rheology_runs = runs
-            # points of one run are correlated (one profile, one kernel): the bootstrap resamples
-            # whole runs (cluster bootstrap), not single points
-            for name, fit in _law_fits(I, {"phi": phi, "mu": mu}, runs).items():
-                self.fits[name] = fit
-        pts = [ra.scaling for ra in self.runs if ra.scaling is not None and ra.scaling.h > 0
-               and ra.scaling.mean_velocity > 0]
-        if len(pts) >= 3:
-            x = np.array([p.h_over_d for p in pts])
-            for name, y in (("velocity", np.array([p.scaled_velocity for p in pts])),
-                            ("flow_rate", np.sqrt(np.array([p.q_star_printed for p in pts])))):
-                try:
-                    self.fits["scaling_" + name] = scaling.PowerLawFit().compute(x, y)
-                except (ValueError, RuntimeError) as e:
-                    self.fits["scaling_" + name] = e
-        gd, dd = [], []
-        for ra in self.runs:
-            r = ra.rheology
-            if r is not None and np.any(r.valid):
-                gd.append(r.shear_rate[r.valid]); dd.append(r.diameter[r.valid])
-        if gd:
-            try:
-                self.fits["shear_rate_scale"] = scaling.ShearRateScale().compute(np.concatenate(gd), np.concatenate(dd))
-            except (ValueError, RuntimeError, TypeError) as e:
-                self.fits["shear_rate_scale"] = e
-        # transitions (Tables 5.1/5.2 analogues): the chapter-4 model with each run's fitted k_t
-        self.transitions = {}
-        for ra in self.runs:
-            if ra.partition_fit is None:
-                continue
-            prm = ra.partition_fit.fitted_parameters
-            self.transitions[ra.meta["name"]] = {
-                v: partition.model_transitions(prm, variant=v) for v in ("printed", "consistent")}
+    def fit_across(self):
+        """The fits across self.runs (pool_fits; compute() calls it).  Returns self."""
+        self.pool = pool_fits(self.runs, self.probe)
+        self.fits = self.pool.fits
+        self.transitions = self.pool.transitions
+        if self.pool.rheology_points is not None:
+            self.rheology_points, self.rheology_runs = self.pool.rheology_points, self.pool.rheology_runs
+        return self
 
     # ------------------------------------------------------------------ report
     def write_report(self, out):
@@ -396,11 +405,11 @@ class Study:
         for ra in self.runs:
             s = ra.summary()
             L.append("| %s | %s | %s | %s | %d | %s-%s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
-                s["name"], _fmt(s["frequency_hz"]), _fmt(s["amplitude_m"] * 1e3), _fmt(s["Gamma"]),
-                s["n_frames"], _fmt(s["t_window_s"][0]), _fmt(s["t_window_s"][1]), _fmt(s.get("h_over_d")),
-                _fmt(s.get("mean_velocity_m_s")), _fmt(s.get("scaled_velocity")), _fmt(s.get("I_median")),
-                _fmt(s.get("mu_median")), _fmt_est(ra, "k_t"), _fmt_est(ra, "k"), _fmt(s.get("undersize_recovery")),
-                _fmt(s.get("newton_efficiency")), _fmt(s.get("passage_rate_small_per_s_m2"))))
+                s["name"], fmt(s["frequency_hz"]), fmt(s["amplitude_m"] * 1e3), fmt(s["Gamma"]),
+                s["n_frames"], fmt(s["t_window_s"][0]), fmt(s["t_window_s"][1]), fmt(s.get("h_over_d")),
+                fmt(s.get("mean_velocity_m_s")), fmt(s.get("scaled_velocity")), fmt(s.get("I_median")),
+                fmt(s.get("mu_median")), _fmt_est(ra, "k_t"), _fmt_est(ra, "k"), fmt(s.get("undersize_recovery")),
+                fmt(s.get("newton_efficiency")), fmt(s.get("passage_rate_small_per_s_m2"))))
         L += ["", "## Transition inertial numbers (Tables 5.1 / 5.2 analogues)", "",
               "Measured: the range of I over the bed and the share of bed points in each phi regime "
               "(quasi-static phi >= 0.58, dense 0.4-0.58, inertial < 0.4). Model: the chapter-4 mu(I) "
@@ -415,24 +424,21 @@ class Study:
                 continue
             sm = ra.summary()
             L.append("| %s | %s | %s | %s | %s-%s | %s / %s / %s | %s | %s | %s | %s |" % (
-                ra.meta["name"], _fmt(ra.meta["frequency_hz"]), _fmt(ra.meta["amplitude_m"] * 1e3),
-                _fmt(ra.meta["Gamma"]), _fmt(sm.get("I_min")), _fmt(sm.get("I_max")),
-                _fmt(sm.get("share_quasi_static"), ".2f"), _fmt(sm.get("share_dense"), ".2f"),
-                _fmt(sm.get("share_inertial"), ".2f"),
-                _fmt(tr["printed"].quasi_static_to_dense), _fmt(tr["printed"].dense_to_inertial),
-                _fmt(tr["consistent"].quasi_static_to_dense), _fmt(tr["consistent"].dense_to_inertial)))
+                ra.meta["name"], fmt(ra.meta["frequency_hz"]), fmt(ra.meta["amplitude_m"] * 1e3),
+                fmt(ra.meta["Gamma"]), fmt(sm.get("I_min")), fmt(sm.get("I_max")),
+                fmt(sm.get("share_quasi_static"), ".2f"), fmt(sm.get("share_dense"), ".2f"),
+                fmt(sm.get("share_inertial"), ".2f"),
+                fmt(tr["printed"].quasi_static_to_dense), fmt(tr["printed"].dense_to_inertial),
+                fmt(tr["consistent"].quasi_static_to_dense), fmt(tr["consistent"].dense_to_inertial)))
         L += self._fits_table()
-        L += ["", "## Figures", ""]
-        figs = self._figures(out)
-        for title, fn in figs:
-            L += ["### " + title, "", "![%s](%s)" % (title, os.path.basename(fn)), ""]
+        L += figure_section(self._figures(out))
         path = os.path.join(out, "report.md")
-        _atomic_write(path, "\n".join(L) + "\n")
+        write_text(path, "\n".join(L) + "\n")
         rows = [dict((k, (v if not isinstance(v, tuple) else list(v))) for k, v in ra.summary().items()) for ra in self.runs]
-        _atomic_write(os.path.join(out, "summary.json"), json.dumps(rows, indent=1, default=float))
+        write_text(os.path.join(out, "summary.json"), json.dumps(rows, indent=1, default=float))
         fits = {name: ({"error": str(f)} if isinstance(f, Exception) else f.result.as_dict())
                 for name, f in self.fits.items()}
-        _atomic_write(os.path.join(out, "fits.json"), json.dumps(fits, indent=1, default=float))
+        write_text(os.path.join(out, "fits.json"), json.dumps(fits, indent=1, default=float))
         return path
 
     def _fits_table(self):
@@ -443,95 +449,101 @@ class Study:
         for name, fit in self.fits.items():
             law = _law_of(name)
             src = law.source if law else ""
-            ref = law.reference if law else _REFERENCE.get(name, "")
+            ref = law.reference if law else reference.text(name)
             if isinstance(fit, Exception):
                 L.append("| %s | not fitted: %s | - | - | %s | %s |" % (name, fit, src, ref))
                 continue
             ps = ", ".join("%s = %s" % (k, e.text()) for k, e in fit.estimates.items())
             nruns = len(np.unique(self.rheology_runs)) if law else fit.result.n_points
-            L.append("| %s | %s | %s | %d (%d) | %s | %s |" % (name, ps, _fmt(fit.r2), fit.result.n_points,
+            L.append("| %s | %s | %s | %d (%d) | %s | %s |" % (name, ps, fmt(fit.r2), fit.result.n_points,
                                                                nruns, src, ref))
         return L
 
     def _figures(self, out):
-        figs = []
-        for ra in self.runs:
-            name = str(ra.meta["name"])
-            p = ra.profile
-            d = ra.meta["d_mean_m"]
-            try:
-                fn = os.path.join(out, "phi_%s.png" % name)
-                figures.volume_fraction_profile_figure(p["z"], p["phi"], d, phi_species=p["phi_species"], path=fn)
-                figs.append(("phi against depth, %s" % name, fn))
-                fn = os.path.join(out, "velocity_%s.png" % name)
-                figures.velocity_profile_figure(p["z"], p["u"][:, 0], d, path=fn)
-                figs.append(("down-slope velocity against depth, %s" % name, fn))
-                if ra.partition is not None:
-                    fn = os.path.join(out, "stress_%s.png" % name)
-                    figures.stress_components_figure(ra.partition, d=d, path=fn, fit=ra.partition_fit)
-                    figs.append(("stress components against depth, %s" % name, fn))
-            except (ValueError, RuntimeError) as e:
-                figs.append(("figure for %s failed: %s" % (name, e), ""))
-        if hasattr(self, "rheology_points"):
-            I, mu, phi = self.rheology_points
-            try:
-                fn = os.path.join(out, "mu_of_I.png")
-                fits = self._law_fits_for("mu")
-                II = np.geomspace(1e-4, 3, 400)
-                curves = {"eq. 4.31 printed (Table 4.1)": (II, partition.effective_friction_model(II, variant="printed"))}
-                figures.mu_of_I_figure({"DEM (all runs)": (I, mu)}, fits=fits, model_curves=curves, path=fn)
-                figs.append(("mu(I)", fn))
-                fn = os.path.join(out, "phi_of_I.png")
-                fits = self._law_fits_for("phi")
-                figures.phi_of_I_figure(I, phi, fits=fits, path=fn)
-                figs.append(("phi(I)", fn))
-            except (ValueError, RuntimeError) as e:
-                figs.append(("rheology figures failed: %s" % e, ""))
-        pts = [(ra.meta, ra.scaling) for ra in self.runs if ra.scaling is not None]
-        if len(pts) >= 2:
-            try:
-                x = np.array([s.h_over_d for _, s in pts])
-                fn = os.path.join(out, "scaling_velocity.png")
-                fit = self.fits.get("scaling_velocity")
-                figures.scaling_figure(x, np.array([s.scaled_velocity for _, s in pts]),
-                                       fit=None if isinstance(fit, Exception) else fit, kind="velocity", path=fn)
-                figs.append(("<V>/sqrt(gd) against h/d", fn))
-            except (ValueError, RuntimeError, TypeError) as e:
-                figs.append(("scaling figure failed: %s" % e, ""))
-            figs.append(self._regime_map(out))
-        return [f for f in figs if f[1]]
+        return study_figures(self.runs, self.pool, out)
 
-    def _law_fits_for(self, quantity):
-        """{legend label: fit} of the across-run fits of one quantity (figures grey out the
-        ones not determined)."""
-        return {"%s fit (%s)" % (_law_of(n).name, _law_of(n).source): f for n, f in self.fits.items()
-                if n.startswith(quantity + "_") and _law_of(n) and not isinstance(f, Exception)}
 
-    def _regime_map(self, out):
-        """Regime map: each run's profile points in (Gamma, I), coloured by the phi regime."""
-        import matplotlib
-        matplotlib.use("Agg")
-        from matplotlib.figure import Figure
-        fig = Figure(figsize=(5, 3.6))
-        ax = fig.add_subplot(111)
-        cols = {0: "C0", 1: "C1", 2: "C3"}
-        names = {0: "quasi-static", 1: "dense", 2: "inertial"}
-        seen = set()
-        for ra in self.runs:
-            r = ra.rheology
-            if r is None or not np.any(r.valid):
-                continue
-            reg = partition.regime_by_volume_fraction(r.volume_fraction[r.valid])
-            for k in (0, 1, 2):
-                sel = np.asarray(reg) == k
-                if sel.any():
-                    ax.semilogy(np.full(sel.sum(), ra.meta["Gamma"]), r.inertial_number[r.valid][sel], "o",
-                                color=cols[k], ms=3, label=None if k in seen else names[k])
-                    seen.add(k)
-        ax.set_xlabel(r"vibration intensity $\Gamma = a\omega^2/g$")
-        ax.set_ylabel("inertial number I")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        fn = os.path.join(out, "regime_map.png")
-        figures.save_figure(fig, fn)
-        return ("regime map (phi regimes against Gamma and I)", fn)
+def study_figures(runs, pool, out):
+    """The per-probe figures (phi, u, stresses against depth), mu(I) and phi(I) with the pooled
+    fits, <V>/sqrt(gd) against h/d and the regime map: [(title, path)]."""
+    figs = []
+    for ra in runs:
+        name = str(ra.meta["name"])
+        p = ra.profile
+        d = ra.meta["d_mean_m"]
+        try:
+            fn = os.path.join(out, "phi_%s.png" % name)
+            figures.volume_fraction_profile_figure(p["z"], p["phi"], d, phi_species=p["phi_species"], path=fn)
+            figs.append(("phi against depth, %s" % name, fn))
+            fn = os.path.join(out, "velocity_%s.png" % name)
+            figures.velocity_profile_figure(p["z"], p["u"][:, 0], d, path=fn)
+            figs.append(("down-slope velocity against depth, %s" % name, fn))
+            if ra.partition is not None:
+                fn = os.path.join(out, "stress_%s.png" % name)
+                figures.stress_components_figure(ra.partition, d=d, path=fn, fit=ra.partition_fit)
+                figs.append(("stress components against depth, %s" % name, fn))
+        except (ValueError, RuntimeError) as e:
+            figs.append(("figure for %s failed: %s" % (name, e), ""))
+    if pool.rheology_points is not None:
+        I, mu, phi = pool.rheology_points
+        try:
+            fn = os.path.join(out, "mu_of_I.png")
+            fits = _law_fits_for(pool.fits, "mu")
+            II = np.geomspace(1e-4, 3, 400)
+            curves = {"eq. 4.31 printed (Table 4.1)": (II, partition.effective_friction_model(II, variant="printed"))}
+            figures.mu_of_I_figure({"DEM (all runs)": (I, mu)}, fits=fits, model_curves=curves, path=fn)
+            figs.append(("mu(I)", fn))
+            fn = os.path.join(out, "phi_of_I.png")
+            fits = _law_fits_for(pool.fits, "phi")
+            figures.phi_of_I_figure(I, phi, fits=fits, path=fn)
+            figs.append(("phi(I)", fn))
+        except (ValueError, RuntimeError) as e:
+            figs.append(("rheology figures failed: %s" % e, ""))
+    pts = [(ra.meta, ra.scaling) for ra in runs if ra.scaling is not None]
+    if len(pts) >= 2:
+        try:
+            x = np.array([s.h_over_d for _, s in pts])
+            fn = os.path.join(out, "scaling_velocity.png")
+            fit = pool.fits.get("scaling_velocity")
+            figures.scaling_figure(x, np.array([s.scaled_velocity for _, s in pts]),
+                                   fit=None if isinstance(fit, Exception) else fit, kind="velocity", path=fn)
+            figs.append(("<V>/sqrt(gd) against h/d", fn))
+        except (ValueError, RuntimeError, TypeError) as e:
+            figs.append(("scaling figure failed: %s" % e, ""))
+        figs.append(_regime_map(runs, out))
+    return [f for f in figs if f[1]]
+
+def _law_fits_for(fits, quantity):
+    """{legend label: fit} of the across-run fits of one quantity (figures grey out the
+    ones not determined)."""
+    return {"%s fit (%s)" % (_law_of(n).name, _law_of(n).source): f for n, f in fits.items()
+            if n.startswith(quantity + "_") and _law_of(n) and not isinstance(f, Exception)}
+
+def _regime_map(runs, out):
+    """Regime map: each run's profile points in (Gamma, I), coloured by the phi regime."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(5, 3.6))
+    ax = fig.add_subplot(111)
+    cols = {0: "C0", 1: "C1", 2: "C3"}
+    names = {0: "quasi-static", 1: "dense", 2: "inertial"}
+    seen = set()
+    for ra in runs:
+        r = ra.rheology
+        if r is None or not np.any(r.valid):
+            continue
+        reg = partition.regime_by_volume_fraction(r.volume_fraction[r.valid])
+        for k in (0, 1, 2):
+            sel = np.asarray(reg) == k
+            if sel.any():
+                ax.semilogy(np.full(sel.sum(), ra.meta["Gamma"]), r.inertial_number[r.valid][sel], "o",
+                            color=cols[k], ms=3, label=None if k in seen else names[k])
+                seen.add(k)
+    ax.set_xlabel(r"vibration intensity $\Gamma = a\omega^2/g$")
+    ax.set_ylabel("inertial number I")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fn = os.path.join(out, "regime_map.png")
+    figures.save_figure(fig, fn)
+    return ("regime map (phi regimes against Gamma and I)", fn)

@@ -96,7 +96,7 @@ def fake_runs(n_runs=8, n_points=30, run_sd=0.03, point_sd=0.003, seed=4):
 def test_study_bootstrap_resamples_runs_and_widens_the_interval():
     st_ = Study(ProbeConfig())                       # fits use z > cg.width (5 mm)
     st_.runs = fake_runs()
-    st_._fit_across()
+    st_.fit_across()
     I, mu, phi = st_.rheology_points
     assert len(np.unique(st_.rheology_runs)) == 8 and len(st_.rheology_runs) == len(I)
     clustered = st_.fits["mu_jop"].result
@@ -116,7 +116,7 @@ def test_study_bootstrap_resamples_runs_and_widens_the_interval():
 def test_every_study_law_comes_from_the_law_tables():
     st_ = Study(ProbeConfig())
     st_.runs = fake_runs(n_runs=3, n_points=12)
-    st_._fit_across()
+    st_.fit_across()
     expected = {"mu_" + n for n, law in rheology.MU_LAWS.items() if law.in_study} | {
         "phi_" + n for n, law in rheology.PHI_LAWS.items() if law.in_study}
     assert expected <= set(st_.fits) and "mu_jop" in expected and "phi_exponential" in expected
@@ -148,7 +148,7 @@ def test_report_and_json_carry_statuses_and_no_placeholder(tmp_path):
 def test_fits_table_gives_intervals_or_statuses_never_bare_numbers():
     st_ = Study(ProbeConfig())
     st_.runs = fake_runs(n_runs=4, n_points=15)
-    st_._fit_across()
+    st_.fit_across()
     st_.fits["flat"] = rheology.MuIFit(n_boot=0).compute(np.geomspace(1e-3, 1, 40), np.full(40, 0.4) +
                                                          0.001 * np.sin(np.arange(40)))
     rows = [l for l in st_._fits_table() if l.startswith("| mu_jop") or l.startswith("| phi_exponential")
@@ -193,3 +193,22 @@ def test_first_order_rate_has_a_status():
     from postproc.screening import FirstOrderRate
     assert FirstOrderRate(10.0, 1.0, (8.0, 12.0), 100, 200).status == DETERMINED
     assert FirstOrderRate(0.5, 0.5, (0.01, 2.8), 1, 200).status == NOT_IDENTIFIABLE
+
+
+def test_a_narrow_bootstrap_does_not_fix_what_the_covariance_does_not():
+    """One rule for every table (positions' correlation criterion is gone): a bootstrap interval
+    that is narrow only because few clusters were resampled (here: one run) or a bound keeps it
+    on one side does not make a parameter determined while its Student-t interval from the
+    covariance spans zero."""
+    assert parameter_status(4.879, 1480.0, (3.7e-4, 9.604), 1e-6, 100.0) == DETERMINED   # bootstrap alone
+    assert parameter_status(4.879, 1480.0, (3.7e-4, 9.604), 1e-6, 100.0,
+                            ci_t=(-2900.0, 2910.0)) == NOT_IDENTIFIABLE
+    assert parameter_status(0.38, 0.01, (0.36, 0.40), ci_t=(0.36, 0.40)) == DETERMINED
+    # through a fit: the points of one "run" resampled as one cluster give a zero-width interval
+    rng = np.random.default_rng(1)
+    I = np.geomspace(0.05, 0.2, 6)
+    mu = rheology.mu_jop(I) + 0.02 * rng.standard_normal(I.size)
+    f = rheology.MuIFit().compute(I, mu, frames=np.zeros(I.size, int))
+    lo, hi = f.result.ci["I0"]
+    assert hi - lo < 1e-9 * max(1.0, abs(f.result.params["I0"]))     # the degenerate bootstrap
+    assert f.status["I0"] != DETERMINED

@@ -57,6 +57,7 @@ class _View(Compute):
         self._fields = None
         self._partial = None
         self.series = []            # [(time, CGFields, [partial CGFields])] from compute_series
+        self.species_diameters = None   # (G,) mean diameter per species index seen [m]
         self.times = np.zeros(0)
 
     def _windows_for(self, parts, cell, corg):
@@ -77,17 +78,39 @@ class _View(Compute):
                 raise ValueError("windows: coordinate %d has no window and the frame is empty" % a)
         return win
 
-    def _one(self, frame):
+    def compute_frame(self, frame):
+        """The per-frame result (time, CGFields, [partial CGFields per species]) of one frame,
+        without storing it: what compute_series averages, and what a parallel mapper computes on
+        its workers (postproc.cluster) before average() on the client."""
         parts, cont, cell, corg, t = _frame_parts(frame)
         cg = CoarseGrainer(axes=self.axes, windows=self._windows_for(parts, cell, corg), **self.config.kwargs())
         cg.compute(parts, cont, self.points, cell=cell, cell_origin=corg)
         self._last = {"windows": {"xyz"[a]: list(w) for a, w in cg.windows.items()}, "line_rule": cg.line_rule}
+        self._note_species(parts)
         return t, cg.fields, cg.partial
+
+    def _note_species(self, parts):
+        """species_diameters: the mean diameter of each species index seen so far (NaN: not
+        seen), for the local mean diameter of the partial fields (postproc.profiles)."""
+        sp, rad = parts.get("species"), parts.get("radius")
+        if sp is None or rad is None or len(sp) == 0:
+            return
+        sp = np.asarray(sp).astype(int)
+        n = int(sp.max()) + 1
+        s2 = np.bincount(sp, 2.0 * np.asarray(rad, float), minlength=n)
+        cnt = np.bincount(sp, minlength=n)
+        new = np.where(cnt > 0, s2 / np.maximum(cnt, 1), np.nan)
+        old = self.species_diameters
+        if old is not None:
+            m = max(old.size, new.size)
+            old, new = (np.pad(a, (0, m - a.size), constant_values=np.nan) for a in (old, new))
+            new = np.where(np.isfinite(old), old, new)
+        self.species_diameters = new
 
     def compute(self, frame):
         """Fields of one frame (a postproc.io.Frame, or (particles, contacts[, cell]) in
         screen coordinates).  Returns self."""
-        t, f, p = self._one(frame)
+        t, f, p = self.compute_frame(frame)
         self._fields, self._partial = f, p
         self.times = np.array([t])
         self.series = [(t, f, p)]
@@ -97,9 +120,14 @@ class _View(Compute):
         """Every frame of an iterable (e.g. run.frames(t0, t1)): the time-resolved series
         (self.series, self.times) and its uniform time average (self.fields).  Returns self."""
         from tqdm.auto import tqdm
-        series = []
-        for fr in tqdm(frames, desc=type(self).__name__, leave=False, disable=not self.config.progress):
-            series.append(self._one(fr))
+        return self.average((self.compute_frame(fr) for fr in tqdm(
+            frames, desc=type(self).__name__, leave=False, disable=not self.config.progress)), keep_series)
+
+    def average(self, per_frame, keep_series=True):
+        """The uniform time average of per-frame results (compute_frame's, in frame order; e.g.
+        computed elsewhere): self.fields, self.partial, self.times (and self.series if
+        keep_series).  Returns self."""
+        series = list(per_frame)
         if not series:
             raise ValueError("frames: the time window holds no frame")
         self.times = np.array([s[0] for s in series])
@@ -143,7 +171,7 @@ class _View(Compute):
 
     def __getattr__(self, name):
         # density, volume_fraction, velocity, stress, shear_rate, ... of the mixture
-        if name.startswith("_") or name in ("config", "series", "times", "points"):
+        if name.startswith("_") or name in ("config", "series", "times", "points", "species_diameters"):
             raise AttributeError(name)
         f = self.__dict__.get("_fields")
         if f is not None and (hasattr(type(f), name) or name in f.__dict__):
