@@ -43,9 +43,6 @@ def test_bed_profile_and_its_passage_along_x_do_not_see_the_origin(runs):
     assert sum(a["passage_per_s_per_m"]) > 0
 
 
-@pytest.mark.xfail(strict=True, reason="postproc.positions bins the passage log in global coordinates "
-                   "(code review 2026-12-18 section 0: the open strip's passage is counted in the wrong frame); "
-                   "remove this marker with the fix")
 def test_local_passage_rates_do_not_see_the_origin(runs):
     from postproc import positions as P
     cfg = P.PositionsConfig(positions_m=(0.02, 0.06), x_length_m=0.016, central_width_m=0.01, wall_band_m=0.008,
