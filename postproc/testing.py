@@ -183,7 +183,7 @@ def make_run(path, kind="strip", *, bed=_DEFAULT, n_frames=4, times=_DEFAULT, a=
              species=None, periodic=_DEFAULT, screen_origin=SCREEN_ORIGIN, displacement=(0.0, 0.0, 0.0),
              bed_offset=(0.0, 0.0, 0.0), wall_contacts=0, passage=_DEFAULT, fed=_DEFAULT, name=None,
              vibration=(4.0, 1e-3), config=None, gravity=(4.15, 0.0, -8.89), dt=1e-6, xdmf=False,
-             empty_first=False, status="finished"):
+             empty_first=False, status="finished", present=None, ux=None):
     """Write a synthetic run file of known physics and return its path (str).
 
     The bed: a simple-cubic lattice (spacing a, radius r: phi = pi/6 when a = 2r) of
@@ -203,7 +203,11 @@ def make_run(path, kind="strip", *, bed=_DEFAULT, n_frames=4, times=_DEFAULT, a=
     appended before the first frame at or after its time, as a run flushes them.
     wall_contacts=m: the first m particles touch the screen (force (0, 0, 1e-3 (k + 1)) N).
     config: the run configuration (dict) instead of the built one (name, scene, screen,
-    vibration, material); species: the species table instead of small r / large size_ratio r."""
+    vibration, material); species: the species table instead of small r / large size_ratio r.
+    present: f(t) in [0, 1], the fraction of the bed in the frame at time t: the first
+    round(f N) beads of a fill order that takes the same share of every lattice column along x,
+    bottom layer first (a bed that deepens evenly: inventory and h(x) proportional to f, one
+    bead per column at most off); ux: g(t) [m/s], added to every bead's x velocity at time t."""
     from screenlib import schema
     if kind not in _KIND_DEFAULTS:
         raise ValueError("kind must be one of %s, got %r" % (sorted(_KIND_DEFAULTS), kind))
@@ -258,6 +262,17 @@ def make_run(path, kind="strip", *, bed=_DEFAULT, n_frames=4, times=_DEFAULT, a=
         ps = np.concatenate([q[2] for q in rows])
     else:
         pt, pp, ps = np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64)
+    if present is not None:          # the fill order: every x column evenly, bottom up
+        xq = np.round(base["pos"][:, 0] / (0.5 * a)).astype(np.int64)
+        key = np.lexsort((base["pos"][:, 1], base["pos"][:, 2], xq))
+        rank = np.empty(len(key))
+        _, first, count = np.unique(xq[key], return_index=True, return_counts=True)
+        col = np.repeat(np.arange(first.size), count)
+        # column c's k-th bead at (k + frac(c golden)) / count: the columns' thresholds spread
+        # evenly (a golden-ratio sequence), so every x window gains beads at the same rate
+        phase = np.mod(np.arange(first.size) * 0.6180339887498949, 1.0)
+        rank[key] = (np.arange(len(key)) - first[col] + phase[col]) / count[col]
+        fill = np.argsort(rank, kind="stable")
     radii = np.array([s_["radius"] for s_ in species], float)
     pid = np.arange(pt.size) + 10 ** 6
     done = np.zeros(pt.size, bool)
@@ -281,11 +296,15 @@ def make_run(path, kind="strip", *, bed=_DEFAULT, n_frames=4, times=_DEFAULT, a=
             else:
                 p = {kk: v.copy() for kk, v in base.items()}
                 zs = p["pos"][:, 2] - disp[2]
-                ux = u0 * (1 + drift * (k - (nf - 1) / 2)) + shear * zs
+                u_x = u0 * (1 + drift * (k - (nf - 1) / 2)) + shear * zs
                 if d["slow_wall"] is not None:
-                    ux = np.where(p["pos"][:, 1] - disp[1] < d["slow_wall"][0], d["slow_wall"][1] * ux, ux)
-                p["vel"][:, 0] = ux
+                    u_x = np.where(p["pos"][:, 1] - disp[1] < d["slow_wall"][0], d["slow_wall"][1] * u_x, u_x)
+                p["vel"][:, 0] = u_x + (0.0 if ux is None else float(ux(t)))
                 p["pos"] = p["pos"] + origin
+                if present is not None:
+                    f = float(np.clip(present(t), 0.0, 1.0))
+                    keep = np.sort(fill[:int(round(f * len(fill)))])
+                    p = {kk: v[keep] for kk, v in p.items()}
             c = schema.empty_contacts(0)
             m = min(wall_contacts, len(p["id"]))
             if m:

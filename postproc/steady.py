@@ -1,0 +1,591 @@
+"""Steady state, defined and reached (issue 19, item 1).
+
+    screenflow steady RUN.h5 [REPLICA.h5 ...] [--window 0.5] [--json OUT]
+    steady_from(run_or_path, replicas=(), window=0.5)      # from a script: a SteadyResult
+
+The measures, per frame (screen frame; the bookkeeping benchmarks/engine_parity.py `along()`
+uses, moved here so both read one definition):
+
+* the deck inventory per species: beads with 0 <= x < L and z > -r (centre above one radius
+  below the deck's mean surface), over the whole width;
+* h(x) in 45 mm windows from x = 0 (a trailing part shorter than 45 mm is left out): the solid
+  volume of the beads in the window and in the central band of the width (min(200 mm, W)) /
+  (window area x 0.55), issue 11's depth; h/d with d = 4 mm (thesis Table 4.1);
+* <V>(x): the mass-weighted mean x velocity of those beads (nan in a window without one).
+
+The criterion: a window [t, t + T] (T = 0.5 s by default, one starting at every frame) is
+steady when, for every measure, |drift| <= tolerance, the drift being the least-squares slope
+over the window times T (with sin/cos terms at the vibration frequency when the frames resolve
+it, so that the vibration's cycle is not read as a drift), with its standard error.  The
+tolerance is the seed scatter (the standard deviation across runs of the measure's mean over
+the last window they share) when replicas are given, else SteadyConfig's defaults.  t_steady is
+the start of the first window after which every later window is steady; its range is the same
+rule with |drift| -+ 1 standard error.  Defaults and their reasons: SteadyConfig (one place).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass, field, fields, replace
+
+import numpy as np
+
+from .compute import Compute, computed_property
+
+# Issue 11's depth measure (benchmarks/engine_parity.py, full_screen_accuracy.py, study.md):
+DX = 0.045          # window length along x [m]
+BAND = 0.200        # central band of the width [m] (54 mm from each side wall on the 308 mm deck)
+PHI_BULK = 0.55     # h = solid volume / (area x 0.55)
+D_MEAN = 4e-3       # thesis Table 4.1: mean diameter d [m]
+
+
+def _opt(help, flag=None):
+    """metadata of a setting `screenflow steady` offers (as postproc/cg/config.py)."""
+    return {"cli": True, "help": help, "flag": flag}
+
+
+@dataclass(frozen=True)
+class SteadyConfig:
+    """Every setting and default of the steadiness criterion, in one place.
+
+    Defaults, and why (the seed scatter measured on the full screen, docs/full-screen-accuracy.md,
+    two runs that differ only in the feed's seed, time averages over t = 1.5-3 s): h differs by
+    2.5 % (relative L2) between seeds, so rel_tol_h = rel_tol_inventory = 2 % is about one seed
+    scatter; <V> differs by 0.001-0.003 m/s where the bed is deep (x < 120 mm, <V> ~ 0.1 m/s) and
+    by 2-7 % where the layer is thin and fast (x > 200 mm, 0.3-0.8 m/s), hence
+    max(v_tol = 0.005 m/s, rel_tol_v = 2 % of |<V>|).  T = 0.5 s is the issue's window: two
+    periods of the 4 Hz base case, 25 frames at the 0.02 s export cadence."""
+    window: float = field(default=0.5, metadata=_opt("window duration T [s]"))
+    rel_tol_inventory: float = field(default=0.02, metadata=_opt(
+        "default tolerance of the deck inventory: fraction of its window mean (at least one bead)"))
+    rel_tol_h: float = field(default=0.02, metadata=_opt(
+        "default tolerance of h(x): fraction of the window's mean h (at least that of the deck's mean h)"))
+    v_tol: float = field(default=0.005, metadata=_opt("default tolerance of <V>(x) [m/s] (absolute floor)"))
+    rel_tol_v: float = field(default=0.02, metadata=_opt("default tolerance of <V>(x): fraction of |<V>|"))
+    min_frames: int = field(default=8, metadata=_opt("fewest frames a window must hold"))
+    vibration_terms: bool = True     # fit sin/cos at the vibration frequency along with the trend
+    dx: float = DX
+    band: float = BAND
+    phi_bulk: float = PHI_BULK
+
+    def __post_init__(self):
+        for name in ("window", "dx", "band", "phi_bulk"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError("%s: a finite number > 0, got %r" % (name, v))
+        for name in ("rel_tol_inventory", "rel_tol_h", "v_tol", "rel_tol_v"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError("%s: a finite number >= 0, got %r" % (name, v))
+        if not (isinstance(self.min_frames, int) and self.min_frames >= 5):
+            raise ValueError("min_frames: an integer >= 5 (a trend and its error need them), got %r"
+                             % (self.min_frames,))
+
+    def replace(self, **kw):
+        bad = [k for k in kw if k not in self.__dataclass_fields__]
+        if bad:
+            raise ValueError("%s: not a SteadyConfig setting (%s)" % (bad[0], ", ".join(self.__dataclass_fields__)))
+        return replace(self, **kw)
+
+    @classmethod
+    def cli_settings(cls):
+        return [(f.name, f.default, f.metadata) for f in fields(cls) if f.metadata.get("cli")]
+
+
+DEFAULTS = SteadyConfig()
+
+
+# ---------------------------------------------------------------- per-frame bookkeeping
+def x_edges(length, dx=DX):
+    """Edges of the whole dx windows from x = 0 over [0, length] (engine_parity's windows)."""
+    return np.arange(0.0, float(length) + 1e-9, dx)
+
+
+def deck_mask(pos, radius, length, width=None, band=None):
+    """Beads on the deck: 0 <= x < length and z > -r; with band, only |y - W/2| <= min(band, W)/2."""
+    pos = np.asarray(pos, float).reshape(-1, 3)
+    x, y, z = pos[:, 0], pos[:, 1], pos[:, 2]
+    on = (x >= 0) & (x < length) & (z > -np.asarray(radius, float))
+    if band is not None:
+        on &= np.abs(y - 0.5 * width) <= 0.5 * min(band, width)
+    return on
+
+
+def window_sums(x, volume, mass, vx, edges):
+    """Solid volume, mass and x momentum per window edges[i] <= x < edges[i+1] (beyond: left out)."""
+    nx = len(edges) - 1
+    k = np.searchsorted(edges, x, side="right") - 1
+    ok = (k >= 0) & (k < nx)
+    k = k[ok]
+    return (np.bincount(k, volume[ok], nx), np.bincount(k, mass[ok], nx),
+            np.bincount(k, mass[ok] * vx[ok], nx))
+
+
+def depth(volume, edges, band_width, phi=PHI_BULK):
+    """h = solid volume / (window area x phi) [m] (issue 11)."""
+    return volume / (np.diff(edges) * band_width * phi)
+
+
+def mean_velocity(mass, momentum):
+    """<V> = momentum / mass per window, nan where no bead."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(mass > 0, momentum / np.where(mass > 0, mass, 1.0), np.nan)
+
+
+def frame_measures(particles, length, width, edges, n_species, band=BAND, phi=PHI_BULK):
+    """(inventory per species (count), inventory mass per species, h (nx,), <V> (nx,)) of one
+    frame's particles in screen coordinates."""
+    P = particles
+    pos = np.asarray(P["pos"], float).reshape(-1, 3)
+    r = np.asarray(P["radius"], float)
+    m = np.asarray(P["mass"], float)
+    sp = np.asarray(P["species"], np.int64)
+    on = deck_mask(pos, r, length)
+    ok = on & (sp >= 0) & (sp < n_species)
+    inv = np.bincount(sp[ok], minlength=n_species)[:n_species].astype(float)
+    minv = np.bincount(sp[ok], m[ok], minlength=n_species)[:n_species]
+    b = deck_mask(pos, r, length, width, band)
+    vol, mass, mom = window_sums(pos[b, 0], 4.0 / 3.0 * np.pi * r[b] ** 3, m[b],
+                                 np.asarray(P["vel"], float).reshape(-1, 3)[b, 0], edges)
+    return inv, minv, depth(vol, edges, min(band, width), phi), mean_velocity(mass, mom)
+
+
+@dataclass
+class DeckSeries:
+    """The measures of one run, frame by frame: times (n,), inventory / inventory_mass
+    (n, species), h and V (n, windows), x (window centres), species names."""
+    path: str
+    times: np.ndarray
+    inventory: np.ndarray
+    inventory_mass: np.ndarray
+    h: np.ndarray
+    V: np.ndarray
+    x: np.ndarray
+    species: list
+    vibration_hz: float = 0.0
+
+    def columns(self):
+        """(names, kinds, x, values (n, m)): every measure the criterion tests."""
+        names = ["N[%s]" % s for s in self.species]
+        kinds = ["inventory"] * len(self.species)
+        xs = [math.nan] * len(self.species)
+        for q, arr in (("h", self.h), ("V", self.V)):
+            for j, xc in enumerate(self.x):
+                names.append("%s[x=%.1f mm]" % (q, 1e3 * xc))
+                kinds.append(q)
+                xs.append(float(xc))
+        vals = np.column_stack([self.inventory, self.h, self.V]) if len(self.times) else \
+            np.zeros((0, len(names)))
+        return names, kinds, np.array(xs), vals
+
+
+def deck_series(run, config=DEFAULTS):
+    """The DeckSeries of an open postproc.io.Run (every complete frame, screen coordinates)."""
+    L, W, _, _ = run.plate
+    edges = x_edges(L, config.dx)
+    if len(edges) < 2:
+        raise ValueError("%s: the deck (%.1f mm) is shorter than one %.0f mm window" % (
+            run.path, 1e3 * L, 1e3 * config.dx))
+    ns = len(run.species["name"])
+    rows = [frame_measures(fr.particles, L, W, edges, ns, config.band, config.phi_bulk)
+            for fr in run.frames(screen=True)]
+    nx = len(edges) - 1
+    st = (lambda i, w: np.array([q[i] for q in rows], float).reshape(len(rows), w))
+    try:
+        f_hz = float(run.config.get("vibration", {}).get("frequency_hz", 0.0) or 0.0)
+    except (AttributeError, TypeError, ValueError):
+        f_hz = 0.0
+    return DeckSeries(run.path, np.asarray(run.times, float), st(0, ns), st(1, ns), st(2, nx), st(3, nx),
+                      0.5 * (edges[:-1] + edges[1:]), list(run.species["name"]), f_hz)
+
+
+# ---------------------------------------------------------------- statistics
+def drift(t, y, T, omega=None):
+    """(drift, its standard error, frames used) of y(t) over a window of duration T: the
+    least-squares slope of y = a + b (t - tbar) [+ c cos(omega t) + s sin(omega t)] times T.
+    The standard error allows for lag-1 autocorrelated residuals through the effective number
+    of frames n_eff = n (1 - r1) / (1 + r1), r1 clipped to [0, 0.9] (Santer et al. 2000,
+    J. Geophys. Res. 105, 7337, eqs. 3-6).  nan where fewer than p + 2 finite values."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    ok = np.isfinite(y)
+    t, y = t[ok], y[ok]
+    n = t.size
+    cols = [np.ones(n), t - t.mean() if n else t]
+    if omega:
+        cols += [np.cos(omega * t), np.sin(omega * t)]
+    p = len(cols)
+    if n < p + 2:
+        return math.nan, math.nan, n
+    X = np.column_stack(cols)
+    coef, _, rank, _ = np.linalg.lstsq(X, y, rcond=None)
+    if rank < p:                                   # vibration terms collinear with the trend
+        return drift(t, y, T, None) if omega else (math.nan, math.nan, n)
+    e = y - X @ coef
+    ss = float(e @ e)
+    scale = max(float(np.max(np.abs(y))), 1e-300)
+    if ss <= (1e-12 * scale) ** 2 * n:             # an exact fit: no scatter to speak of
+        return float(coef[1] * T), 0.0, n
+    r1 = float(np.clip((e[1:] @ e[:-1]) / ss, 0.0, 0.9))
+    n_eff = n * (1.0 - r1) / (1.0 + r1)
+    s2 = ss / max(n_eff - p, 1.0)
+    cov = s2 * np.linalg.inv(X.T @ X)
+    return float(coef[1] * T), float(math.sqrt(max(cov[1, 1], 0.0)) * T), n
+
+
+def vibration_omega(times, f_hz, T):
+    """The angular frequency for drift()'s vibration terms, or None when the frames do not
+    resolve the vibration: the frequency aliased by the export cadence (Nyquist) must make at
+    least one cycle per window, else the cycle is indistinguishable from a trend or a constant."""
+    times = np.asarray(times, float)
+    if not f_hz or f_hz <= 0 or times.size < 3:
+        return None
+    fs = 1.0 / float(np.median(np.diff(times)))
+    f_alias = abs(f_hz - round(f_hz / fs) * fs)
+    return 2 * math.pi * f_hz if f_alias * T >= 1.0 else None
+
+
+def window_starts(times, T):
+    """(i0, i1) frame index ranges of the windows [t_i, t_i + T] that end by the last frame."""
+    times = np.asarray(times, float)
+    eps = 1e-9 * max(1.0, abs(float(times[-1]))) if times.size else 0.0
+    out = []
+    for i0, t in enumerate(times):
+        if t + T > times[-1] + eps:
+            break
+        i1 = int(np.searchsorted(times, t + T + eps, side="right"))
+        out.append((i0, i1))
+    return out
+
+
+def default_tolerance(kinds, means, config=DEFAULTS):
+    """SteadyConfig's tolerance of each measure given its window mean (see SteadyConfig)."""
+    kinds = np.asarray(kinds)
+    means = np.abs(np.asarray(means, float))
+    tol = np.full(means.shape, math.nan)
+    inv = kinds == "inventory"
+    tol[inv] = np.maximum(config.rel_tol_inventory * means[inv], 1.0)
+    h = kinds == "h"
+    if h.any():
+        deck = np.nanmean(means[h]) if np.isfinite(means[h]).any() else 0.0
+        tol[h] = config.rel_tol_h * np.maximum(np.nan_to_num(means[h]), deck)
+    v = kinds == "V"
+    tol[v] = np.maximum(config.v_tol, config.rel_tol_v * np.nan_to_num(means[v]))
+    return tol
+
+
+def seed_tolerance(series, config=DEFAULTS):
+    """The seed scatter: per measure, the standard deviation (ddof 1) across the runs of the
+    measure's mean over the last window [t_c - T, t_c] they share (t_c the earliest last frame),
+    its standard error s / sqrt(2 (k - 1)) (normal samples: Ahn and Fessler 2003, eq. 6), and k.
+    nan where fewer than two runs have a value."""
+    t_c = min(float(s.times[-1]) for s in series)
+    means = []
+    for s in series:
+        _, _, _, vals = s.columns()
+        sel = (s.times >= t_c - config.window - 1e-9) & (s.times <= t_c + 1e-9)
+        with np.errstate(invalid="ignore"), _quiet():
+            means.append(np.nanmean(vals[sel], axis=0) if sel.any() else np.full(vals.shape[1], np.nan))
+    M = np.array(means)
+    k = np.sum(np.isfinite(M), axis=0)
+    with np.errstate(invalid="ignore"), _quiet():
+        sd = np.where(k >= 2, np.nanstd(M, axis=0, ddof=1), np.nan)
+    return sd, sd / np.sqrt(2.0 * np.maximum(k - 1, 1)), k, t_c
+
+
+class _quiet:
+    def __enter__(self):
+        import warnings
+        self._w = warnings.catch_warnings()
+        self._w.__enter__()
+        warnings.simplefilter("ignore", RuntimeWarning)
+
+    def __exit__(self, *exc):
+        self._w.__exit__(*exc)
+
+
+# ---------------------------------------------------------------- the criterion
+@dataclass
+class SteadyResult:
+    """What Steadiness found for one run (to_dict() for JSON, line() for one line)."""
+    path: str
+    status: str                 # "steady", "not steady", "too short", "too few frames"
+    t_steady: float | None      # start of the first window after which every window is steady
+    t_steady_range: tuple       # (t with |drift| - SE, t with |drift| + SE); None: not reached
+    t_end: float
+    window: float
+    frame_spacing: float
+    tolerance_source: str       # "seed scatter of k runs" or "defaults"
+    last: list                  # per measure over the last window: name, kind, x, drift, se, tol, tol_se, ratio, ratio_se
+    worst: dict | None          # the measure of the largest ratio over the last window
+    windows: dict               # start times and, per window, the largest ratio and its measure
+    message: str = ""
+
+    def line(self):
+        return "%s: %s" % (self.path, self.message)
+
+    def to_dict(self):
+        d = asdict(self)
+        return json.loads(json.dumps(d, default=_jsonable), parse_constant=lambda c: None)
+
+
+def _jsonable(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def _clean(v):
+    return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+
+
+class Steadiness(Compute):
+    """When did a run become steady?  Configure, compute(series, replicas), read `result`.
+
+        s = Steadiness(window=0.5).compute(deck_series(run), replicas=[deck_series(r2)])
+        s.status, s.t_steady, s.result.line()
+    """
+
+    _results = "_result"
+
+    def __init__(self, config=None, **settings):
+        self.config = (config or DEFAULTS).replace(**settings)
+        self._result = None
+
+    def compute(self, series, replicas=()):
+        cfg = self.config
+        T = cfg.window
+        names, kinds, xs, vals = series.columns()
+        t = series.times
+        n = t.size
+        spacing = float(np.median(np.diff(t))) if n > 1 else math.nan
+        base = dict(path=series.path, t_end=float(t[-1]) if n else math.nan, window=T,
+                    frame_spacing=spacing, last=[], worst=None, windows={"start": [], "max_ratio": [],
+                                                                         "measure": []})
+        reps = list(replicas)
+        for r in reps:
+            rn, _, _, _ = r.columns()
+            if rn != names:
+                raise ValueError("%s: not a replica of %s (measures %d against %d: another deck, "
+                                 "species or window length)" % (r.path, series.path, len(rn), len(names)))
+        if reps:
+            tol_seed, tol_seed_se, k_runs, _ = seed_tolerance([series] + reps, cfg)
+            source = "seed scatter of %d runs" % (len(reps) + 1)
+        else:
+            tol_seed = tol_seed_se = None
+            source = "defaults (SteadyConfig)"
+        base["tolerance_source"] = source
+        span = float(t[-1] - t[0]) if n else 0.0
+        if n < 2 or span < T - 1e-9:
+            msg = "too short: the run spans %.3g s (%d frame%s), shorter than the window T = %g s" % (
+                span, n, "" if n == 1 else "s", T)
+            self._result = SteadyResult(status="too short", t_steady=None, t_steady_range=(None, None),
+                                        message=msg, **base)
+            return self
+        wins = window_starts(t, T)
+        few = min(i1 - i0 for i0, i1 in wins)
+        if few < cfg.min_frames:
+            msg = ("too few frames: %d frames in a T = %g s window (frames every %.3g s), need >= %d: "
+                   "a longer --window or a finer export cadence" % (few, T, spacing, cfg.min_frames))
+            self._result = SteadyResult(status="too few frames", t_steady=None,
+                                        t_steady_range=(None, None), message=msg, **base)
+            return self
+        omega = vibration_omega(t, series.vibration_hz, T) if cfg.vibration_terms else None
+        m = len(names)
+        D = np.full((len(wins), m), math.nan)
+        S = np.full((len(wins), m), math.nan)
+        TOL = np.full((len(wins), m), math.nan)
+        TOL_SE = np.zeros((len(wins), m))
+        for w, (i0, i1) in enumerate(wins):
+            tw, Y = t[i0:i1], vals[i0:i1]
+            for j in range(m):
+                D[w, j], S[w, j], _ = drift(tw, Y[:, j], T, omega)
+            with _quiet():
+                means = np.nanmean(Y, axis=0)
+            tol = default_tolerance(kinds, means, cfg)
+            if tol_seed is not None:
+                use = np.isfinite(tol_seed) & (tol_seed > 0)   # identical replicas: the defaults
+                tol = np.where(use, tol_seed, tol)
+                TOL_SE[w] = np.where(use, tol_seed_se, 0.0)
+            TOL[w] = tol
+        tested = np.isfinite(D)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.where(TOL > 0, np.abs(D) / np.where(TOL > 0, TOL, 1.0),
+                             np.where(np.abs(D) > 0, np.inf, 0.0))
+            ratio_se = np.where(TOL > 0, S / np.where(TOL > 0, TOL, 1.0), np.where(S > 0, np.inf, 0.0))
+        ratio = np.where(tested, ratio, 0.0)
+        starts = t[[i0 for i0, _ in wins]]
+
+        def first_steady(k):
+            ok = np.all(~tested | (np.abs(np.nan_to_num(D)) + k * np.nan_to_num(S) <= TOL * (1 + 1e-12)), axis=1)
+            if not ok[-1]:
+                return None
+            bad = np.nonzero(~ok)[0]
+            return float(starts[0] if bad.size == 0 else starts[bad[-1] + 1])
+
+        t_s, t_lo, t_hi = first_steady(0.0), first_steady(-1.0), first_steady(1.0)
+        last = []
+        for j in range(m):
+            last.append(dict(name=names[j], kind=kinds[j], x=_clean(float(xs[j])),
+                             drift=_clean(float(D[-1, j])), se=_clean(float(S[-1, j])),
+                             tol=_clean(float(TOL[-1, j])), tol_se=_clean(float(TOL_SE[-1, j])),
+                             ratio=_clean(float(ratio[-1, j])) if tested[-1, j] else None,
+                             ratio_se=_clean(float(ratio_se[-1, j])) if tested[-1, j] else None))
+        jw = int(np.argmax(ratio[-1]))
+        worst = last[jw]
+        jmax = np.argmax(ratio, axis=1)
+        base.update(last=last, worst=worst, windows={
+            "start": starts.tolist(), "max_ratio": [_clean(float(ratio[w, j])) for w, j in enumerate(jmax)],
+            "measure": [names[j] for j in jmax]})
+        unresolved = [q["name"] for q in last if q["ratio_se"] is not None and q["ratio_se"] > 1]
+        note = ("; %d measure%s not resolved over T (drift SE > tolerance: %s%s)" % (
+            len(unresolved), "" if len(unresolved) == 1 else "s", ", ".join(unresolved[:3]),
+            ", ..." if len(unresolved) > 3 else "")) if unresolved else ""
+        rng = lambda a, b: "%s-%s s" % ("%.3g" % a if a is not None else "?",  # noqa: E731
+                                        "%.3g" % b if b is not None else "not by t_end")
+        if t_s is not None:
+            msg = ("steady from t = %.3g s (%s at -+1 SE of the drifts; windows every %.3g s), T = %g s, "
+                   "tolerance: %s; largest drift over the last window %.2f +- %.2f x its tolerance (%s)%s" % (
+                       t_s, rng(t_lo, t_hi), spacing, T, source, worst["ratio"], worst["ratio_se"],
+                       worst["name"], note))
+            status = "steady"
+        else:
+            msg = ("not steady by t_end = %.3g s: over the last window the largest drift is %.2f +- %.2f x "
+                   "its tolerance (%s: drift %.3g +- %.2g against %.3g), T = %g s, tolerance: %s%s%s" % (
+                       float(t[-1]), worst["ratio"], worst["ratio_se"], worst["name"], worst["drift"],
+                       worst["se"], worst["tol"], T, source,
+                       "; within 1 SE it would be steady from t = %.3g s" % t_lo if t_lo is not None else "",
+                       note))
+            status = "not steady"
+        self._result = SteadyResult(status=status, t_steady=t_s, t_steady_range=(t_lo, t_hi),
+                                    message=msg, **base)
+        return self
+
+    @computed_property
+    def result(self) -> SteadyResult:
+        return self._result
+
+    @computed_property
+    def status(self):
+        return self._result.status
+
+    @computed_property
+    def t_steady(self):
+        return self._result.t_steady
+
+
+def _series(obj, config):
+    if isinstance(obj, DeckSeries):
+        return obj
+    from . import io as pio
+    if isinstance(obj, pio.Run):
+        return deck_series(obj, config)
+    with pio.open_run(obj) as run:
+        return deck_series(run, config)
+
+
+def steady_from(run, replicas=(), config=None, **settings):
+    """The SteadyResult of a run (a path, an open postproc.io.Run or a DeckSeries), its
+    tolerance the seed scatter of `replicas` (runs of the same scene, other seeds) if given."""
+    s = Steadiness(config, **settings)
+    return s.compute(_series(run, s.config), [_series(r, s.config) for r in replicas]).result
+
+
+# ---------------------------------------------------------------- command
+def table(result):
+    """Rows (measure, x, drift +- SE, tolerance, ratio) over the last window: each inventory,
+    and the x-window of the largest ratio for h and for <V>."""
+    rows = []
+    last = result.last
+    for kind in ("inventory", "h", "V"):
+        q = [r for r in last if r["kind"] == kind]
+        if kind != "inventory":
+            q = [r for r in q if r["ratio"] is not None]
+            q = [max(q, key=lambda r: r["ratio"])] if q else []
+        rows += q
+    return rows
+
+
+def _fmt_rows(rows):
+    out = ["  %-22s %14s %12s %16s" % ("measure (last window)", "drift +- SE", "tolerance", "ratio +- SE")]
+    for r in rows:
+        f = (lambda v, fmt="%.3g": "-" if v is None else fmt % v)
+        out.append("  %-22s %14s %12s %16s" % (
+            r["name"], "%s +- %s" % (f(r["drift"]), f(r["se"], "%.2g")),
+            f(r["tol"]) + ("" if not r["tol_se"] else " +- %.2g" % r["tol_se"]),
+            "%s +- %s" % (f(r["ratio"], "%.2f"), f(r["ratio_se"], "%.2f"))))
+    return out
+
+
+def _add_args(ap):
+    ap.add_argument("runs", nargs="+", metavar="RUN.h5",
+                    help="run files; several: replicas of one scene (other seeds), the tolerance "
+                         "is their seed scatter and each is assessed")
+    for name, default, meta in SteadyConfig.cli_settings():
+        ap.add_argument(meta.get("flag") or "--" + name.replace("_", "-"), dest="st_" + name,
+                        type=type(default), default=default,
+                        help="%s (default %s)" % (meta["help"], default))
+    ap.add_argument("--json", default=None, metavar="OUT", help="also write the results to this JSON file")
+
+
+def add_parser(sub):
+    """`screenflow steady RUN.h5 [REPLICA.h5 ...]` (screenlib.cli's command table)."""
+    q = sub.add_parser("steady", help="when did a run become steady (deck inventory, h(x), <V>(x))",
+                       description=__doc__.splitlines()[0])
+    _add_args(q)
+    q.set_defaults(func=cmd_steady)
+
+
+def cmd_steady(a):
+    from . import io as pio
+    try:
+        cfg = DEFAULTS.replace(**{n: getattr(a, "st_" + n) for n, _, _ in SteadyConfig.cli_settings()})
+        series = []
+        for p in a.runs:
+            with _quiet_schema():
+                with pio.open_run(p) as run:
+                    series.append(deck_series(run, cfg))
+        results = []
+        for i, s in enumerate(series):
+            results.append(Steadiness(cfg).compute(s, series[:i] + series[i + 1:]).result)
+    except (ValueError, OSError, KeyError, pio.schema.SchemaError) as e:
+        print("screenflow steady: error: %s" % e, file=sys.stderr)
+        return 2
+    for r in results:
+        print(r.line())
+    for r in results:
+        if r.last:
+            print("%s:" % r.path)
+            print("\n".join(_fmt_rows(table(r))))
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump([r.to_dict() for r in results], fh, indent=1)
+    return 0 if all(r.status == "steady" for r in results) else 1
+
+
+class _quiet_schema:
+    """Warnings of a cut-short file reach stderr once, as a line, not as a Python warning."""
+    def __enter__(self):
+        import warnings
+        self._w = warnings.catch_warnings(record=True)
+        self._rec = self._w.__enter__()
+        warnings.simplefilter("always", RuntimeWarning)
+
+    def __exit__(self, *exc):
+        self._w.__exit__(*exc)
+        for w in self._rec:
+            print("screenflow steady: warning: %s" % w.message, file=sys.stderr)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m postproc.steady", description=__doc__.splitlines()[0])
+    _add_args(ap)
+    return cmd_steady(ap.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
