@@ -37,7 +37,9 @@ SCENES = {
                  "method=frame", "box_layout=grid", "dt_safety=0.7", "check_every_steps=2000",
                  "speed_check_steps=50", "threads=1"]),
 }
-DX, BAND, PHI_BULK, D_MEAN = 0.045, 0.200, 0.55, 4e-3
+# the deck bookkeeping (windows, band, h, <V>) is postproc.steady's: one definition for the
+# benchmark and `screenflow steady`
+from postproc.steady import BAND, D_MEAN, DX, PHI_BULK, deck_mask, window_sums, x_edges  # noqa: E402
 XS = (0.0675, 0.1575, 0.2475)
 
 
@@ -74,21 +76,19 @@ def along(run, t0):
     L, W, px, py = run.plate
     rho = run.config["material"]["particle_density_kg_m3"]
     band = min(BAND, W)
-    edges = np.arange(0.0, L + 1e-9, DX)
+    edges = x_edges(L, DX)
     nx = len(edges) - 1
     vol, mom, mass = np.zeros(nx), np.zeros(nx), np.zeros(nx)
     n = 0
     for fr in run.frames(t0=t0, screen=True):
         P = fr.particles
-        x, y, z = P["pos"][:, 0], P["pos"][:, 1], P["pos"][:, 2]
         r = P["radius"]
         v = (4.0 / 3.0) * np.pi * r ** 3
-        keep = (np.abs(y - 0.5 * W) <= 0.5 * band) & (z > -r) & (x >= 0) & (x < L)
-        k = np.clip(np.searchsorted(edges, x[keep], side="right") - 1, 0, nx - 1)
-        vol += np.bincount(k, v[keep], nx)
-        m = rho * v[keep]
-        mass += np.bincount(k, m, nx)
-        mom += np.bincount(k, m * P["vel"][keep, 0], nx)
+        keep = deck_mask(P["pos"], r, L, W, BAND)
+        s = window_sums(P["pos"][keep, 0], v[keep], rho * v[keep], P["vel"][keep, 0], edges)
+        vol += s[0]
+        mass += s[1]
+        mom += s[2]
         n += 1
     if n == 0:
         raise SystemExit("%s: no frame at t >= %g s" % (run.path, t0))

@@ -6,6 +6,7 @@
     screenflow post {profile,plane,grid,particles,study} RUN.h5 --out DIR   (postproc.cli)
     screenflow study RUNS... --out DIR         the study report (postproc.cli)
     screenflow bedprofile RUN.h5               depth, <V> and passage along x (postproc.bedprofile)
+    screenflow steady RUN.h5 [REPLICA.h5 ...]  when the run became steady (postproc.steady)
     screenflow xdmf RUN.h5                     RUN.xdmf: open the raw run in ParaView (screenlib.xdmf)
     screenflow snapshot RUN.h5 --out x.png     a picture of one frame (postproc.snapshot)
 
@@ -115,6 +116,7 @@ COMMANDS = (
     ("post", "postproc.cli", "add_parser"),
     ("study", "postproc.cli", "add_study_parser"),
     ("bedprofile", "postproc.bedprofile", "add_parser"),
+    ("steady", "postproc.steady", "add_parser"),
     ("xdmf", "screenlib.xdmf", "add_parser"),
     ("snapshot", "postproc.snapshot", "add_parser"),
 )
