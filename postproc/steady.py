@@ -143,9 +143,11 @@ def frame_measures(particles, length, width, edges, n_species, band=BAND, phi=PH
     m = np.asarray(P["mass"], float)
     sp = np.asarray(P["species"], np.int64)
     on = deck_mask(pos, r, length)
-    ok = on & (sp >= 0) & (sp < n_species)
-    inv = np.bincount(sp[ok], minlength=n_species)[:n_species].astype(float)
-    minv = np.bincount(sp[ok], m[ok], minlength=n_species)[:n_species]
+    if sp.size and (sp.min() < 0 or sp.max() >= n_species):
+        raise ValueError("species label %d is not in the species table (%d species)" % (
+            sp.min() if sp.min() < 0 else sp.max(), n_species))
+    inv = np.bincount(sp[on], minlength=n_species).astype(float)
+    minv = np.bincount(sp[on], m[on], minlength=n_species)
     b = deck_mask(pos, r, length, width, band)
     vol, mass, mom = window_sums(pos[b, 0], 4.0 / 3.0 * np.pi * r[b] ** 3, m[b],
                                  np.asarray(P["vel"], float).reshape(-1, 3)[b, 0], edges)
@@ -280,7 +282,7 @@ def seed_tolerance(series, config=DEFAULTS):
     """The seed scatter: per measure, the standard deviation (ddof 1) across the runs of the
     measure's mean over the last window [t_c - T, t_c] they share (t_c the earliest last frame),
     its standard error s / sqrt(2 (k - 1)) (normal samples: Ahn and Fessler 2003, eq. 6), and k.
-    nan where fewer than two runs have a value."""
+    nan where fewer than two runs have a value or the runs agree to rounding."""
     t_c = min(float(s.times[-1]) for s in series)
     means = []
     for s in series:
@@ -292,6 +294,9 @@ def seed_tolerance(series, config=DEFAULTS):
     k = np.sum(np.isfinite(M), axis=0)
     with np.errstate(invalid="ignore"), _quiet():
         sd = np.where(k >= 2, np.nanstd(M, axis=0, ddof=1), np.nan)
+        level = np.nanmax(np.abs(M), axis=0)
+    # replicas that agree to rounding (1e-9 of the level) carry no scatter: nan, the defaults apply
+    sd = np.where(sd > 1e-9 * np.nan_to_num(level), sd, np.nan)
     return sd, sd / np.sqrt(2.0 * np.maximum(k - 1, 1)), k, t_c
 
 
@@ -408,8 +413,9 @@ class Steadiness(Compute):
                 means = np.nanmean(Y, axis=0)
             tol = default_tolerance(kinds, means, cfg)
             if tol_seed is not None:
-                use = np.isfinite(tol_seed) & (tol_seed > 0)   # identical replicas: the defaults
+                use = np.isfinite(tol_seed)                 # identical replicas: the defaults
                 tol = np.where(use, tol_seed, tol)
+                tol = np.where(np.asarray(kinds) == "inventory", np.maximum(tol, 1.0), tol)  # one bead
                 TOL_SE[w] = np.where(use, tol_seed_se, 0.0)
             TOL[w] = tol
         tested = np.isfinite(D)
@@ -527,8 +533,10 @@ def _add_args(ap):
                          "is their seed scatter and each is assessed")
     for name, default, meta in SteadyConfig.cli_settings():
         ap.add_argument(meta.get("flag") or "--" + name.replace("_", "-"), dest="st_" + name,
-                        type=type(default), default=default,
+                        type=type(default), default=default, metavar=name.split("_")[-1].upper(),
                         help="%s (default %s)" % (meta["help"], default))
+    ap.add_argument("--no-vibration-terms", dest="st_vibration_terms", action="store_false",
+                    help="fit the trend alone, without sin/cos at the vibration frequency")
     ap.add_argument("--json", default=None, metavar="OUT", help="also write the results to this JSON file")
 
 
@@ -543,7 +551,8 @@ def add_parser(sub):
 def cmd_steady(a):
     from . import io as pio
     try:
-        cfg = DEFAULTS.replace(**{n: getattr(a, "st_" + n) for n, _, _ in SteadyConfig.cli_settings()})
+        cfg = DEFAULTS.replace(vibration_terms=getattr(a, "st_vibration_terms", True),
+                               **{n: getattr(a, "st_" + n) for n, _, _ in SteadyConfig.cli_settings()})
         series = []
         for p in a.runs:
             with _quiet_schema():
