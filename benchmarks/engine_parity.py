@@ -284,6 +284,70 @@ def cmd_compare(a):
     print("\n".join(lines))
 
 
+def cmd_levers(a):
+    """Speed against accuracy of single-lever runs: each against the mean and the seed scatter
+    of the base runs (same scene, same engine), and its wall time against theirs."""
+    import glob
+    base = [measure(p, a.t0) for p in sorted(glob.glob(a.base))]
+    if len(base) < 2:
+        raise SystemExit("engine_parity levers: need at least two base runs for a scatter, found %d" % len(base))
+    lev = []
+    for p in sorted(glob.glob(a.runs)):
+        from screenlib.schema import read_status
+        if read_status(p) != "finished":
+            continue
+        r = measure(p, a.t0)
+        r["label"] = p.split(os.sep)[-4] if len(p.split(os.sep)) >= 4 else p
+        import h5py
+        with h5py.File(p, "r") as f:
+            cfg = json.loads(f.attrs["config"])
+        r["dt"] = None
+        r["lever"] = {"G": cfg["material"]["particle_shear_modulus_pa"], "dt_safety": cfg["time"]["dt_safety"],
+                      "mesh_max_pitches": cfg.get("liggghts", {}).get("mesh_max_pitches"),
+                      "skin_fraction": cfg.get("liggghts", {}).get("skin_fraction")}
+        lev.append(r)
+    wall0 = np.nanmean([r.get("wall_min", np.nan) for r in base])
+    lines = ["# LIGGGHTS's levers: speed against accuracy", "",
+             "Written by `benchmarks/engine_parity.py levers --t0 %g` on %s.  Base: %d runs (seeds %s) of "
+             "the full screen's stated base case; each lever run (seed 1) changes one setting.  Speed: "
+             "its wall time against the base runs' mean (%.1f min; runs side by side with another "
+             "run on the other core).  Accuracy: per measure, the largest |lever - base mean| over the "
+             "45 mm windows with a bed, in units of the base seed scatter s (a value above 2 is beyond "
+             "the scatter); profiles: the rms difference over z against the rms scatter." % (
+                 a.t0, time.strftime("%Y-%m-%d %H:%M"), len(base), ",".join(str(r["seed"]) for r in base), wall0), "",
+             "| lever | G [Pa] | dt / PWave | mesh pitches | skin / d_s | wall [min] | speed-up | h | <V> | fines through | phi(z) rms / s | u_x(z) rms / s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    bed = np.array(stats([r["h_over_d"] for r in base])[0]) > 0.05
+    out = []
+    for r in lev:
+        row = {"label": r["label"], "lever": r["lever"], "wall_min": r.get("wall_min")}
+        for key in ("h_over_d", "V", "passage_small"):
+            m, sd = stats([b[key] for b in base])
+            d = np.abs(np.array(r[key], float) - m)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                z = d / np.where(sd > 0, sd, np.nan)
+            row[key] = float(np.nanmax(z[bed])) if np.any(np.isfinite(z[bed])) else float("nan")
+        for q in ("phi", "u_x"):
+            vals = []
+            for key in base[0]["profiles"]:
+                m, sd = stats([b["profiles"][key][q] for b in base])
+                mk = stats([b["profiles"][key]["phi"] for b in base])[0] > 0.05
+                dd = np.array(r["profiles"][key][q], float)[mk] - m[mk]
+                vals.append(float(np.sqrt(np.nanmean(dd ** 2)) / max(np.sqrt(np.nanmean(sd[mk] ** 2)), 1e-12)))
+            row[q] = max(vals)
+        out.append(row)
+        lv = r["lever"]
+        lines.append("| %s | %.3g | %.2f | %s | %s | %.1f | %.2fx | %.1f | %.1f | %.1f | %.1f | %.1f |" % (
+            r["label"], lv["G"], lv["dt_safety"], lv["mesh_max_pitches"], lv["skin_fraction"],
+            r.get("wall_min", float("nan")), wall0 / r.get("wall_min", float("nan")), row["h_over_d"], row["V"],
+            row["passage_small"], row["phi"], row["u_x"]))
+    with open(os.path.join(ROOT, "docs", "engines-levers.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    with open(os.path.join(ROOT, "docs", "engines-levers.json"), "w") as fh:
+        json.dump(out, fh, default=float)
+    print("\n".join(lines))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -299,8 +363,12 @@ def main():
     c.add_argument("--yade-full-json", default=os.path.join(ROOT, "docs", "full-screen-accuracy.json"),
                    help="earlier YADE full-screen measures to pool with the new runs ('' : none)")
     c.add_argument("--yade-full-labels", default="grid|grid (seed 2)")
+    lv = sub.add_parser("levers")
+    lv.add_argument("--t0", type=float, default=1.5)
+    lv.add_argument("--base", default=os.path.join(ROOT, "runs", "parity", "liggghts", "full_s*", "*.h5"))
+    lv.add_argument("--runs", default=os.path.join(ROOT, "runs", "levers", "*", "liggghts", "full_s1", "*.h5"))
     a = ap.parse_args()
-    return cmd_run(a) if a.cmd == "run" else cmd_compare(a)
+    return {"run": cmd_run, "compare": cmd_compare, "levers": cmd_levers}[a.cmd](a)
 
 
 if __name__ == "__main__":
