@@ -18,6 +18,14 @@ RUN_SCRIPT = os.path.join(PROJECT_ROOT, "yade_scripts", "run_screen.py")
 KEEP_VARS = ("HOME", "LANG", "LC_ALL", "TMPDIR", "USER", "LOGNAME", "TERM", "SCREENFLOW_MIN_FREE_MB")
 
 
+# OpenMPI (LIGGGHTS's library initialises MPI even for one process): no daemon and no TCP
+# listener for a single process (singleton isolated), shared memory between the ranks of one
+# machine, and mpirun's own out-of-band channel on the loopback only.  Without these a one-process
+# LIGGGHTS run started an `orted` listening on 0.0.0.0 and opened TCP 1025 on all interfaces.
+MPI_ENV = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_btl": "self,vader",
+           "OMPI_MCA_oob_tcp_if_include": "lo", "OMPI_MCA_btl_tcp_if_include": "lo"}
+
+
 def clean_env(threads=1, extra=None):
     """The environment for a YADE child: nothing of the venv, PYTHONPATH = the project."""
     env = {"PATH": "/usr/local/bin:/usr/bin:/bin"}
@@ -30,6 +38,7 @@ def clean_env(threads=1, extra=None):
     env["PYTHONUNBUFFERED"] = "1"
     env["OMP_NUM_THREADS"] = str(int(threads))
     env["HDF5_USE_FILE_LOCKING"] = "FALSE"
+    env.update(MPI_ENV)
     if extra:
         env.update(extra)
     return env

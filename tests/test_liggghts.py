@@ -184,3 +184,21 @@ def test_resume_refuses_another_engine(strip_run, tmp_path):
     assert config_difference(y, lg) == "engine"
     old = {k: v for k, v in y.items() if k not in ("engine", "liggghts")}    # written before engines
     assert config_difference(old, y) is None
+
+
+def test_a_liggghts_run_listens_on_no_port(tmp_path):
+    """LIGGGHTS's library initialises MPI even for one process; OpenMPI's singleton would start
+    a daemon listening on every interface (launcher.MPI_ENV keeps it isolated).  The run's
+    process tree holds no listening TCP socket at any time we look."""
+    sys.path.insert(0, os.path.dirname(__file__))
+    from netutil import ports_of_tree
+    proc = subprocess.Popen([sys.executable, "-m", "screenlib.cli", "run", "examples/small_strip.toml",
+                             "--out", str(tmp_path / "p"), "--set", "engine=liggghts", "--set", "duration_s=0.1"],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    seen, looks = set(), 0
+    while proc.poll() is None:
+        seen |= ports_of_tree(proc.pid)
+        looks += 1
+        time.sleep(0.1)
+    assert proc.returncode == 0, proc.stderr.read()[-1000:]
+    assert looks > 5 and seen == set()
