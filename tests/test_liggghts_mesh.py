@@ -66,3 +66,24 @@ def test_stl_round_trip(tmp_path):
     assert n == len(t) and np.allclose(np.array(v).reshape(-1, 3, 3), t, atol=1e-12)
     nrm = [ln for ln in open(tmp_path / "p.stl") if "facet normal" in ln]
     assert all(abs(float(ln.split()[-1]) - 1.0) < 1e-9 for ln in nrm)        # all face up (+z)
+
+
+def test_beads_liggghts_drops_on_its_own_are_logged_as_discharged():
+    """A bead that left LIGGGHTS's box between two ticks (LIGGGHTS drops it as a lost atom) is
+    counted as discharged at its last known place, so the mass balance still closes; a bead the
+    driver itself moved out (_bury) is not counted twice."""
+    from screenlib.liggghts.session import Session
+    cfg = C.from_flat({"engine": "liggghts", "kind": "full", "duration_s": 0.1})
+    s = Session(cfg, "/nonexistent/run.h5", quiet=True)
+    tags = np.array([1, 2, 3, 4])
+    rad = np.array([1.5e-3, 2.5e-3, 1.5e-3, 1.5e-3])
+    pos = np.array([[0.1, 0.1, 0.002], [0.46, 0.2, 0.003], [0.2, 0.1, 0.0015], [0.3, 0.1, 0.0015]])
+    s._prev, s._buried_last = (tags, rad, pos), {4}
+    s._lost(np.array([1, 3]))                 # 2 vanished on its own, 4 was buried by the driver
+    assert s.state.discharged == [0, 1]
+    row = s.passage_buf[-1]
+    assert row["id"].tolist() == [2] and row["species"].tolist() == [1]
+    assert np.allclose(row["pos"], pos[[1]]) and row["kind"].tolist() == [1]
+    # the box leaves room past the discharge cut for 5 m/s over one tick
+    lo, hi = s._box()
+    assert hi[0] - s.lay.discharge_x >= 5.0 * cfg.guard.check_every_steps * s.dt - 1e-12

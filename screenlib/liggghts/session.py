@@ -132,6 +132,8 @@ class Session:
         self.timing = {}           # LIGGGHTS's own breakdown since the last perf row [s]
         self._screen_pos = 0
         self.dead = set()           # tags moved out of the box (_bury), until LIGGGHTS drops them
+        self._buried_last = set()
+        self._prev = None           # (tag, radius, lab position) at the last tick (_lost)
         self.n_plate = 0
         self.n_walls = 0
 
@@ -158,14 +160,17 @@ class Session:
         margin = 0.02
         a = self.cfg.vibration.amplitude_m
         top = max(lay.feed_hi[2], lay.bed_hi[2], lay.oz + self.cfg.screen.wall_height_m) + margin
+        # past the discharge cut: room for a bead leaving the deck at 5 m/s during one tick (a bead
+        # at 1.6 m/s crossed the 20 mm margin between two ticks and LIGGGHTS dropped it)
+        end = max(margin, 5.0 * self.cfg.guard.check_every_steps * self.dt)
         if lay.kind == "full":
             lo = (lay.ox - t - margin, -t - margin, lay.oz - lay.below_depth - margin)
-            hi = (lay.discharge_x + margin, lay.plate_width + t + margin, top)
+            hi = (lay.discharge_x + end, lay.plate_width + t + margin, top)
         else:
             lo = (0.0, 0.0, 0.0)
             hi = (lay.cell[0], lay.cell[1], top)
             if not lay.periodic_x:      # open along x: room past the discharge cut
-                hi = (max(hi[0], lay.discharge_x + margin), hi[1], hi[2])
+                hi = (max(hi[0], lay.discharge_x + end), hi[1], hi[2])
         del fd, a
         return lo, hi
 
@@ -357,6 +362,9 @@ class Session:
         t0 = time.perf_counter()
         st, lay, cfg = self.state, self.lay, self.cfg
         tag, rad, pos, vel = self.gather()
+        self._lost(tag)
+        disp0 = self.screen_motion()[0] if cfg.vibration.method == "frame" else 0.0
+        prev = (tag, rad, pos + disp0)
         if len(tag):
             why = guard_reason(cfg.guard, lay, tag, rad, pos, vel)
             if why:
@@ -382,6 +390,8 @@ class Session:
                 keep = ~gone
                 rad, pos = rad[keep], pos[keep]
         changed = self._feed(rad, pos)
+        self._buried_last = set(int(t) for t in self.dead)
+        self._prev = prev
         self.tick_time += time.perf_counter() - t0
         return changed
 
@@ -412,6 +422,24 @@ class Session:
             self.state.fed[s_] += len(sel)
             self.state.fed_volume[s_] += len(sel) * r ** 3
         return True
+
+    def _lost(self, tag):
+        """Beads LIGGGHTS dropped on its own (left its box between two ticks): logged as
+        discharged at their last known place, so the mass balance holds and says so."""
+        prev = getattr(self, "_prev", None)
+        if prev is not None and len(prev[0]):
+            gone = ~np.isin(prev[0], tag) & ~np.isin(prev[0], np.fromiter(self._buried_last, np.int64))
+            if gone.any():
+                st, idx = self.state, np.flatnonzero(gone)
+                sp = (prev[1][idx] > self.r_split).astype(np.int64)
+                for s_ in (SMALL, LARGE):
+                    st.discharged[s_] += int(np.sum(sp == s_))
+                self.passage_buf.append({"time": np.full(len(idx), self.time), "id": prev[0][idx],
+                                         "species": sp, "radius": prev[1][idx], "pos": prev[2][idx],
+                                         "kind": np.full(len(idx), schema.PASSAGE_DISCHARGE)})
+                self.log("warning: %d bead(s) left LIGGGHTS's box between two ticks (last seen at x = %s m); "
+                         "logged as discharged" % (len(idx), ", ".join("%.4g" % v for v in prev[2][idx, 0][:5])))
+        self._prev = None
 
     def _max_tag(self):
         """The largest atom tag in LIGGGHTS now, over all ranks (moved-out atoms included)."""
