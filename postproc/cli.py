@@ -160,7 +160,7 @@ def cmd_fields(a, kind):
         view = PlaneXZ(ax[0], ax[2], config=cfg) if kind == "plane" else Grid3D(ax[0], ax[1], ax[2], config=cfg)
         entries = []
         species, tg = run.species["name"], _to_global(run, a)
-        from tqdm.auto import tqdm
+        from tqdm import tqdm     # the terminal bar (tqdm.auto adds asyncio: 35 ms)
         for i in tqdm(idx, desc=kind):
             fr = run.frame(int(i))
             view.compute(fr)
@@ -184,7 +184,7 @@ def cmd_particles(a):
     screen's displacement) as a second part of the same .pvd series: open in ParaView, glyph
     the particles with a sphere scaled by radius.  Screen frame unless --frame global."""
     import numpy as np
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
     from .io import open_run
     from .vtkio import (FRAME_GLOBAL, FRAME_SCREEN, _atomic, particles_polydata, screen_geometry,
                         screen_polydata, write_pvd)
@@ -373,8 +373,9 @@ def _check_width(path, width):
                                                        MIN_WIDTH_PER_DIAMETER * 2 * radius.min()))
 
 
-def _guard(fn, a):
-    """User errors (bad file, empty window, bad numbers) -> one line, exit 2."""
+def _guard(fn, a, out_is_file=False):
+    """User errors (bad file, empty window, bad numbers) -> one line, exit 2.  out_is_file: --out
+    names a file (snapshot's PNG), replaced if it exists; else a folder."""
     from screenlib.schema import SchemaError
     for k in ("cg_width", "spacing", "cg_cutoff", "max_size"):
         v = getattr(a, k, None)
@@ -388,7 +389,10 @@ def _guard(fn, a):
         if not os.path.exists(p):
             return _err("%s does not exist" % p)
     from screenlib.rundir import check_output_dir
-    problem = check_output_dir(a.out, min_free=0)     # before computing, not after
+    if out_is_file and os.path.isdir(a.out):
+        return _err("--out %s is a folder: give the file to write" % a.out)
+    # before computing, not after; a file output (snapshot's PNG) in a folder that can take it
+    problem = check_output_dir(os.path.dirname(os.path.abspath(a.out)) if out_is_file else a.out, min_free=0)
     if problem:
         return _err(problem.replace("output folder", "--out folder"))
     try:

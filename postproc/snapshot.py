@@ -12,19 +12,19 @@ from __future__ import annotations
 import os
 import sys
 
-import numpy as np
-
 SPECIES_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728")
 
 
 def snapshot(run_path, out, frame=-1, field="volume_fraction", component=None, width=5e-3,
              cutoff=3.0, size=(1400, 1000)):
     """Render frame `frame` of a run to the PNG `out`; returns (out, summary dict)."""
+    import numpy as np
     import pyvista as pv
     from .cg import CGConfig, PlaneXZ
     from .io import open_run
     from .vtkio import _atomic, screen_geometry, screen_polydata, view_fields
     pv.OFF_SCREEN = True
+    _headless_opengl()
     with open_run(run_path) as run:
         if run.n_frames == 0:
             raise ValueError("%s has no complete frame" % run_path)
@@ -96,6 +96,22 @@ def snapshot(run_path, out, frame=-1, field="volume_fraction", component=None, w
                  "range": (float(finite.min()), float(finite.max())) if finite.size else (np.nan, np.nan)}
 
 
+def _headless_opengl():
+    """No X display (a cluster node, CI, ssh without -X): ask VTK for an EGL (else OSMesa) window
+    straight away.  VTK's own probe tries X first, logs "bad X server connection" and then falls
+    back to that same EGL window: the picture is identical, the warning gone.  A
+    VTK_DEFAULT_OPENGL_WINDOW the user set is kept; no EGL nor OSMesa: VTK's own probe (and its
+    warnings, which then tell of a real problem)."""
+    if (not sys.platform.startswith("linux") or os.environ.get("DISPLAY")
+            or os.environ.get("VTK_DEFAULT_OPENGL_WINDOW")):
+        return
+    from ctypes.util import find_library
+    for lib, window in (("EGL", "vtkEGLRenderWindow"), ("OSMesa", "vtkOSOpenGLRenderWindow")):
+        if find_library(lib):
+            os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = window
+            return
+
+
 def _side_camera(pl, x0, x1, ztop, up):
     """Parallel side view from -y (x to the right, z up), the same for both panels."""
     cx, cz = 0.5 * (x0 + x1), 0.5 * ztop
@@ -127,7 +143,7 @@ def add_parser(sub):
         from .cli import _guard
         a.cutoff = 3.0
         a.cg_width, a.cg_cutoff = a.width, a.cutoff      # checked by _guard
-        return _guard(cmd_snapshot, a)
+        return _guard(cmd_snapshot, a, out_is_file=True)
     q.set_defaults(func=run)
 
 

@@ -77,7 +77,11 @@ def cmd_validate(a):
     return code
 
 
-def build_parser():
+def build_parser(argv=None):
+    """The `screenflow` parser.  argv: the command line it is about to parse; when that starts
+    with a command of COMMANDS, only that command's module is imported (start-up: `screenflow
+    post profile` loads no numpy-heavy module of the other commands; the others are listed by
+    name only, their help is not on this command line).  None: every command (`--help`, tests)."""
     p = argparse.ArgumentParser(prog="screenflow", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a YADE scene from a TOML configuration")
@@ -97,9 +101,13 @@ def build_parser():
     v.add_argument("--allow-incomplete", action="store_true",
                    help="accept a last frame cut off by a killed run")
     v.set_defaults(func=cmd_validate)
+    wanted = argv[0] if argv and argv[0] in {row[0] for row in COMMANDS} else None
     for name, module, adder in COMMANDS:
         if adder is None:
             continue                      # run and validate: built above
+        if wanted is not None and name != wanted:
+            sub.add_parser(name, add_help=False)   # not this command line's: no import
+            continue
         try:
             add = getattr(__import__(module, fromlist=[adder]), adder)
         except Exception as e:            # noqa: BLE001  (a broken module must not hide the others)
@@ -134,7 +142,8 @@ def _unavailable(sub, name, module, error):
 
 
 def main(argv=None):
-    p = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    p = build_parser(argv)
     a = p.parse_args(argv)
     if getattr(a, "threads", 1) is not None and getattr(a, "threads", 1) < 1:
         return _err("--threads must be >= 1")
