@@ -13,7 +13,6 @@ arrays, units and component names: docs/outputs.md.
 """
 from __future__ import annotations
 
-import math
 import os
 import sys
 
@@ -28,10 +27,16 @@ def _common(p):
     p.add_argument("--t0", type=float, default=None, help="start of the time window [s] (default: second half)")
     p.add_argument("--t1", type=float, default=None, help="end of the time window [s]")
     p.add_argument("--stride", type=int, default=1, help="every n-th frame")
-    p.add_argument("--spacing", type=float, default=None,
-                   help="grid spacing [m] (default: width/5 for profile and plane, width/2 for grid)")
+    _positive(p, "--spacing", help="grid spacing [m] (default: width/5 for profile and plane, width/2 for grid)")
     _frame_arg(p)
     add_cg_options(p)
+
+
+def _positive(p, flag, **kw):
+    """A float flag checked positive by _guard (postproc.options.check_args), default None."""
+    from .options import add_check
+    act = p.add_argument(flag, type=float, default=None, **kw)
+    add_check(p, act.dest, flag, {"positive": True})
 
 
 def _frame_arg(p):
@@ -56,8 +61,10 @@ def _to_global(run, a):
 
 def add_cg_options(p, base=None):
     """--width, --cutoff, --engine, --line-rule, --kinetic-reference ...: every CGConfig setting
-    marked for the CLI, with its default (from `base`, default CGConfig()) and its choices."""
+    marked for the CLI, with its default (from `base`, default CGConfig()) and its choices.  The
+    float settings (width, cut-off) are scales: checked positive by _guard."""
     from .cg.config import CGConfig
+    from .options import add_check
     base = base or CGConfig()
     for name, _, meta in CGConfig.cli_settings():
         default = getattr(base, name)
@@ -67,7 +74,10 @@ def add_cg_options(p, base=None):
             kw["choices"] = meta["choices"]
         elif isinstance(default, float):
             kw["type"] = float
-        p.add_argument(meta.get("flag") or "--" + name.replace("_", "-"), dest="cg_" + name, **kw)
+        flag = meta.get("flag") or "--" + name.replace("_", "-")
+        p.add_argument(flag, dest="cg_" + name, **kw)
+        if kw.get("type") is float:
+            add_check(p, "cg_" + name, flag, {"positive": True})
 
 
 def cg_config(a, base=None, **extra):
@@ -227,27 +237,25 @@ def cmd_particles(a):
 
 
 def cmd_study(a):
+    from . import options, study_config
     from .cg.config import CGConfig
-    from .study import ProbeConfig, Study
-    xw = tuple(a.x_window) if a.x_window else None
-    given = {"stride": a.stride, "n_x_windows": a.x_windows}
-    # a flag left out keeps ProbeConfig's default (None = "the configured value")
-    probe = ProbeConfig(t_start_s=a.t0, t_end_s=a.t1, x_window_m=xw,
-                        cg=cg_config(a, CGConfig.for_rheology()),
-                        **{k: v for k, v in given.items() if v is not None})
+    P = study_config.ProbeConfig
+    given = options.given(P, a)          # a flag left out keeps ProbeConfig's default
+    probe = P(cg=cg_config(a, CGConfig.for_rheology()), **given)
     from screenlib import cluster
     backend = cluster.backend_from_args(a)     # the option checks hold for every layout
     if a.positions:   # profiles at positions along the screen (postproc.positions)
-        for flag, v in (("--x-windows", a.x_windows), ("--x-window", a.x_window)):
-            if v is not None:
+        for name in ("n_x_windows", "x_window_m"):
+            if name in given:
                 raise ValueError("%s and --positions are two probe layouts: give one (the positions' "
-                                 "windows are --x-length long)" % flag)
+                                 "windows are --x-length long)" % options.flag_given(P, a, name))
         from .positions import run_cli
         if backend is None:
             return run_cli(a, probe)
         from .cluster import ClusterMap
         with cluster.dask_client(**backend) as client:
             return run_cli(a, probe, ClusterMap(client, a.frames_per_task))
+    from .study import Study
     if backend is None:
         st = Study(probe).compute(a.runs)
     else:
@@ -273,8 +281,8 @@ def add_parser(sub):
         q.add_argument("run")
         _common(q)
         if kind == "grid":
-            q.add_argument("--max-size", type=float, default=None, metavar="MB",
-                           help="refuse to write more than this [MB] (default %.0f)" % GRID_LIMIT_MB)
+            _positive(q, "--max-size", metavar="MB",
+                      help="refuse to write more than this [MB] (default %.0f)" % GRID_LIMIT_MB)
             q.add_argument("--force", action="store_true", help="write whatever the size")
             q.add_argument("--float64", action="store_true",
                            help="double precision (default float32: half the size)")
@@ -296,62 +304,27 @@ def add_study_parser(sub):
     _study_args(sub.add_parser("study", help="post-process a sweep of runs into one report (markdown + PNG)"))
 
 
-def _renamed(old_to_new):
-    """An argparse store action whose old option strings still work, with a note on stderr:
-    one spelling per quantity (--spacing, --x-range), the old ones kept as deprecated aliases."""
-    import argparse
-
-    class Renamed(argparse._StoreAction):
-        def __call__(self, parser, namespace, values, option_string=None):
-            if option_string in old_to_new:
-                print("screenflow: note: %s is deprecated, use %s" % (option_string, old_to_new[option_string]),
-                      file=sys.stderr)
-            super().__call__(parser, namespace, values, option_string)
-    return Renamed
-
-
 def _study_args(s):
+    """The study's flags: ProbeConfig's and PositionsConfig's generated from their field metadata
+    (postproc/study_config.py, postproc.options), the CG settings (add_cg_options), the Dask
+    backend (screenlib.cluster)."""
+    from . import options, study_config
+    from .cg.config import CGConfig
     s.add_argument("runs", nargs="+")
     s.add_argument("--out", required=True)
-    s.add_argument("--t0", type=float, default=None)
-    s.add_argument("--t1", type=float, default=None)
-    s.add_argument("--stride", type=int, default=None, help="every n-th frame (default ProbeConfig.stride)")
-    s.add_argument("--x-windows", type=int, default=None,
-                   help="probe open (non-periodic) strips in N windows along x (default 1)")
-    s.add_argument("--x-range", "--x-window", dest="x_window", type=float, nargs=2, default=None,
-                   metavar=("X0", "X1"), action=_renamed({"--x-window": "--x-range"}),
-                   help="probe the range X0 <= x <= X1 along the flow [m] (default: the whole strip; "
-                        "--x-window is the deprecated spelling)")
-    from .cg.config import CGConfig
+    options.add_options(s, study_config.ProbeConfig)
     add_cg_options(s, CGConfig.for_rheology())   # the study's CG settings (= ProbeConfig().cg: 4w)
-    _positions_args(s)
+    g = s.add_argument_group("positions along the screen (postproc.positions, thesis Fig. 3.2a; "
+                             "defaults: postproc.study_config.PositionsConfig)")
+    options.add_options(s, study_config.PositionsConfig, group=g)
+    g.add_argument("--compare-strip", nargs="+", default=None, metavar="STRIP.h5",
+                   help="also compare these open-strip runs with the runs' centre at the same x "
+                        "(comparison.md, issue 11 section 4)")
     from screenlib.cluster import add_cluster_args
     add_cluster_args(s)
     s.add_argument("--frames-per-task", type=int, default=0,
                    help="with a Dask cluster: frames per worker task (default: about one task per worker over all runs)")
     s.set_defaults(func=lambda a: _guard(cmd_study, a))
-
-
-def _positions_args(s):
-    g = s.add_argument_group("positions along the screen (postproc.positions, thesis Fig. 3.2a; "
-                             "defaults: postproc.positions.PositionsConfig)")
-    g.add_argument("--positions", default=None, metavar="X,X,...",
-                   help="window centres along x [m], e.g. 0.05,0.15,0.25,0.35: position-resolved report")
-    g.add_argument("--x-length", type=float, default=None, help="window length along x [m]")
-    g.add_argument("--across", choices=("central", "full"), default=None,
-                   help="average across the central band or the whole width")
-    g.add_argument("--central-width", type=float, default=None, help="central band width [m]")
-    g.add_argument("--wall-band", type=float, default=None, help="near-wall band from y = 0 [m]")
-    g.add_argument("--wall-x", type=float, default=None,
-                   help="x of the near-wall profile [m] (default: the first position; < 0: none)")
-    g.add_argument("--t", type=float, default=None, help="the instant of the instantaneous profiles [s]")
-    g.add_argument("--dt", type=float, default=None, help="frames within +- dt of --t [s]")
-    g.add_argument("--blocks", type=int, default=None, help="time blocks of the steady window for the scatter")
-    g.add_argument("--spacing", "--dz", dest="dz", type=float, default=None, action=_renamed({"--dz": "--spacing"}),
-                   help="depth-profile spacing [m], as post profile's --spacing (--dz: deprecated spelling)")
-    g.add_argument("--compare-strip", nargs="+", default=None, metavar="STRIP.h5",
-                   help="also compare these open-strip runs with the runs' centre at the same x "
-                        "(comparison.md, issue 11 section 4)")
 
 
 MIN_WIDTH_PER_DIAMETER = 0.25   # w below d/4 resolves single beads: no continuum field
@@ -377,14 +350,11 @@ def _guard(fn, a, out_is_file=False):
     """User errors (bad file, empty window, bad numbers) -> one line, exit 2.  out_is_file: --out
     names a file (snapshot's PNG), replaced if it exists; else a folder."""
     from screenlib.schema import SchemaError
-    for k in ("cg_width", "spacing", "cg_cutoff", "max_size"):
-        v = getattr(a, k, None)
-        if v is not None and not (math.isfinite(v) and v > 0):
-            return _err("--%s must be a positive number, got %r" % (k.replace("cg_", ""), v))
-    for k in ("x_length", "central_width", "wall_band", "dt", "dz"):
-        v = getattr(a, k, None)
-        if v is not None and not (math.isfinite(v) and v > 0):
-            return _err("--%s must be a positive number, got %r" % ({"dz": "spacing"}.get(k, k).replace("_", "-"), v))
+    from .options import check_args
+    try:
+        check_args(a)        # every flag registered with its rules (options.add_check), by name
+    except ValueError as e:
+        return _err(str(e))
     for p in ([a.run] if hasattr(a, "run") else a.runs) + list(getattr(a, "compare_strip", None) or []):
         if not os.path.exists(p):
             return _err("%s does not exist" % p)

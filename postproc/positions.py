@@ -38,38 +38,13 @@ from .io import open_run
 from screenlib.schema import PASSAGE_THROUGH
 from .report import cfg_get, figure_section, fmt, json_default, jsonable, write_csv, write_text
 from .study import ProbeConfig, RunAnalysis, pool_fits, scaling_fits, study_figures
+from .study_config import PositionsConfig, parse_positions  # noqa: F401 (parse_positions: re-exported)
 
 REGIMES = ("quasi-static", "dense", "inertial")
 
 
 
-@dataclass
-class PositionsConfig:
-    """Where and when a run is probed along the screen.  Lengths in m, times in s."""
-    positions_m: tuple = (0.05, 0.15, 0.25, 0.35)  # window centres along x (from the feed end)
-    x_length_m: float = 0.04        # window length along x (8 large diameters)
-    across: str = "central"         # "central": the central band; "full": the whole width
-    central_width_m: float = 0.2    # the central band (thesis screen 308 mm: 54 mm from each wall)
-    wall_band_m: float = 0.025      # near-wall profile: y in [0, wall_band_m] (5 large diameters)
-    wall_x_m: float | None = None   # x of the near-wall profile; None: the first position; NaN: none
-    t_instant_s: float = 1.5        # the thesis's instant (Fig. 4.3)
-    instant_half_window_s: float = 0.03  # frames within +- this of t_instant_s
-    n_blocks: int = 3               # the steady window in this many blocks (time scatter)
-    probe: ProbeConfig = field(default_factory=lambda: ProbeConfig(t_start_s=1.5))
-
-    def check(self):
-        pos = np.asarray(self.positions_m, float)
-        if pos.size == 0 or not np.all(np.isfinite(pos)):
-            raise ValueError("positions: need at least one finite x [m], got %r" % (self.positions_m,))
-        for k in ("x_length_m", "central_width_m", "wall_band_m", "instant_half_window_s"):
-            v = getattr(self, k)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError("%s must be a positive number, got %r" % (k, v))
-        if self.across not in ("central", "full"):
-            raise ValueError("across must be 'central' or 'full', got %r" % (self.across,))
-        if int(self.n_blocks) < 1:
-            raise ValueError("n_blocks must be >= 1, got %r" % (self.n_blocks,))
-        return self
+# PositionsConfig: the layout's settings, their flags and checks (postproc/study_config.py)
 
 
 # ------------------------------------------------------------------ physics helpers (pure numpy)
@@ -753,39 +728,14 @@ def _layers(layers):
 
 
 # ------------------------------------------------------------------ CLI glue (postproc.cli)
-def parse_positions(text):
-    """'0.05,0.15,0.25' -> (0.05, 0.15, 0.25); ValueError naming the bad item."""
-    out = []
-    for s in str(text).split(","):
-        s = s.strip()
-        if not s:
-            continue
-        try:
-            v = float(s)
-        except ValueError:
-            raise ValueError("--positions: %r is not a number (give x in m, comma-separated)" % s) from None
-        if not np.isfinite(v):
-            raise ValueError("--positions: %r is not a finite number" % s)
-        out.append(v)
-    if not out:
-        raise ValueError("--positions: no position given")
-    return tuple(out)
-
-
 def run_cli(a, probe, mapper=None):
     """`screenflow study RUN.h5 ... --positions ...` (a: argparse namespace, probe: ProbeConfig,
     mapper: None or a postproc.cluster.ClusterMap for --cluster/--scheduler)."""
     import sys
-    given = {k: getattr(a, arg) for k, arg in (
-        ("x_length_m", "x_length"), ("across", "across"), ("central_width_m", "central_width"),
-        ("wall_band_m", "wall_band"), ("wall_x_m", "wall_x"), ("t_instant_s", "t"),
-        ("instant_half_window_s", "dt"), ("n_blocks", "blocks")) if getattr(a, arg, None) is not None}
-    if given.get("wall_x_m", 0.0) < 0:
-        given["wall_x_m"] = float("nan")
-    pr = {"t_start_s": PositionsConfig().probe.t_start_s if a.t0 is None else a.t0}
-    if getattr(a, "dz", None) is not None:
-        pr["dz_m"] = a.dz
-    cfg = PositionsConfig(positions_m=parse_positions(a.positions), probe=replace(probe, **pr), **given)
+    from .options import given
+    if probe.t_start_s is None:       # --t0 left out: the layout's steady window (PositionsConfig)
+        probe = probe.replace(t_start_s=PositionsConfig().probe.t_start_s)
+    cfg = PositionsConfig(probe=probe, **given(PositionsConfig, a))   # the flags given (postproc.cli._guard)
     st = PositionStudy(cfg).compute(a.runs, mapper=mapper)
     path = st.write_report(a.out)
     print("report: %s (%d runs, %d profiles)" % (path, len(st.runs), len(st.profiles)))

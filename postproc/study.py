@@ -23,36 +23,13 @@ from . import figures, partition, reference, rheology, scaling, screening
 from .cg.config import CGConfig
 from .io import open_run
 from .report import cfg_get, figure_section, fmt, write_text
+from .study_config import ProbeConfig
 from screenlib.schema import PASSAGE_THROUGH
 
 G = 9.81
 
 
-@dataclass
-class ProbeConfig:
-    """Where and how a run is probed.  Times in s, lengths in m (screen coordinates)."""
-    t_start_s: float | None = None   # None: the second half of the run (io.Run.window)
-    t_end_s: float | None = None     # None: the last frame
-    stride: int = 1                  # every n-th frame of the window
-    x_window_m: tuple | None = None  # probe window along the flow; None: the whole strip
-    n_x_windows: int = 1             # > 1: runs not periodic along x are probed in this many
-                                     # windows along the plate (h and <V> vary along the screen)
-    dz_m: float = 0.5e-3             # profile spacing
-    z_max_m: float = 0.0             # 0: up to the highest particle + one large diameter
-    min_phi: float = 0.05            # rheology only where the bed is (phi above this)
-    fit_min_phi: float = 0.2         # fits across runs: dense points only, and z > width_m (the
-                                     # screen's half-empty kernels bias phi there, docs/coarse-graining.md)
-    bed_method: str = "threshold"    # bed depth definition (postproc.scaling.bed_depth)
-    fit_partition: bool = True       # fit k_t of the chapter-4 model to tau(z)
-    # the CG settings (postproc.cg.config): kernel width 5 mm (the large diameter), cut-off
-    # RHEOLOGY_CUTOFF = 4w (shear rates: 0.2 % bias, 4 % at the views' 3w), kinetic reference
-    # "view", line rule "auto" (the exact split rule on profiles); docs/coarse-graining.md
-    cg: CGConfig = field(default_factory=CGConfig.for_rheology)
-
-    @property
-    def width_m(self):
-        """The CG kernel width [m] (cg.width)."""
-        return self.cg.width
+# ProbeConfig: the probe's settings, their flags and checks (postproc/study_config.py)
 
 
 class RunAnalysis:
