@@ -35,7 +35,7 @@ def _common(p):
 def _positive(p, flag, **kw):
     """A float flag checked positive by _guard (postproc.options.check_args), default None."""
     from .options import add_check
-    act = p.add_argument(flag, type=float, default=None, **kw)
+    act = p.add_argument(flag, type=float, **{"default": None, **kw})
     add_check(p, act.dest, flag, {"positive": True})
 
 

@@ -124,7 +124,7 @@ def _side_camera(pl, x0, x1, ztop, up):
 
 
 def cmd_snapshot(a):
-    out, info = snapshot(a.run, a.out, frame=a.frame, field=a.field, component=a.component, width=a.width)
+    out, info = snapshot(a.run, a.out, frame=a.frame, field=a.field, component=a.component, width=a.cg_width)
     print("%s: frame t = %.4g s, %d particles, %s %.4g..%.4g" % (
         out, info["time"], info["particles"], info["field"], *info["range"]))
     return 0
@@ -137,12 +137,11 @@ def add_parser(sub):
     q.add_argument("--frame", type=int, default=-1, help="frame index (default -1, the last)")
     q.add_argument("--field", default="volume_fraction", help="CG field of the lower panel")
     q.add_argument("--component", type=int, default=None, help="component of a vector/tensor field")
-    q.add_argument("--width", type=float, default=5e-3, help="CG kernel width [m]")
+    from .cli import _positive
+    _positive(q, "--width", dest="cg_width", default=5e-3, help="CG kernel width [m] (default 0.005)")
 
     def run(a):
         from .cli import _guard
-        a.cutoff = 3.0
-        a.cg_width, a.cg_cutoff = a.width, a.cutoff      # checked by _guard
         return _guard(cmd_snapshot, a, out_is_file=True)
     q.set_defaults(func=run)
 
