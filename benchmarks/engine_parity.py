@@ -285,65 +285,97 @@ def cmd_compare(a):
 
 
 def cmd_levers(a):
-    """Speed against accuracy of single-lever runs: each against the mean and the seed scatter
-    of the base runs (same scene, same engine), and its wall time against theirs."""
+    """Single-lever runs of one scene against the base runs (same scene, same engine: mean and
+    seed scatter, wall time) and, when given, against the reference engine's runs."""
     import glob
-    base = [measure(p, a.t0) for p in sorted(glob.glob(a.base))]
+    from screenlib.schema import read_status
+
+    def finished(pattern):
+        return [p for p in sorted(glob.glob(pattern)) if read_status(p) == "finished"]
+    base = [measure(p, a.t0) for p in finished(a.base)]
     if len(base) < 2:
         raise SystemExit("engine_parity levers: need at least two base runs for a scatter, found %d" % len(base))
+    ref = [measure(p, a.t0) for p in finished(a.reference)] if a.reference else []
     lev = []
-    for p in sorted(glob.glob(a.runs)):
-        from screenlib.schema import read_status
-        if read_status(p) != "finished":
-            continue
+    for p in finished(a.runs):
         r = measure(p, a.t0)
-        r["label"] = p.split(os.sep)[-4] if len(p.split(os.sep)) >= 4 else p
+        r["label"] = os.path.relpath(p, a.levers_root).split(os.sep)[0]
         import h5py
         with h5py.File(p, "r") as f:
             cfg = json.loads(f.attrs["config"])
-        r["dt"] = None
         r["lever"] = {"G": cfg["material"]["particle_shear_modulus_pa"], "dt_safety": cfg["time"]["dt_safety"],
                       "mesh_max_pitches": cfg.get("liggghts", {}).get("mesh_max_pitches"),
-                      "skin_fraction": cfg.get("liggghts", {}).get("skin_fraction")}
+                      "skin_fraction": cfg.get("liggghts", {}).get("skin_fraction"),
+                      "method": cfg["vibration"]["method"], "rolling": cfg["material"]["rolling_model"],
+                      "e_pp": cfg["material"]["restitution_pp"], "e_ps": cfg["material"]["restitution_ps"]}
         lev.append(r)
     wall0 = np.nanmean([r.get("wall_min", np.nan) for r in base])
-    lines = ["# LIGGGHTS's levers: speed against accuracy", "",
-             "Written by `benchmarks/engine_parity.py levers --t0 %g` on %s.  Base: %d runs (seeds %s) of "
-             "the full screen's stated base case; each lever run (seed 1) changes one setting.  Speed: "
-             "its wall time against the base runs' mean (%.1f min; runs side by side with another "
-             "run on the other core).  Accuracy: per measure, the largest |lever - base mean| over the "
-             "45 mm windows with a bed, in units of the base seed scatter s (a value above 2 is beyond "
-             "the scatter); profiles: the rms difference over z against the rms scatter." % (
-                 a.t0, time.strftime("%Y-%m-%d %H:%M"), len(base), ",".join(str(r["seed"]) for r in base), wall0), "",
-             "| lever | G [Pa] | dt / PWave | mesh pitches | skin / d_s | wall [min] | speed-up | h | <V> | fines through | phi(z) rms / s | u_x(z) rms / s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     bed = np.array(stats([r["h_over_d"] for r in base])[0]) > 0.05
-    out = []
-    for r in lev:
-        row = {"label": r["label"], "lever": r["lever"], "wall_min": r.get("wall_min")}
+
+    def distance(r, group):
+        """Per measure: the largest |r - mean(group)| over the windows, in units of the group's
+        seed scatter; profiles: rms difference over z / rms scatter (largest of the positions)."""
+        row = {}
         for key in ("h_over_d", "V", "passage_small"):
-            m, sd = stats([b[key] for b in base])
-            d = np.abs(np.array(r[key], float) - m)
+            m, sd = stats([b[key] for b in group])
             with np.errstate(invalid="ignore", divide="ignore"):
-                z = d / np.where(sd > 0, sd, np.nan)
+                z = np.abs(np.array(r[key], float) - m) / np.where(sd > 0, sd, np.nan)
             row[key] = float(np.nanmax(z[bed])) if np.any(np.isfinite(z[bed])) else float("nan")
         for q in ("phi", "u_x"):
             vals = []
-            for key in base[0]["profiles"]:
-                m, sd = stats([b["profiles"][key][q] for b in base])
-                mk = stats([b["profiles"][key]["phi"] for b in base])[0] > 0.05
+            for key in group[0]["profiles"]:
+                m, sd = stats([b["profiles"][key][q] for b in group])
+                mk = stats([b["profiles"][key]["phi"] for b in group])[0] > 0.05
                 dd = np.array(r["profiles"][key][q], float)[mk] - m[mk]
                 vals.append(float(np.sqrt(np.nanmean(dd ** 2)) / max(np.sqrt(np.nanmean(sd[mk] ** 2)), 1e-12)))
             row[q] = max(vals)
-        out.append(row)
+        return row
+
+    def means(r):
+        return "h/d %.2f, <V> %.3f" % (float(np.nanmean(np.array(r["h_over_d"])[bed][:4])),
+                                        float(np.nanmean(np.array(r["V"])[bed][:4])))
+    lines = ["# %s" % a.title, "",
+             "Written by `benchmarks/engine_parity.py levers --t0 %g --base %s --runs %s%s` on %s.  Base: %d "
+             "runs (seeds %s, mean wall %.1f min); each lever run (seed 1) changes one setting.  Speed-up: "
+             "the base runs' mean wall time over the lever run's (runs side by side with another run on "
+             "the other core).  Accuracy: per measure, the largest |lever - mean| over the 45 mm windows "
+             "with a bed, in units of the seed scatter s of the base runs (above ~2: beyond the scatter); "
+             "profiles phi(z), u_x(z): rms difference over z / rms scatter, the largest of three positions.%s" % (
+                 a.t0, os.path.relpath(a.base, ROOT), os.path.relpath(a.runs, ROOT),
+                 (" --reference %s" % os.path.relpath(a.reference, ROOT)) if a.reference else "",
+                 time.strftime("%Y-%m-%d %H:%M"), len(base), ",".join(str(r["seed"]) for r in base), wall0,
+                 ("  Against the reference (%d runs of the other engine): the same distances in units of its "
+                  "scatter; the base itself is listed first." % len(ref)) if ref else ""), "",
+             "| run | setting | wall [min] | speed-up | mean h/d, <V> (first 4 windows) | vs base: h | <V> | fines | phi(z) | u_x(z) |%s" % (
+                 " vs reference: h | <V> | phi(z) | u_x(z) |" if ref else ""),
+             "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|---|---|" if ref else "")]
+    out = []
+    rows = [("base mean", "", None)] + [(r["label"], r, r) for r in lev]
+    for label, r, _ in rows:
+        if r == "":
+            if ref:
+                m = {k: np.mean([b[k] for b in base], axis=0).tolist() for k in ("h_over_d", "V", "passage_small")}
+                m["profiles"] = {key: {q: np.mean([b["profiles"][key][q] for b in base], axis=0).tolist()
+                                       for q in ("phi", "u_x")} for key in base[0]["profiles"]}
+                dr = distance(m, ref)
+                lines.append("| base mean (%d seeds) | the defaults | %.1f | 1.00x | %s | - | - | - | - | - | %.1f | %.1f | %.1f | %.1f |" % (
+                    len(base), wall0, means(m), dr["h_over_d"], dr["V"], dr["phi"], dr["u_x"]))
+            continue
+        d = distance(r, base)
         lv = r["lever"]
-        lines.append("| %s | %.3g | %.2f | %s | %s | %.1f | %.2fx | %.1f | %.1f | %.1f | %.1f | %.1f |" % (
-            r["label"], lv["G"], lv["dt_safety"], lv["mesh_max_pitches"], lv["skin_fraction"],
-            r.get("wall_min", float("nan")), wall0 / r.get("wall_min", float("nan")), row["h_over_d"], row["V"],
-            row["passage_small"], row["phi"], row["u_x"]))
-    with open(os.path.join(ROOT, "docs", "engines-levers.md"), "w") as fh:
+        setting = ", ".join("%s %s" % (k, v) for k, v in lv.items())
+        cells = "| %s | %s | %.1f | %.2fx | %s | %.1f | %.1f | %.1f | %.1f | %.1f |" % (
+            label, setting, r.get("wall_min", float("nan")), wall0 / r.get("wall_min", float("nan")), means(r),
+            d["h_over_d"], d["V"], d["passage_small"], d["phi"], d["u_x"])
+        if ref:
+            dr = distance(r, ref)
+            cells += " %.1f | %.1f | %.1f | %.1f |" % (dr["h_over_d"], dr["V"], dr["phi"], dr["u_x"])
+            d["vs_reference"] = dr
+        lines.append(cells)
+        out.append({"label": label, "lever": lv, "wall_min": r.get("wall_min"), "vs_base": d})
+    with open(a.page, "w") as fh:
         fh.write("\n".join(lines) + "\n")
-    with open(os.path.join(ROOT, "docs", "engines-levers.json"), "w") as fh:
+    with open(os.path.splitext(a.page)[0] + ".json", "w") as fh:
         json.dump(out, fh, default=float)
     print("\n".join(lines))
 
@@ -367,6 +399,10 @@ def main():
     lv.add_argument("--t0", type=float, default=1.5)
     lv.add_argument("--base", default=os.path.join(ROOT, "runs", "parity", "liggghts", "full_s*", "*.h5"))
     lv.add_argument("--runs", default=os.path.join(ROOT, "runs", "levers", "*", "liggghts", "full_s1", "*.h5"))
+    lv.add_argument("--reference", default="", help="runs of the other engine (same scene), e.g. runs/parity/yade/full_s*/*.h5")
+    lv.add_argument("--levers-root", default=os.path.join(ROOT, "runs", "levers"))
+    lv.add_argument("--page", default=os.path.join(ROOT, "docs", "engines-levers.md"))
+    lv.add_argument("--title", default="LIGGGHTS's levers on the full screen: speed against accuracy")
     a = ap.parse_args()
     return {"run": cmd_run, "compare": cmd_compare, "levers": cmd_levers}[a.cmd](a)
 
