@@ -136,6 +136,7 @@ def measure(path, t0):
             r["wall_min"] = rows[-1]["wall_s"] / 60
         r["t_last"] = float(run.times[-1])
         r["seed"] = run.config["feed"]["seed"]
+        r["steps"] = int(round(r["t_last"] / float(run.dt)))
     finally:
         run.close()
     return r
@@ -296,18 +297,23 @@ def cmd_levers(a):
     if len(base) < 2:
         raise SystemExit("engine_parity levers: need at least two base runs for a scatter, found %d" % len(base))
     ref = [measure(p, a.t0) for p in finished(a.reference)] if a.reference else []
-    lev = []
-    for p in finished(a.runs):
-        r = measure(p, a.t0)
-        r["label"] = os.path.relpath(p, a.levers_root).split(os.sep)[0]
-        import h5py
-        with h5py.File(p, "r") as f:
-            cfg = json.loads(f.attrs["config"])
-        r["lever"] = {"G": cfg["material"]["particle_shear_modulus_pa"], "dt_safety": cfg["time"]["dt_safety"],
+    import h5py
+
+    def settings(cfg):
+        return {"G": cfg["material"]["particle_shear_modulus_pa"], "dt_safety": cfg["time"]["dt_safety"],
                       "mesh_max_pitches": cfg.get("liggghts", {}).get("mesh_max_pitches"),
                       "skin_fraction": cfg.get("liggghts", {}).get("skin_fraction"),
                       "method": cfg["vibration"]["method"], "rolling": cfg["material"]["rolling_model"],
                       "e_pp": cfg["material"]["restitution_pp"], "e_ps": cfg["material"]["restitution_ps"]}
+    with h5py.File(finished(a.base)[0], "r") as f:
+        base_set = settings(json.loads(f.attrs["config"]))
+    lev = []
+    for p in finished(a.runs):
+        r = measure(p, a.t0)
+        r["label"] = os.path.relpath(p, a.levers_root).split(os.sep)[0]
+        with h5py.File(p, "r") as f:
+            r["lever"] = settings(json.loads(f.attrs["config"]))
+        r["changed"] = {k: v for k, v in r["lever"].items() if base_set.get(k) != v}
         lev.append(r)
     wall0 = np.nanmean([r.get("wall_min", np.nan) for r in base])
     bed = np.array(stats([r["h_over_d"] for r in base])[0]) > 0.05
@@ -337,8 +343,9 @@ def cmd_levers(a):
     lines = ["# %s" % a.title, "",
              "Written by `benchmarks/engine_parity.py levers --t0 %g --base %s --runs %s%s` on %s.  Base: %d "
              "runs (seeds %s, mean wall %.1f min); each lever run (seed 1) changes one setting.  Speed-up: "
-             "the base runs' mean wall time over the lever run's (runs side by side with another run on "
-             "the other core).  Accuracy: per measure, the largest |lever - mean| over the 45 mm windows "
+             "the base runs' mean wall time over the lever run's; the runs shared the machine with other "
+             "runs and tests in different amounts, so this column is indicative only; `steps` (the time "
+             "steps the run took) is exact.  Accuracy: per measure, the largest |lever - mean| over the 45 mm windows "
              "with a bed, in units of the seed scatter s of the base runs (above ~2: beyond the scatter); "
              "profiles phi(z), u_x(z): rms difference over z / rms scatter, the largest of three positions.%s" % (
                  a.t0, os.path.relpath(a.base, ROOT), os.path.relpath(a.runs, ROOT),
@@ -346,9 +353,10 @@ def cmd_levers(a):
                  time.strftime("%Y-%m-%d %H:%M"), len(base), ",".join(str(r["seed"]) for r in base), wall0,
                  ("  Against the reference (%d runs of the other engine): the same distances in units of its "
                   "scatter; the base itself is listed first." % len(ref)) if ref else ""), "",
-             "| run | setting | wall [min] | speed-up | mean h/d, <V> (first 4 windows) | vs base: h | <V> | fines | phi(z) | u_x(z) |%s" % (
+             "| run | setting | wall [min] | speed-up (wall) | steps | mean h/d, <V> (first 4 windows) | vs base: h | <V> | fines | phi(z) | u_x(z) |%s" % (
                  " vs reference: h | <V> | phi(z) | u_x(z) |" if ref else ""),
-             "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|---|---|" if ref else "")]
+             "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|---|---|---|" if ref else "")]
+    steps0 = np.mean([r["steps"] for r in base])
     out = []
     rows = [("base mean", "", None)] + [(r["label"], r, r) for r in lev]
     for label, r, _ in rows:
@@ -358,14 +366,14 @@ def cmd_levers(a):
                 m["profiles"] = {key: {q: np.mean([b["profiles"][key][q] for b in base], axis=0).tolist()
                                        for q in ("phi", "u_x")} for key in base[0]["profiles"]}
                 dr = distance(m, ref)
-                lines.append("| base mean (%d seeds) | the defaults | %.1f | 1.00x | %s | - | - | - | - | - | %.1f | %.1f | %.1f | %.1f |" % (
-                    len(base), wall0, means(m), dr["h_over_d"], dr["V"], dr["phi"], dr["u_x"]))
+                lines.append("| base mean (%d seeds) | the defaults | %.1f | 1.00x | %d | %s | - | - | - | - | - | %.1f | %.1f | %.1f | %.1f |" % (
+                    len(base), wall0, steps0, means(m), dr["h_over_d"], dr["V"], dr["phi"], dr["u_x"]))
             continue
         d = distance(r, base)
         lv = r["lever"]
-        setting = ", ".join("%s %s" % (k, v) for k, v in lv.items())
-        cells = "| %s | %s | %.1f | %.2fx | %s | %.1f | %.1f | %.1f | %.1f | %.1f |" % (
-            label, setting, r.get("wall_min", float("nan")), wall0 / r.get("wall_min", float("nan")), means(r),
+        setting = ", ".join("%s %s (was %s)" % (k, v, base_set.get(k)) for k, v in r["changed"].items()) or "-"
+        cells = "| %s | %s | %.1f | %.2fx | %d | %s | %.1f | %.1f | %.1f | %.1f | %.1f |" % (
+            label, setting, r.get("wall_min", float("nan")), wall0 / r.get("wall_min", float("nan")), r["steps"], means(r),
             d["h_over_d"], d["V"], d["passage_small"], d["phi"], d["u_x"])
         if ref:
             dr = distance(r, ref)

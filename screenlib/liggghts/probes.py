@@ -31,7 +31,8 @@ def _instance(cfg, dt, box, plate=None, periodic="f f f"):
     work = tempfile.mkdtemp(prefix="screenflow-lig-probe-")
     lm = L.Liggghts(os.path.join(work, "screen.txt"), library=cfg.liggghts.library)
     lines = ["atom_style granular", "atom_modify map array", "boundary %s" % periodic, "newton off",
-             "communicate single vel yes", "units si", "hard_particles yes",
+             "communicate single vel yes", "units si", "hard_particles yes"] + (
+                 ["soft_particles yes"] if 2 * cfg.material.particle_shear_modulus_pa * (1 + cfg.material.particle_poisson) < 5e6 else []) + [
              "region domain block %r %r %r %r %r %r units box" % box, "create_box 2 domain",
              "neighbor %r bin" % (0.25 * cfg.feed.d_small_m), "neigh_modify delay 0"]
     lines += material_lines(cfg, dt)

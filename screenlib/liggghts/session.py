@@ -206,15 +206,15 @@ class Session:
             # that starts empty (the feed only) stops at its first run ("bin size = 0.0")
             out += ["atom_style granular", "atom_modify map array sort 1000 %r" % fd.d_large_m, "boundary %s %s %s" % (px, py, "f" if lay.periodic_x else "m"),
                     "newton off", "communicate single vel yes", "units si"]
+        # LIGGGHTS refuses E > 1e9 Pa (the steel) and E < 5e6 Pa (softened beads) without these
+        flags = (["hard_particles yes"] if max(Ep, Es) > 1e9 else []) + (["soft_particles yes"] if min(Ep, Es) < 5e6 else [])
         if restart is None:
-            if max(Ep, Es) > 1e9:
-                out.append("hard_particles yes")   # LIGGGHTS refuses E > 1e9 Pa without it
+            out += flags
             out += ["region domain block %r %r %r %r %r %r units box" % (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]),
                     "create_box 2 domain"]
         else:
             out += ["read_restart %s" % restart, "newton off", "communicate single vel yes"]   # not in a restart file
-            if max(Ep, Es) > 1e9:
-                out.append("hard_particles yes")
+            out += flags
         skin = cfg.liggghts.skin_fraction * fd.d_small_m
         out += ["neighbor %r bin" % skin, "neigh_modify delay 0"]
         out += material_lines(cfg, self.dt)
