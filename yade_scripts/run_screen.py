@@ -173,6 +173,11 @@ def run_liggghts(cfg, a, path):
         except BaseException as e:
             if sess.writer is not None:
                 sess.writer.set_status("failed: %s: %s" % (type(e).__name__, str(e).splitlines()[0] if str(e) else ""))
+            if sess.mpi is not None:        # say it, then end every rank (no rank left waiting)
+                import traceback
+                traceback.print_exc()
+                sys.stderr.flush()
+                sess.mpi.abort(1)
             raise
         mb = sess.mass_balance()
         sess.writer.set_status("finished")

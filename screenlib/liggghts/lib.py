@@ -55,6 +55,10 @@ class MPI:
     def barrier(self):
         self.lib.MPI_Barrier(self.comm)
 
+    def abort(self, code=1):
+        """End every rank (an error on one rank would leave the others waiting in a collective)."""
+        self.lib.MPI_Abort(self.comm, int(code))
+
     def finalize(self):
         flag = ctypes.c_int(0)
         self.lib.MPI_Finalized(ctypes.byref(flag))

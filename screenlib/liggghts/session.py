@@ -210,6 +210,11 @@ class Session:
         flags = (["hard_particles yes"] if max(Ep, Es) > 1e9 else []) + (["soft_particles yes"] if min(Ep, Es) < 5e6 else [])
         if restart is None:
             out += flags
+            if cfg.time.ranks > 1:
+                # the ranks split the deck across its width: the bed is deep at the feed end and
+                # thin at the discharge, so a split along x left one rank with nearly every bead
+                # (measured: 2 ranks as slow as 1 on the full screen's first 0.6 s)
+                out.append("processors 1 %d 1" % cfg.time.ranks)
             out += ["region domain block %r %r %r %r %r %r units box" % (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]),
                     "create_box 2 domain"]
         else:
@@ -334,7 +339,7 @@ class Session:
             cols = [tag[:, None].astype(float), rad[:, None], x, v]
             if full:
                 cols += [lm.atom_vector("rmass")[:, None], lm.atom_array("omega")]
-            g = self.mpi.allgather_rows(np.hstack(cols) if len(tag) else np.zeros((0, 14 if full else 8)))
+            g = self.mpi.allgather_rows(np.hstack(cols) if len(tag) else np.zeros((0, 12 if full else 8)))
             order = np.argsort(g[:, 0], kind="stable")
             g = g[order]
             tag, rad, x, v = g[:, 0].astype(np.int64), g[:, 1], g[:, 2:5], g[:, 5:8]
