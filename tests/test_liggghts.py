@@ -202,3 +202,23 @@ def test_a_liggghts_run_listens_on_no_port(tmp_path):
         time.sleep(0.1)
     assert proc.returncode == 0, proc.stderr.read()[-1000:]
     assert looks > 5 and seen == set()
+
+
+@pytest.mark.skipif(not os.path.exists("/usr/bin/mpirun"), reason="mpirun (openmpi-bin) is not installed")
+def test_two_ranks_give_a_valid_run_with_a_closed_mass_balance(tmp_path):
+    """--ranks 2: the engine child on two MPI ranks (each gathers the same global arrays, rank 0
+    writes): a valid file, the mass balance closed, every bead once; contacts are refused there
+    (one line) until their export works on several ranks."""
+    p = screenflow("run", "examples/small_strip.toml", "--out", tmp_path / "r2", "--set", "engine=liggghts",
+                   "--ranks", "2", "--set", "contacts=false", "--set", "duration_s=0.1")
+    assert p.returncode == 0, p.stdout[-1500:] + p.stderr[-1500:]
+    assert "mass balance ok" in p.stdout and "2 rank(s)" in p.stdout
+    v = screenflow("validate", tmp_path / "r2" / "small_strip.h5")
+    assert v.returncode == 0 and ": ok (" in v.stdout
+    import h5py
+    with h5py.File(tmp_path / "r2" / "small_strip.h5", "r") as f:
+        ids = f["frames"][sorted(f["frames"])[-1]]["particles"]["id"][...]
+        assert len(ids) > 100 and len(np.unique(ids)) == len(ids)
+    q = screenflow("run", "examples/small_strip.toml", "--out", tmp_path / "c", "--set", "engine=liggghts",
+                   "--ranks", "2")
+    assert q.returncode == 2 and "export.contacts" in q.stderr and len(q.stderr.strip().splitlines()) == 1
