@@ -11,8 +11,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOCS = os.path.join(ROOT, "docs")
 PAGES = sorted(glob.glob(os.path.join(DOCS, "*.md")))
 LINK = re.compile(r"\]\(([^)\s]+)\)")
-# docs/study.md quotes the command lines of runs made on the build machine (its owner's to fix)
-MACHINE_PATHS_KNOWN = {"study.md"}
+# pages exempt from the machine-path check (none)
+MACHINE_PATHS_KNOWN = set()
 
 
 def _anchors(path):
