@@ -32,6 +32,7 @@ from . import schema
 from . import timestep as ts
 from .scene_spec import (LARGE, SMALL, GuardStop, Layout, RunState, checkpoint_json,  # noqa: F401
                          config_difference, frame_gravity, gone_from_deck, gravity_period, plan_feed,
+                         reopen_for_resume,
                          guard_message, guard_reason, layout, remove_checkpoints, screen_boxes,
                          screen_triangles, species_table, wrap_shift)
 
@@ -451,24 +452,6 @@ class Session:
         with open(self.perf_path(), "a") as fh:
             fh.write(json.dumps(row) + "\n")
 
-    def _perf_truncate(self, t_max):
-        """Resume: drop the rows written after the checkpoint (they are recomputed)."""
-        import os
-        path = self.perf_path()
-        if not os.path.exists(path):
-            return
-        keep = []
-        with open(path) as fh:
-            for ln in fh:
-                try:
-                    if json.loads(ln)["t"] <= t_max + 1e-12:
-                        keep.append(ln if ln.endswith("\n") else ln + "\n")
-                except (ValueError, KeyError, TypeError):
-                    break          # a torn last line (killed while writing)
-        with open(path + ".tmp", "w") as fh:
-            fh.writelines(keep)
-        os.replace(path + ".tmp", path)
-
     # ---- checkpoints (resume)
     def checkpoint_paths(self):
         import os
@@ -757,20 +740,7 @@ def resume(cfg, out_path, yade, quiet=False):
     if diff is not None:
         raise ConfigError("--resume: the configuration differs from the run's in %s; only "
                           "time.duration_s and time.threads may change" % diff)
-    try:
-        w = schema.RunWriter(out_path, mode="a", xdmf=True)
-    except (OSError, schema.SchemaError, KeyError) as e:
-        raise ConfigError("--resume: the run file %s cannot be continued: %s; move it away and "
-                          "run again without --resume" % (out_path, str(e).splitlines()[0])) from None
-    w.truncate_frames(ck["time"])
-    w.truncate_passage(ck["time"])
-    sess._perf_truncate(ck["time"])
-    times = sorted(float(g.attrs["time"]) for g in w.f["frames"].values())
-    if not times or abs(times[-1] - ck["time"]) > 1e-9:
-        w.close()
-        raise ConfigError("--resume: the run file %s has no frame at the checkpoint time t = %.6g s "
-                          "(last frame %s): it does not belong to this checkpoint" % (
-                              out_path, ck["time"], "t = %.6g s" % times[-1] if times else "none"))
+    w = reopen_for_resume(out_path, sess.perf_path(), ck["time"])
     O = yade.wrapper.Omega()
     O.load(scene_file)
     if O.periodic:

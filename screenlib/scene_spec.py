@@ -344,6 +344,47 @@ def checkpoint_json(out_path):
     return os.path.splitext(out_path)[0] + ".ckpt.json"
 
 
+def perf_truncate(path, t_max):
+    """Resume: drop the performance-log rows written after the checkpoint (they are recomputed);
+    a torn last line (killed while writing) ends the kept rows."""
+    import os
+    if not os.path.exists(path):
+        return
+    keep = []
+    with open(path) as fh:
+        for ln in fh:
+            try:
+                if json.loads(ln)["t"] <= t_max + 1e-12:
+                    keep.append(ln if ln.endswith("\n") else ln + "\n")
+            except (ValueError, KeyError, TypeError):
+                break
+    with open(path + ".tmp", "w") as fh:
+        fh.writelines(keep)
+    os.replace(path + ".tmp", path)
+
+
+def reopen_for_resume(out_path, perf_path, t_ck):
+    """Resume, both engines: reopen the run file (mode "a"), drop the frames, passage rows and
+    perf rows after the checkpoint time t_ck, and check the file ends at the checkpoint's frame.
+    Returns the RunWriter; raises ConfigError (one line) otherwise."""
+    from .config import ConfigError
+    try:
+        w = schema.RunWriter(out_path, mode="a", xdmf=True)
+    except (OSError, schema.SchemaError, KeyError) as e:
+        raise ConfigError("--resume: the run file %s cannot be continued: %s; move it away and "
+                          "run again without --resume" % (out_path, str(e).splitlines()[0])) from None
+    w.truncate_frames(t_ck)
+    w.truncate_passage(t_ck)
+    perf_truncate(perf_path, t_ck)
+    times = sorted(float(g.attrs["time"]) for g in w.f["frames"].values())
+    if not times or abs(times[-1] - t_ck) > 1e-9:
+        w.close()
+        raise ConfigError("--resume: the run file %s has no frame at the checkpoint time t = %.6g s "
+                          "(last frame %s): it does not belong to this checkpoint" % (
+                              out_path, t_ck, "t = %.6g s" % times[-1] if times else "none"))
+    return w
+
+
 def remove_checkpoints(out_path):
     """Delete a finished run's checkpoint sidecar, saved scenes and temporaries (nothing is left
     to resume; the run file holds the result)."""

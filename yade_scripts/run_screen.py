@@ -31,6 +31,21 @@ def parse(argv):
     return p.parse_args(argv)
 
 
+def interrupted(writer, t, path):
+    """Ctrl-C (either engine): the file says so, the frames written are kept; exit code 130."""
+    writer.set_status("failed: interrupted at t = %.6g s" % t)
+    print("run_screen: interrupted at t = %.6g s; frames so far are kept in %s" % (t, path), file=sys.stderr)
+    return 130
+
+
+def guard_stopped(writer, e, t_last, path):
+    """The run guard stopped the run (either engine): one line why, the frames kept; exit code 3."""
+    writer.set_status("failed: " + str(e))
+    print("run_screen: " + str(e), file=sys.stderr, flush=True)
+    print("run_screen: frames up to t = %.6g s are kept in %s" % (t_last, path), file=sys.stderr, flush=True)
+    return 3
+
+
 def restart_without_checkpoint(cfg, path):
     """--resume on a run that has no checkpoint yet: check that the file is this run's (when
     it can still be read), then remove it so that the run starts again from t = 0."""
@@ -107,16 +122,9 @@ def main(argv=None):
         except KeyboardInterrupt:
             sess.O.pause()
             sess._flush_passage()
-            sess.writer.set_status("failed: interrupted at t = %.6g s" % sess.O.time)
-            print("run_screen: interrupted at t = %.6g s; frames so far are kept in %s" % (
-                sess.O.time, path), file=sys.stderr)
-            return 130
+            return interrupted(sess.writer, sess.O.time, path)
         except scene.GuardStop as e:
-            sess.writer.set_status("failed: " + str(e))
-            print("run_screen: " + str(e), file=sys.stderr, flush=True)
-            print("run_screen: frames up to t = %.6g s are kept in %s" % (
-                sess.state.last_frame_time, path), file=sys.stderr, flush=True)
-            return 3
+            return guard_stopped(sess.writer, e, sess.state.last_frame_time, path)
         except BaseException as e:
             sess.writer.set_status("failed: %s: %s" % (type(e).__name__, str(e).splitlines()[0] if str(e) else ""))
             raise
@@ -159,17 +167,10 @@ def run_liggghts(cfg, a, path):
             sess.run()
         except KeyboardInterrupt:
             sess._flush_passage()
-            sess.writer.set_status("failed: interrupted at t = %.6g s" % sess.time)
-            print("run_screen: interrupted at t = %.6g s; frames so far are kept in %s" % (
-                sess.time, path), file=sys.stderr)
-            return 130
+            return interrupted(sess.writer, sess.time, path)
         except scene_spec.GuardStop as e:
             sess._flush_passage()
-            sess.writer.set_status("failed: " + str(e))
-            print("run_screen: " + str(e), file=sys.stderr, flush=True)
-            print("run_screen: frames up to t = %.6g s are kept in %s" % (
-                sess.state.last_frame_time, path), file=sys.stderr, flush=True)
-            return 3
+            return guard_stopped(sess.writer, e, sess.state.last_frame_time, path)
         except BaseException as e:
             if sess.writer is not None:
                 sess.writer.set_status("failed: %s: %s" % (type(e).__name__, str(e).splitlines()[0] if str(e) else ""))

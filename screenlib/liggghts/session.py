@@ -47,7 +47,7 @@ from .. import schema
 from .. import timestep as ts
 from ..scene_spec import (LARGE, SMALL, GuardStop, RunState, checkpoint_json, config_difference,
                           gone_from_deck, guard_message, guard_reason, layout, plan_feed,
-                          species_table, wrap_shift)
+                          reopen_for_resume, species_table, wrap_shift)
 from . import lib as L
 from . import mesh
 
@@ -611,22 +611,6 @@ class Session:
         with open(self.perf_path(), "a") as fh:
             fh.write(json.dumps(row) + "\n")
 
-    def _perf_truncate(self, t_max):
-        path = self.perf_path()
-        if not os.path.exists(path):
-            return
-        keep = []
-        with open(path) as fh:
-            for ln in fh:
-                try:
-                    if json.loads(ln)["t"] <= t_max + 1e-12:
-                        keep.append(ln if ln.endswith("\n") else ln + "\n")
-                except (ValueError, KeyError, TypeError):
-                    break
-        with open(path + ".tmp", "w") as fh:
-            fh.writelines(keep)
-        os.replace(path + ".tmp", path)
-
     # ---- checkpoints
     def checkpoint(self):
         """write_restart (new name each time), then atomically point the JSON at it."""
@@ -684,19 +668,7 @@ class Session:
             raise ConfigError("--resume: the configuration differs from the run's in %s; only "
                               "time.duration_s, time.threads and time.ranks may change" % diff)
         if self.rank == 0:
-            try:
-                w = schema.RunWriter(self.out_path, mode="a", xdmf=True)
-            except (OSError, schema.SchemaError, KeyError) as e:
-                raise ConfigError("--resume: the run file %s cannot be continued: %s; move it away and "
-                                  "run again without --resume" % (self.out_path, str(e).splitlines()[0])) from None
-            w.truncate_frames(ck["time"])
-            w.truncate_passage(ck["time"])
-            self._perf_truncate(ck["time"])
-            times = sorted(float(g.attrs["time"]) for g in w.f["frames"].values())
-            if not times or abs(times[-1] - ck["time"]) > 1e-9:
-                w.close()
-                raise ConfigError("--resume: the run file %s has no frame at the checkpoint time t = %.6g s"
-                                  % (self.out_path, ck["time"]))
+            w = reopen_for_resume(self.out_path, self.perf_path(), ck["time"])
         else:
             w = _NullWriter()
         if self.mpi is not None:        # rank 0's frame count, on every rank
