@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 from .yadeenv import SYSTEM_PYTHON
 
@@ -102,10 +103,19 @@ def run_yade_script(script, args=(), threads=1, stream=True, timeout=None, extra
         return 124
 
 
+def _wait_copier(path, timeout=2.0):
+    """LIGGGHTS's screen reaches its file through a copier (screenlib.liggghts.lib.tty_screen)
+    that writes `path`.done when it has all of it: wait for that, briefly."""
+    end = time.monotonic() + timeout
+    while os.path.exists(path) and not os.path.exists(path + ".done") and time.monotonic() < end:
+        time.sleep(0.02)
+
+
 def liggghts_error(out, cfg):
     """The last ERROR line LIGGGHTS wrote for a run in `out` (its screen file), or None."""
     stem = os.path.splitext(cfg.export.file_name)[0]
     path = os.path.join(out, stem + ".liggghts", "screen.txt")
+    _wait_copier(path)
     try:
         with open(path, errors="replace") as fh:
             errs = [ln.strip() for ln in fh if ln.strip().startswith("ERROR")]

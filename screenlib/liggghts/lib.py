@@ -5,15 +5,65 @@ process (error->all calls exit / MPI_Abort): an error cannot be caught in Python
 scene is validated before it is built (screenlib.config), the screen output goes to a file
 (`screen`), and the launcher reads the last ERROR line from it when the child dies.  Passing
 "-screen none" crashes LIGGGHTS 3.8 when it reads an STL (meshtrifile writes to the screen).
+An error found on one process (error->one: a bad mesh, a lost atom) calls MPI_Abort, which
+ends the process before stdio flushes a file: LIGGGHTS writes to a pseudo-terminal instead
+(line-buffered, so each line leaves the process when it ends), and a copier process of its own
+session (`tty_screen`) appends what arrives to the screen file until the engine is gone.
 """
 from __future__ import annotations
 
 import ctypes
 import os
+import subprocess
+import sys
 
 import numpy as np
 
 DEFAULT_LIBRARY = "libliggghts.so.3"
+
+
+# the copier: pty master (fd argv[1]) -> screen file (argv[2]) until every writer is gone;
+# then argv[2] + ".done" says the file is complete
+_COPIER = """import os, sys
+fd, path = int(sys.argv[1]), sys.argv[2]
+with open(path, "ab", buffering=0) as out:
+    while True:
+        try:
+            b = os.read(fd, 65536)
+        except OSError:
+            break
+        if not b:
+            break
+        out.write(b)
+open(path + ".done", "w").close()
+"""
+
+
+def tty_screen(path):
+    """The file name LIGGGHTS should write its screen to so that nothing is lost on an abort:
+    a pseudo-terminal whose output a copier process appends to `path` (emptied first), or
+    `path` itself where no pseudo-terminal can be had."""
+    open(path, "wb").close()
+    try:
+        os.remove(path + ".done")
+    except OSError:
+        pass
+    try:
+        import tty
+        master, slave = os.openpty()
+        tty.setraw(slave)                   # bytes as written: no CR added, no echo
+        name = os.ttyname(slave)
+        subprocess.Popen([sys.executable or "/usr/bin/python3", "-s", "-c", _COPIER, str(master), path],
+                         pass_fds=(master,), start_new_session=True, close_fds=True,
+                         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except (OSError, ImportError, ValueError):
+        return path
+    os.close(master)
+    _KEEP.append(slave)                     # open until this process ends (then: EOF)
+    return name
+
+
+_KEEP = []
 
 
 class LiggghtsError(RuntimeError):
@@ -102,7 +152,7 @@ class Liggghts:
         L.lammps_close.argtypes = [ctypes.c_void_p]
         self.screen = os.path.abspath(screen)
         self.mpi = mpi
-        args = [b"liggghts", b"-log", log.encode(), b"-screen", self.screen.encode()]
+        args = [b"liggghts", b"-log", log.encode(), b"-screen", tty_screen(self.screen).encode()]
         argv = (ctypes.c_char_p * len(args))(*args)
         self.h = ctypes.c_void_p()
         if mpi is None:

@@ -59,6 +59,35 @@ def wall_triangles(cfg, lay):
     return np.concatenate(parts) + np.array([lay.ox, 0.0, lay.oz])
 
 
+# LIGGGHTS's default `curvature` of fix mesh/surface (its doc, "Default"): no element may have an
+# angle below it, or the mesh is refused ("Bad mesh, cannot continue") at the run's set-up
+LIGGGHTS_CURVATURE_DEG = 0.256235
+
+
+def min_angle_deg(tris):
+    """The smallest interior angle [deg] over triangles (n, 3, 3); 180 for none."""
+    t = np.asarray(tris, float).reshape(-1, 3, 3)
+    if not len(t):
+        return 180.0
+    best = 180.0
+    for k in range(3):
+        u = t[:, (k + 1) % 3] - t[:, k]
+        v = t[:, (k + 2) % 3] - t[:, k]
+        c = np.sum(u * v, 1) / (np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1))
+        best = min(best, float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))).min()))
+    return best
+
+
+def curvature_keyword(tris, tolerant=False):
+    """The mesh/surface keyword that lets LIGGGHTS accept these triangles: "" when their
+    smallest angle is above the default curvature, else a curvature of half that angle (long
+    thin plate triangles: a 450 x 1 mm row is 0.13 deg); " curvature_tolerant yes" if asked."""
+    if tolerant:
+        return " curvature_tolerant yes"
+    a = min_angle_deg(tris)
+    return "" if a > LIGGGHTS_CURVATURE_DEG else " curvature %.6g" % (0.5 * a)
+
+
 def write_stl(path, tris, name="screen"):
     """An ASCII STL of triangles (n, 3, 3) (LIGGGHTS 3.8 reads ASCII STL)."""
     tris = np.asarray(tris, float)

@@ -185,6 +185,8 @@ class Session:
         if self.mpi is not None:
             self.mpi.barrier()
         self.n_plate, self.n_walls = len(plate), len(walls)
+        tol = cfg.liggghts.curvature_tolerant
+        self.curvature = {"plate": mesh.curvature_keyword(plate, tol), "walls": mesh.curvature_keyword(walls, tol)}
 
     def _model(self):
         return contact_model(self.cfg)
@@ -235,13 +237,12 @@ class Session:
         else:
             gn = float(np.linalg.norm(g))
             out.append("fix grav all gravity %r vector %r %r %r" % (gn, *(float(c) / gn for c in g)))
-        curv = " curvature_tolerant yes" if cfg.liggghts.curvature_tolerant else ""
         meshes = ["plate"]
         out.append("fix plate all mesh/surface file %s type %d%s" % (
-            os.path.join(self.workdir, "plate.stl"), SCREEN_TYPE, curv))
+            os.path.join(self.workdir, "plate.stl"), SCREEN_TYPE, self.curvature["plate"]))
         if self.n_walls:
             out.append("fix walls all mesh/surface file %s type %d%s" % (
-                os.path.join(self.workdir, "walls.stl"), SCREEN_TYPE, curv))
+                os.path.join(self.workdir, "walls.stl"), SCREEN_TYPE, self.curvature["walls"]))
             meshes.append("walls")
         out.append("fix wall all wall/gran %s mesh n_meshes %d meshes %s%s" % (
             self._model(), len(meshes), " ".join(meshes), model_settings(cfg)))
