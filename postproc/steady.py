@@ -230,11 +230,41 @@ def drift(t, y, T, omega=None):
     scale = max(float(np.max(np.abs(y))), 1e-300)
     if ss <= (1e-12 * scale) ** 2 * n:             # an exact fit: no scatter to speak of
         return float(coef[1] * T), 0.0, n
-    r1 = float(np.clip((e[1:] @ e[:-1]) / ss, 0.0, 0.9))
-    n_eff = n * (1.0 - r1) / (1.0 + r1)
+    n_eff = effective_n(e)
     s2 = ss / max(n_eff - p, 1.0)
     cov = s2 * np.linalg.inv(X.T @ X)
     return float(coef[1] * T), float(math.sqrt(max(cov[1, 1], 0.0)) * T), n
+
+
+def effective_n(residuals):
+    """The effective number of independent values of a series of residuals with lag-1
+    autocorrelation r1 (clipped to [0, 0.9]): n (1 - r1) / (1 + r1) (Santer et al. 2000,
+    J. Geophys. Res. 105, 7337, eq. 6)."""
+    e = np.asarray(residuals, float)
+    n = e.size
+    ss = float(e @ e)
+    if n < 2 or ss <= 0:
+        return float(n)
+    r1 = float(np.clip((e[1:] @ e[:-1]) / ss, 0.0, 0.9))
+    return n * (1.0 - r1) / (1.0 + r1)
+
+
+def mean_se(y):
+    """(mean, its standard error, frames used) of a time series y (nan values left out): the
+    standard error s / sqrt(n_eff) with s the standard deviation (ddof 1) and n_eff the
+    effective number of frames of its lag-1 autocorrelated values (effective_n, as drift()
+    uses).  nan SE with fewer than 2 finite values; 0 for a constant series."""
+    y = np.asarray(y, float)
+    y = y[np.isfinite(y)]
+    n = y.size
+    if n == 0:
+        return math.nan, math.nan, 0
+    m = float(np.mean(y))
+    if n < 2:
+        return m, math.nan, 1
+    e = y - m
+    s = math.sqrt(float(e @ e) / (n - 1))
+    return m, s / math.sqrt(max(effective_n(e), 1.0)), n
 
 
 def vibration_omega(times, f_hz, T):

@@ -183,7 +183,7 @@ def make_run(path, kind="strip", *, bed=_DEFAULT, n_frames=4, times=_DEFAULT, a=
              species=None, periodic=_DEFAULT, screen_origin=SCREEN_ORIGIN, displacement=(0.0, 0.0, 0.0),
              bed_offset=(0.0, 0.0, 0.0), wall_contacts=0, passage=_DEFAULT, fed=_DEFAULT, name=None,
              vibration=(4.0, 1e-3), config=None, gravity=(4.15, 0.0, -8.89), dt=1e-6, xdmf=False,
-             empty_first=False, status="finished", present=None, ux=None):
+             empty_first=False, status="finished", present=None, ux=None, screen_velocity=(0.0, 0.0, 0.0)):
     """Write a synthetic run file of known physics and return its path (str).
 
     The bed: a simple-cubic lattice (spacing a, radius r: phi = pi/6 when a = 2r) of
@@ -207,7 +207,8 @@ def make_run(path, kind="strip", *, bed=_DEFAULT, n_frames=4, times=_DEFAULT, a=
     present: f(t) in [0, 1], the fraction of the bed in the frame at time t: the first
     round(f N) beads of a fill order that takes the same share of every lattice column along x,
     bottom layer first (a bed that deepens evenly: inventory and h(x) proportional to f, one
-    bead per column at most off); ux: g(t) [m/s], added to every bead's x velocity at time t."""
+    bead per column at most off); ux: g(t) [m/s], added to every bead's x velocity at time t;
+    screen_velocity: the screen's rigid velocity stored in every frame (screen/velocity) [m/s]."""
     from screenlib import schema
     if kind not in _KIND_DEFAULTS:
         raise ValueError("kind must be one of %s, got %r" % (sorted(_KIND_DEFAULTS), kind))
@@ -314,7 +315,7 @@ def make_run(path, kind="strip", *, bed=_DEFAULT, n_frames=4, times=_DEFAULT, a=
                 c["point"][:] = p["pos"][:m] - (0, 0, r)
                 c["force"][:] = (0, 0, 1e-3 * (k + 1))
                 c["branch1"][:] = (0, 0, -r)
-            screen = {"displacement": disp, "velocity": np.zeros(3)}
+            screen = {"displacement": disp, "velocity": np.asarray(screen_velocity, float)}
             w.write_frame(float(t), 1000 * (k + 1), p, c, screen=screen,
                           fed=None if d["fed"] is None else list(d["fed"]))
         flush(np.inf)

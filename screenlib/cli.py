@@ -7,6 +7,7 @@
     screenflow study RUNS... --out DIR         the study report (postproc.cli)
     screenflow bedprofile RUN.h5               depth, <V> and passage along x (postproc.bedprofile)
     screenflow steady RUN.h5 [REPLICA.h5 ...]  when the run became steady (postproc.steady)
+    screenflow slip RUN.h5                     the slip at the deck, basal and seated beads (postproc.slip)
     screenflow xdmf RUN.h5                     RUN.xdmf: open the raw run in ParaView (screenlib.xdmf)
     screenflow snapshot RUN.h5 --out x.png     a picture of one frame (postproc.snapshot)
 
@@ -128,6 +129,7 @@ COMMANDS = (
     ("study", "postproc.cli", "add_study_parser"),
     ("bedprofile", "postproc.bedprofile", "add_parser"),
     ("steady", "postproc.steady", "add_parser"),
+    ("slip", "postproc.slip", "add_parser"),
     ("xdmf", "screenlib.xdmf", "add_parser"),
     ("snapshot", "postproc.snapshot", "add_parser"),
 )
