@@ -33,7 +33,8 @@ Definitions (SlipConfig holds every default):
   m at rest, 1e-5 - 5e-5 m in impacts of 0.2-1 m/s, geometry.plate_grid_boxes).  Per window: the
   fraction of its holes (centre in the window) holding one, the seated beads' x velocity
   relative to the deck, and their residence: episodes of one bead in one hole in consecutive
-  frames (by particle id), resolved to the frame spacing;
+  frames (by particle id), resolved to the frame spacing; and how deep the basal beads whose
+  centre is over a hole sit (`over_hole`: quantiles of their centre heights, against the seat);
 * every per-frame quantity is a time series over the window (`series`); its window mean carries
   a standard error that allows for lag-1 autocorrelation (steady.mean_se), and its drift over
   the window (steady.drift, with the vibration terms when the frames resolve them) says how it
@@ -60,6 +61,9 @@ from .options import opt
 # rest overlap of a seated bead, from the Hertz overlaps noted at geometry.plate_grid_boxes
 SEAT_TOLERANCE = 1e-4          # [m]
 SURFACE_QUANTILE = 0.95
+# how deep the basal beads over a hole sink: these quantiles of their centre heights (a seated
+# 5 mm bead at 1.785 mm, one resting on the bar beside the hole at up to r)
+OVER_HOLE_QUANTILES = (0.01, 0.05, 0.25, 0.5)
 
 
 def _positions(v):
@@ -309,7 +313,8 @@ def frame_slip(particles, screen, deck, windows, n_species, basal_height, surfac
     coordinates; deck: a Deck; windows: [(x0, x1, y0, y1)] deck-relative).  Returns a dict:
     per window and species (W, S) basal_n, basal_u, seated_n, seated_u; per window (W,)
     surface_n, surface_u, basal_u_all; deck_u (the deck's x velocity); seated: per window the
-    (ids, holes) of its seated beads."""
+    (ids, holes) of its seated beads; over_hole_z: per window and species the heights of the
+    basal beads whose centre is over a hole."""
     P = particles
     pos, vel = deck_relative(P["pos"], P["vel"], screen["displacement"], screen["velocity"], cell)
     r = np.asarray(P["radius"], float)
@@ -326,6 +331,7 @@ def frame_slip(particles, screen, deck, windows, n_species, basal_height, surfac
     out.update(surface_n=np.zeros(nw), surface_u=np.full(nw, math.nan), basal_u_all=np.full(nw, math.nan))
     out["deck_u"] = float(np.asarray(screen["velocity"], float)[0])
     out["seated"] = []
+    out["over_hole_z"] = []
     for w, (x0, x1, y0, y1) in enumerate(windows):
         inw = (x >= x0) & (x < x1) & (y >= y0) & (y < y1) & on
         surf = np.zeros_like(inw)
@@ -342,6 +348,8 @@ def frame_slip(particles, screen, deck, windows, n_species, basal_height, surfac
             out["seated_u"][w, s] = _mean(u, q)
         q = inw & seated
         out["seated"].append((ids[q], hole[q]))
+        oh = inw & basal & (hole >= 0)
+        out["over_hole_z"].append([z[oh & (sp == s)] for s in range(n_species)])
     return out
 
 
@@ -561,6 +569,10 @@ class Slip(Compute):
                 ra, rse = ratio_se(_v(ub["mean"]), _v(ub["se"]), _v(st["mean"]), _v(st["se"]))
                 d["slip_ratio"] = dict(value=_num(ra), se=_num(rse))
                 d["seat_height"] = _num(float(seat_height(r_s, deck.aperture)))
+                zo = np.concatenate([r["over_hole_z"][w][s] for r in rows]) if rows else np.zeros(0)
+                d["over_hole"] = dict(beads=int(zo.size), quantiles=list(OVER_HOLE_QUANTILES),
+                                      z=[_num(v) for v in (np.quantile(zo, OVER_HOLE_QUANTILES) if zo.size
+                                                           else np.full(len(OVER_HOLE_QUANTILES), np.nan))])
                 per[name] = d
                 sw[name] = {k: [_num(v) for v in qs[k]] for k in ("basal_n", "u_base", "seated_n", "u_seated")}
             # residence of the seated beads of every species (one bead, one hole)
@@ -575,7 +587,7 @@ class Slip(Compute):
         deck_d = dict(length=deck.length, width=deck.width, aperture=deck.aperture, bar=deck.bar,
                       periodic_x=deck.periodic_x, periodic_y=deck.periodic_y, holes=deck.n_holes,
                       surface=deck.surface, box_layout=rc.screen.box_layout)
-        rough = base_roughness(sorted(2 * radii), deck.aperture, deck.bar)
+        rough = base_roughness(sorted(set((2 * radii).tolist())), deck.aperture, deck.bar)
         self._result = SlipResult(path=run.path, scene=str(run.config.get("name", "")),
                                   method=rc.vibration.method, times=t.tolist(), frame_spacing=spacing,
                                   settings=settings, deck=deck_d, windows=out_w, series=series,
@@ -616,21 +628,34 @@ def report_lines(res):
                "above sqrt(r^2 - (a/2)^2); velocities relative to the deck" % (
                    1e3 * s["basal_height_m"], 1e3 * s["surface_depth_m"], s["surface_quantile"],
                    1e3 * s["seat_tolerance_m"]))
-    out.append("  %-22s %-6s %10s %7s %15s %15s %15s %12s %15s %14s" % (
+    out.append("  %-24s %-6s %10s %7s %15s %15s %15s %12s %15s %14s" % (
         "window (x mm, y mm)", "sp", "basal/cm2", "cover", "u_base m/s", "u_surface m/s", "slip ratio",
-        "seated frac", "u_seated m/s", "residence s"))
+        "seated frac", "u_seated m/s", "residence s (n)"))
     for w in res.windows:
-        lab = "%s %g-%g, %g-%g" % (w["label"], 1e3 * w["x_window"][0], 1e3 * w["x_window"][1],
-                                   1e3 * w["y_window"][0], 1e3 * w["y_window"][1])
+        lab = "%s %.0f-%.0f, %.0f-%.0f" % (w["label"], 1e3 * w["x_window"][0], 1e3 * w["x_window"][1],
+                                           1e3 * w["y_window"][0], 1e3 * w["y_window"][1])
         rz = w["residence"]
-        rtxt = "%s (%d)" % (_f(rz["mean_exponential"], "%.3g"), rz["episodes"]) if rz["episodes"] else "-"
+        if not rz["episodes"]:
+            rtxt = "-"
+        elif rz["mean_exponential"] is None:          # none ended in the window: a lower bound
+            rtxt = "> %s (%d)" % (_f(rz["longest"], "%.3g"), rz["episodes"])
+        else:
+            rtxt = "%s (%d)" % (_f(rz["mean_exponential"], "%.3g"), rz["episodes"])
         for k, (name, d) in enumerate(w["species"].items()):
             sr = d["slip_ratio"]
-            out.append("  %-22s %-6s %10s %7s %15s %15s %15s %12s %15s %14s" % (
+            out.append("  %-24s %-6s %10s %7s %15s %15s %15s %12s %15s %14s" % (
                 lab if k == 0 else "", name, _f(d["basal_per_area"]["mean"] and 1e-4 * d["basal_per_area"]["mean"], "%.2f"),
                 _f(d["basal_coverage"]["mean"], "%.2f"), _pm(d["u_base"]), _pm(w["surface"]["u_surface"]) if k == 0 else "",
                 "%s +- %s" % (_f(sr["value"], "%.2f"), _f(sr["se"], "%.2f")) if sr["value"] is not None else "-",
                 _f(d["seated_fraction"]["mean"], "%.3f"), _pm(d["u_seated"]), rtxt if k == len(w["species"]) - 1 else ""))
+    for w in res.windows:
+        for name, d in w["species"].items():
+            oh = d.get("over_hole") or {}
+            if d["seat_height"] is not None and oh.get("beads"):
+                out.append("  %s %s over a hole (%d bead-frames): centre height quantiles %s: %s mm "
+                           "(seated at %.3f mm)" % (
+                               w["label"], name, oh["beads"], "/".join("%g" % (100 * q) for q in oh["quantiles"]),
+                               " / ".join(_f(v and 1e3 * v, "%.2f") for v in oh["z"]), 1e3 * d["seat_height"]))
     out.append("base roughness R = sin(theta) at the seat (Jing, Kwok & Leung 2016 as read in docs/slip.md; "
                "no slip above ~0.6):")
     for r in res.roughness:

@@ -104,6 +104,8 @@ def test_beads_at_the_seat_height_in_holes_are_seated(tmp_path):
     assert d["seated_n_total"] == holes * len(res.times)
     assert abs(d["u_seated"]["mean"]) < 1e-12
     assert d["seat_height"] == pytest.approx(1.7854e-3, abs=1e-7)
+    assert d["over_hole"]["beads"] == holes * len(res.times)
+    assert d["over_hole"]["z"] == pytest.approx([d["seat_height"]] * 4, abs=1e-9)
     rz = w["residence"]
     assert rz["episodes"] == holes and rz["ended"] == 0            # seated throughout: censored
     assert rz["longest"] == pytest.approx(res.times[-1] - res.times[0] + res.frame_spacing)
