@@ -424,7 +424,8 @@ def layout(run, config=DEFAULTS):
     L, W = run.plate[0], run.plate[1]
     notes = []
     out = []
-    if c.n_x_windows is None and run.cell[0] <= 0:
+    if c.n_x_windows is None and (run.cell[0] <= 0 or c.positions_m is not None):
+        # given positions on a run periodic along x: probes.positions says why not (one line)
         kw = {k: v for k, v in dict(positions_m=c.positions_m, x_length_m=c.x_length_m,
                                    across=c.across).items() if v is not None}
         if c.positions_m is None:     # the study's positions that lie on this deck (given ones must)
@@ -648,7 +649,13 @@ def report_lines(res):
                 _f(d["basal_coverage"]["mean"], "%.2f"), _pm(d["u_base"]), _pm(w["surface"]["u_surface"]) if k == 0 else "",
                 "%s +- %s" % (_f(sr["value"], "%.2f"), _f(sr["se"], "%.2f")) if sr["value"] is not None else "-",
                 _f(d["seated_fraction"]["mean"], "%.3f"), _pm(d["u_seated"]), rtxt if k == len(w["species"]) - 1 else ""))
+    T = (res.times[-1] - res.times[0]) if len(res.times) > 1 else 0.0
     for w in res.windows:
+        dr = ["%s %s +- %s m/s" % (name, _f(d["u_base"]["drift"], "%.3f"), _f(d["u_base"]["drift_se"], "%.2g"))
+              for name, d in w["species"].items()]
+        su = w["surface"]["u_surface"]
+        out.append("  %s in time: change of u_base over the %.3g s window (steady.drift) %s; u_surface %s +- %s m/s" % (
+            w["label"], T, ", ".join(dr), _f(su["drift"], "%.3f"), _f(su["drift_se"], "%.2g")))
         for name, d in w["species"].items():
             oh = d.get("over_hole") or {}
             if d["seat_height"] is not None and oh.get("beads"):

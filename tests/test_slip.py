@@ -137,6 +137,16 @@ def test_residence_of_episodes():
     assert slip.residence(t, [e] * 5)["episodes"] == 0
 
 
+def test_a_run_periodic_along_x_is_one_window_and_refuses_positions(tmp_path):
+    p = make_run(tmp_path / "periodic.h5", "strip", bed=(20, 14, 3), periodic=(True, True))
+    with io.open_run(p) as run:
+        res = slip.Slip().compute(run).result
+        assert [w["label"] for w in res.windows] == ["whole"]
+        assert any("periodic along x" in n for n in res.notes)
+        with pytest.raises(ValueError, match="periodic along x"):
+            slip.Slip(positions_m=(0.01,)).compute(run)
+
+
 # ---------------------------------------------------------------- empty windows, roughness
 def test_an_empty_window_gives_zero_counts(tmp_path):
     p = make_run(tmp_path / "empty.h5", "full", bed=(30, 20, 3), present=lambda t: 0.0)
