@@ -1,5 +1,7 @@
-"""The slip at the deck (issue 19, item 3): the basal layer's and the seated beads' velocity
-against the deck's, per x window and species, frame by frame; and the base roughness of a deck.
+"""The slip at the deck (issue 19, item 3): basal and seated beads against the deck's velocity.
+
+The basal layer's and the seated beads' velocity against the deck's, per x window and species,
+frame by frame; and the base roughness of a deck.
 
     screenflow slip RUN.h5 [--positions X,X,... | --x-windows N] [--t0 T0] [--t1 T1] [--json OUT]
     s = Slip().compute(run)          # an open postproc.io.Run; s.result is a SlipResult
@@ -94,10 +96,10 @@ class SlipConfig:
         "study_config.PositionsConfig; with a near-wall band at the first)", metavar="X,X,...",
         type=str, convert=_positions, check=_finite_xs))
     x_length_m: float | None = field(default=None, metadata=opt(
-        "window length along x [m] (default: PositionsConfig's, 40 mm)", type=float, positive=True))
+        "window length along x [m] (default: PositionsConfig's)", type=float, positive=True))
     across: str | None = field(default=None, metadata=opt(
         "the positions' windows across the central band or the full width (default: "
-        "PositionsConfig's, central)", choices=("central", "full")))
+        "PositionsConfig's)", choices=("central", "full")))
     basal_height_m: float | None = field(default=None, metadata=opt(
         "basal layer: lowest point at most this above the deck top [m] (default: one small "
         "diameter of the run)", type=float, positive=True))
