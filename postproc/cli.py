@@ -237,7 +237,9 @@ def cmd_particles(a):
 
 
 def cmd_study(a):
-    from . import options, study_config
+    """`screenflow study RUNS... [--positions ...] [--cluster ...]`: one postproc.study.Study
+    whose layout the flags choose (whole, --x-windows N, --positions), here or on Dask."""
+    from . import options, probes, study_config
     from .cg.config import CGConfig
     P = study_config.ProbeConfig
     given = options.given(P, a)          # a flag left out keeps ProbeConfig's default
@@ -250,22 +252,23 @@ def cmd_study(a):
                 raise ValueError("%s and --positions are two probe layouts: give one (the positions' "
                                  "windows are --x-length long)" % options.flag_given(P, a, name))
         from .positions import run_cli
-        if backend is None:
-            return run_cli(a, probe)
-        from .cluster import ClusterMap
-        with cluster.dask_client(**backend) as client:
-            return run_cli(a, probe, ClusterMap(client, a.frames_per_task))
-    from .study import Study
-    if backend is None:
-        st = Study(probe).compute(a.runs)
+        run = lambda mapper: run_cli(a, probe, mapper)          # noqa: E731
     else:
-        from .cluster import ClusterMap
-        with cluster.dask_client(**backend) as client:
-            st = Study(probe).compute(a.runs, mapper=ClusterMap(client, a.frames_per_task))
+        run = lambda mapper: _whole_study(a, probes.x_windows(probe.n_x_windows), probe, mapper)  # noqa: E731
+    if backend is None:
+        return run(None)
+    from .parallel import DaskMap
+    with cluster.dask_client(**backend) as client:
+        return run(DaskMap(client, a.frames_per_task))
+
+
+def _whole_study(a, layout, probe, mapper):
+    from .study import Study
+    st = Study(layout, probe).compute(a.runs, mapper=mapper)
     path = st.write_report(a.out)
     for p, why in st.failed:
         print("skipped %s: %s" % (p, why), file=sys.stderr)
-    print("report: %s (%d runs, %d failed)" % (path, len(st.runs), len(st.failed)))
+    print("report: %s (%d runs, %d failed)" % (path, len(st.profiles), len(st.failed)))
     return 0 if not st.failed else 1
 
 

@@ -234,6 +234,10 @@ class Run:
             raise ValueError("time window: t1 (%g) is before t0 (%g)" % (hi, lo))
         return np.nonzero((self.times >= lo) & (self.times <= hi))[0][::stride]
 
+    def around(self, t, dt):
+        """Indices of the frames within t +- dt (an instant's frames; empty if none)."""
+        return self.indices(float(t) - float(dt), float(t) + float(dt))
+
     def window(self, t0=None, t1=None, stride=1):
         """Indices of the frames to average over: t0..t1, every stride-th.  The one default
         of every time-averaged result: t0 None = the second half of the run (its steady

@@ -1,16 +1,35 @@
-"""The study reports' writing helpers, shared by postproc.study and postproc.positions: number
-formatting, atomic text/JSON/CSV files, the "## Figures" section, the run-configuration lookup.
+"""The study reports' one writer: tables from column specs, the "## Figures" section, the
+fits table with the thesis's values, the run-configuration lookup.  A report declares its
+columns (`Column(header, cell)`, cell(row) -> str), not format strings; the generic helpers
+(fmt, atomic text/JSON/CSV files) are postproc._util's.
 """
 from __future__ import annotations
 
-import csv
-import json
-import math
 import os
+from dataclasses import dataclass
+from typing import Callable
 
-import numpy as np
+from ._util import fmt, json_default, jsonable, markdown_table, write_csv, write_json, write_text  # noqa: F401
 
-from screenlib.xdmf import atomic_write
+
+@dataclass(frozen=True)
+class Column:
+    """One column of a report table: its header and cell(row) -> the cell's text."""
+    header: str
+    cell: Callable
+
+
+def col(header, key, spec=".3g", scale=1.0):
+    """A column of one number of a row dict: fmt(row[key] * scale, spec) ("-" if missing)."""
+    def cell(r):
+        v = r.get(key)
+        return fmt(v * scale if isinstance(v, (int, float)) and scale != 1.0 else v, spec)
+    return Column(header, cell)
+
+
+def table(columns, rows):
+    """The markdown lines of a table of rows under column specs."""
+    return markdown_table([c.header for c in columns], [[c.cell(r) for c in columns] for r in rows])
 
 
 def cfg_get(cfg, *path, default=None):
@@ -21,50 +40,6 @@ def cfg_get(cfg, *path, default=None):
             return default
         c = c[p]
     return c
-
-
-def fmt(v, spec=".3g"):
-    """A report cell: "-" for None or a non-finite float, integers as they are."""
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "-"
-    if isinstance(v, (int, np.integer)):
-        return str(v)
-    if isinstance(v, (float, np.floating)):
-        return format(float(v), spec)
-    return str(v)
-
-
-def write_text(path, text):
-    """Write text atomically (temp file beside it + os.replace; nothing left on error)."""
-    def w(tmp):
-        with open(tmp, "w") as fh:
-            fh.write(text)
-    return atomic_write(path, w)
-
-
-def json_default(o):
-    """json.dumps default for numpy scalars and arrays (anything else: str)."""
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
-
-
-def jsonable(d):
-    """d with numpy values made plain (as written to JSON)."""
-    return json.loads(json.dumps(d, default=json_default))
-
-
-def write_csv(path, cols, spec="%.6g"):
-    """Columns {name: (M,) array} as a CSV with a header row, atomically."""
-    def w(tmp):
-        with open(tmp, "w", newline="") as fh:
-            wr = csv.writer(fh)
-            wr.writerow(list(cols))
-            for row in zip(*cols.values()):
-                wr.writerow([spec % v for v in row])
-    return atomic_write(path, w)
 
 
 def figure_section(figs):

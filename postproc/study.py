@@ -1,142 +1,304 @@
-"""The study: from run files to the thesis's tables and figures.
+"""The study: from run files to the thesis's tables and figures, one pipeline for every layout.
 
-`RunAnalysis(ProbeConfig(...)).compute(path)` post-processes one run: a time-averaged CG depth
-profile at the probe (the thesis's "red line", Fig. 3.5: a window along the flow, averaged over
-the width), the rheology along it (I, mu, phi), the stress partition of chapter 4 with k_t fitted,
-the scaling point (h, <V>, Q*) and the screening summary from the passage log.
+    probes (a layout) -> CG depth profile per probe -> ProfileAnalysis -> pool of fits -> report
 
-`Study(ProbeConfig(...)).compute(paths)` does that for every run of a sweep, fits across runs
-(phi(I) eq. 4.10, mu(I) Jop et al. 2006, <V>/sqrt(gd) = a (h/d)^n, the shear-rate constant) and
-writes one markdown report with PNG figures: the analogues of Tables 5.1/5.2 (transition I
-against f and a), phi and velocity profiles, the scaling fits, the regime map and the screening
-efficiency per case.
+`Study(layout, probe, cg).compute(paths)` takes each run, asks the layout (postproc.probes:
+`whole()`, `x_windows(n)`, `positions(config)`) for its probes, coarse-grains each probe's frames
+into a time-averaged depth profile (the thesis's "red line", Fig. 3.5: a window along the flow,
+averaged across), and analyses it (`ProfileAnalysis`): the rheology along it (I, mu, phi), the
+stress partition of chapter 4 with k_t fitted, the scaling point (h, <V>, Q*), the screening
+summary and the passage rate from the passage log (screen coordinates), and for position probes
+the per-constituent fields, regime layers, h_part and the time-block scatter.  The pool
+(`pool_fits`) fits across probes: phi(I) eq. 4.10 and mu(I) of the law tables, the scaling laws
+of `SCALING_FITS` (thesis values: postproc.reference), the shear-rate constant, and the
+chapter-4 transitions per probe.  The layout names its report: the study report here
+(`write_study_report`: Tables 5.1/5.2 analogues, profiles, scaling fits, regime map, screening
+per case) or the positions report (postproc.positions).
+
+Where the CG runs: postproc.parallel (here, or on Dask workers); the numbers are the same.
 """
 from __future__ import annotations
 
-import json
 import os
+import warnings
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import figures, partition, reference, rheology, scaling, screening
-from .cg.config import CGConfig
+from . import figures, partition, probes as layouts, reference, rheology, scaling, screening
+from .compute import Compute, computed_property
 from .io import open_run
-from .report import cfg_get, figure_section, fmt, write_text
+from .report import Column, cfg_get, col, figure_section, fmt, table, write_json, write_text
 from .study_config import ProbeConfig
 from screenlib.schema import PASSAGE_THROUGH
 
-G = 9.81
+PHI_REF = 0.55      # issue 11's depth measure: solid volume / (area x 0.55) (h_int, h_part)
 
 
-# ProbeConfig: the probe's settings, their flags and checks (postproc/study_config.py)
+# ------------------------------------------------------------------ one run
+@dataclass
+class RunInfo:
+    """What the analysis needs of one run besides its frames: the configuration, species, the
+    plate the scene built (`Run.plate`), the deck in screen coordinates (`Run.deck`) and the
+    passage log already in screen coordinates (`Run.screen_passage`).  row: the layout's per-run
+    numbers (the positions report's runs table)."""
+    path: str
+    name: str
+    config: dict
+    species: dict
+    status: str
+    plate: tuple
+    deck: tuple
+    times: np.ndarray
+    passage: dict
+    row: dict = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, run, path):
+        return cls(os.fspath(path), run_name(run.config, path), run.config, run.species, run.status,
+                   tuple(run.plate), tuple(run.deck), np.asarray(run.times), run.screen_passage)
 
 
-class RunAnalysis:
-    """One run at its probe (freud style: configure, compute(path), read properties)."""
+def run_name(cfg, path):
+    """A run's name: its configuration's, else the file's stem."""
+    return str(cfg_get(cfg, "name", default=os.path.splitext(os.path.basename(os.fspath(path)))[0]))
 
-    def __init__(self, probe: ProbeConfig | None = None):
-        self.probe = probe or ProbeConfig()
 
-    def compute(self, path, progress=False, frame_map=None):
-        """frame_map(path, view, frame indices) -> the view's per-frame results in frame order,
-        computed elsewhere (postproc.cluster: on Dask workers); None: here, frame by frame."""
-        from .cg import DepthProfile
-        pr = self.probe
-        with open_run(path) as run:
-            if run.n_frames == 0:
-                raise ValueError("%s: the run has no complete frame" % path)
-            idx = [int(i) for i in run.window(pr.t_start_s, pr.t_end_s, pr.stride)]
-            cfg = run.config
-            species = run.species
-            status = run.status
-            zmax = pr.z_max_m
-            if zmax <= 0:
-                last = run.frame(idx[-1]).to_screen()
-                pz = np.asarray(last.particles["pos"])[:, 2]
-                zmax = (float(np.max(pz)) if pz.size else 0.0) + 2 * float(np.max(species["radius"]))
-            z = np.arange(0.0, max(zmax, 4 * pr.dz_m), pr.dz_m)
-            view = DepthProfile(z, x_window=pr.x_window_m, config=pr.cg.replace(progress=progress))
-            if frame_map is None:
-                view.compute_series((run.frame(i) for i in idx), keep_series=False)
-            else:   # per-frame CG done on the workers; the view's own time average here
-                view.average(frame_map(path, view, idx), keep_series=False)
-            passage = run.screen_passage
-            fed = self._fed(run, idx[-1])
-            plate_l, plate_w, _, _ = run.plate          # the layout the scene built
-            area = float(plate_l * plate_w)
-            self.screen_origin = np.asarray(run.screen_origin)
-            self.screen_axes = np.asarray(run.screen_axes)
-        return self.analyse_view(path, z, view, species, cfg, passage, fed, status=status,
-                                 screen_area=area)
+def profile_depths(run, probe, config):
+    """Depths 0 .. top spaced config.dz_m (config.z_max_m > 0 fixes the top).  The top is the
+    highest particle centre + one large diameter: for whole/window probes over all particles of
+    the last frame (at least 4 dz), for position probes over the particles in the window in the
+    first, middle and last frames (at least 8 dz), as the two study paths had it (outputs kept)."""
+    rmax = float(np.max(run.species["radius"]))
+    top, idx = config.z_max_m, probe.frames
+    if top <= 0:
+        top = 0.0
+        if probe.detail:
+            xw, yw = probe.x_window, probe.y_window
+            for i in (idx[0], idx[len(idx) // 2], idx[-1]):
+                p = np.asarray(run.frame(int(i)).to_screen().particles["pos"])
+                if p.size:
+                    m = (p[:, 0] >= xw[0]) & (p[:, 0] <= xw[1]) & (p[:, 1] >= yw[0]) & (p[:, 1] <= yw[1])
+                    if m.any():
+                        top = max(top, float(np.max(p[m, 2])))
+        else:
+            pz = np.asarray(run.frame(idx[-1]).to_screen().particles["pos"])[:, 2]
+            top = float(np.max(pz)) if pz.size else 0.0
+        top += 2 * rmax
+    return np.arange(0.0, max(top, (8 if probe.detail else 4) * config.dz_m), config.dz_m)
 
-    def analyse_view(self, path, z, view, species, cfg, passage=None, fed=None, status=None,
-                     screen_area=float("nan")):
-        """The rheology, scaling, partition and screening of a computed DepthProfile `view` on
-        depths z (also used by postproc.positions for profiles at positions along the screen).
-        passage: Run.screen_passage; screen_area [m^2]: the deck area under the probe (for the
-        passage rate); status: the run's.  Returns self."""
-        self.status, self.times, self.screen_area = status, view.times, float(screen_area)
-        pr = self.probe
+
+# ------------------------------------------------------------------ one profile
+@dataclass
+class Results:
+    """Everything ProfileAnalysis.compute finds for one probe (one namespace; row() flattens it)."""
+    profile: dict                 # z, phi, phi_species, rho, u, stress, shear_rate, temperature, d
+    meta: dict                    # run, vibration, window, mean diameter
+    rheology: object = None       # rheology.RheologyProfile over the bed (None: < 3 bed points)
+    scaling: object = None        # scaling.ScalingPoint
+    partition_fit: object = None  # partition.PartitionFit (k_t, k fitted)
+    screening: object = None      # screening.ScreeningSummary
+    passage_rate: float | None = None   # undersize through the deck over the whole plate [1/(s m^2)]
+    detail: dict = field(default_factory=dict)   # position probes: constituents, layers, h_part, ...
+    blocks: list = field(default_factory=list)   # [(h, <V>, phi_bed_mean)] per time block
+
+
+class ProfileAnalysis(Compute):
+    """One probe's depth profile analysed (freud style: configure, compute(...), read).
+
+    ProfileAnalysis(ProbeConfig(...)).compute(view, info, probe, fed, solid): view a computed
+    postproc.cg.DepthProfile (keep_series when probe.n_blocks > 1), info the run's RunInfo,
+    probe its postproc.probes.Probe, fed the particles fed per species by the window's last
+    frame, solid the particles' solid volume per species with the centre in the window summed
+    over the frames (position probes).  Returns self."""
+    _results = "results"
+
+    def __init__(self, config: ProbeConfig | None = None):
+        self.config = config or ProbeConfig()
+        self.results = None
+
+    def compute(self, view, info, probe, fed=None, solid=None, name=None):
+        pr = self.config
+        self.probe, self.info = probe, info
+        z = view.z
         f = view.fields
+        species, cfg = info.species, info.config
         rad = np.asarray(species["radius"], float)
+        times = view.times
         phis = np.column_stack([p.volume_fraction for p in view.partial]) if view.partial else f.volume_fraction[:, None]
         d_local = rheology.volume_weighted_mean_diameter(np.clip(phis, 1e-12, None), 2 * rad[:phis.shape[1]])
-        self.profile = {
-            "z": z, "phi": f.volume_fraction, "phi_species": phis, "rho": f.density,
-            "u": np.nan_to_num(f.velocity), "stress": f.stress, "shear_rate": f.shear_rate,
-            "temperature": f.temperature, "d": d_local,
-        }
+        prof = {"z": z, "phi": f.volume_fraction, "phi_species": phis, "rho": f.density,
+                "u": np.nan_to_num(f.velocity), "stress": f.stress, "shear_rate": f.shear_rate,
+                "temperature": f.temperature, "d": d_local}
         vib_f = float(cfg_get(cfg, "vibration", "frequency_hz", default=np.nan))
         vib_a = float(cfg_get(cfg, "vibration", "amplitude_m", default=np.nan))
-        d_mean = float(np.nanmean(d_local[f.volume_fraction > pr.min_phi])) if np.any(
-            f.volume_fraction > pr.min_phi) else float(2 * rad.mean())
+        bed = f.volume_fraction > pr.min_phi
+        d_mean = float(np.nanmean(d_local[bed])) if np.any(bed) else float(2 * rad.mean())
         rho_p = float(np.median(np.asarray(species["density"], float)))
-        self.meta = {
-            "path": os.fspath(path), "name": cfg_get(cfg, "name", default=os.path.basename(os.fspath(path))),
-            "status": self.status,
+        meta = {
+            "path": info.path, "name": name or info.name, "status": info.status,
             "frequency_hz": vib_f, "amplitude_m": vib_a,
             "Gamma": float(scaling.vibration_intensity(vib_a, vib_f)) if np.isfinite(vib_f * vib_a) else np.nan,
             "direction": cfg_get(cfg, "vibration", "direction", default="?"),
             "scene": cfg_get(cfg, "scene", "kind", default="?"),
-            "t_window_s": (float(self.times[0]), float(self.times[-1])), "n_frames": int(len(self.times)),
+            "t_window_s": (float(times[0]), float(times[-1])), "n_frames": int(len(times)),
             "d_mean_m": d_mean, "particle_density": rho_p,
         }
-        bed = f.volume_fraction > pr.min_phi
-        self.rheology = rheology.rheology_from_profile(
-            {k: (v[bed] if np.ndim(v) and len(v) == len(z) else v) for k, v in self.profile.items()},
-            diameter=d_local[bed], particle_density=rho_p) if bed.sum() >= 3 else None
-        self.scaling = scaling.scaling_from_profile(
-            {"z": z, "phi": f.volume_fraction, "u": self.profile["u"]}, d_mean,
-            method=pr.bed_method) if bed.sum() >= 3 else None
-        self.partition = None
-        self.partition_fit = None
-        r = self.rheology
-        if r is not None and pr.fit_partition:
-            h = self.scaling.h if self.scaling is not None else None
+        R = Results(prof, meta)
+        if bed.sum() >= 3:
+            R.rheology = rheology.rheology_from_profile(
+                {k: (v[bed] if np.ndim(v) and len(v) == len(z) else v) for k, v in prof.items()},
+                diameter=d_local[bed], particle_density=rho_p)
+            R.scaling = scaling.scaling_from_profile({"z": z, "phi": f.volume_fraction, "u": prof["u"]},
+                                                     d_mean, method=pr.bed_method)
+        if R.rheology is not None and pr.fit_partition:
             try:
-                fit = partition.PartitionFit(free=("k_t", "k"), params=partition.DEFAULTS.with_(
-                    d=d_mean, rho_p=rho_p)).compute_profile(r, h=h)
-                self.partition_fit = fit
-                self.partition = fit.partition
+                R.partition_fit = partition.PartitionFit(free=("k_t", "k"), params=partition.DEFAULTS.with_(
+                    d=d_mean, rho_p=rho_p)).compute_profile(R.rheology, h=R.scaling.h)
             except (ValueError, RuntimeError):   # too few sheared points below phi_c, or no fit
-                self.partition_fit = None
-        self.screening = None
-        self.passage = passage
-        self.fed = fed
+                R.partition_fit = None
+        passage = info.passage
         if passage is not None and fed is not None and len(fed) >= 2 and min(fed[:2]) > 0:
-            self.screening = screening.screening_summary(passage, fed)
+            R.screening = screening.screening_summary(passage, fed)
+        # passage rate of undersize through the apertures in the window's time span, per screen
+        # area: meaningful also for periodic strips, where passed particles are re-fed
+        t0, t1 = meta["t_window_s"]
+        area = self.screen_area
+        if passage is not None and len(passage["time"]) and t1 > t0 and area > 0:
+            pt, sp, kind = (np.asarray(passage[k]) for k in ("time", "species", "kind"))
+            R.passage_rate = float(np.sum((pt >= t0) & (pt <= t1) & (sp == 0) & (kind == PASSAGE_THROUGH))
+                                   / (t1 - t0) / area)
+        self.results = R
+        if probe.detail:
+            R.detail, R.blocks = self._detail(view, solid)
         return self
 
-    @staticmethod
-    def _fed(run, i):
-        fed = run.fed(int(i))
-        return None if fed is None else np.asarray(fed, float)
+    @property
+    def screen_area(self):
+        """The deck area under the probe [m^2]: the window's (position probes), else the plate's."""
+        if self.probe.detail:
+            xw, yw = self.probe.x_window, self.probe.y_window
+            return float(xw[1] - xw[0]) * float(yw[1] - yw[0])
+        plate_l, plate_w = self.info.plate[:2]          # the layout the scene built
+        return float(plate_l * plate_w)
 
-    def summary(self):
-        """One row of numbers (dict) for the report tables."""
-        m = dict(self.meta)
-        s, r = self.scaling, self.rheology
+    def _detail(self, view, solid):
+        """A position probe's extra numbers: per-constituent phi and u_x, h_int, h_part, the mean
+        phi in the bed, constituent velocities, segregation, regime layers, the passage under
+        the window, the dominant shear stress; and the time blocks' (h, <V>, phi_bed_mean)."""
+        from .cg import time_average
+        from .positions import layer_thickness, passage_rate, regime_layers, segregation
+        R, pr, info, probe = self.results, self.config, self.info, self.probe
+        z = view.z
+        nsp = len(info.species["radius"])
+        names = [("small", "large")[g] if nsp == 2 else str(info.species["name"][g]) for g in range(nsp)]
+        phi_s = np.zeros((z.size, nsp))
+        u_s = np.full((z.size, nsp), np.nan)
+        for g, pf in enumerate(view.partial[:nsp]):
+            phi_s[:, g] = pf.volume_fraction
+            u_s[:, g] = np.where(pf.volume_fraction > 1e-3, np.nan_to_num(pf.velocity[:, 0]), np.nan)
+        ex = {"_species": names, "_phi_s": phi_s, "_u_s": u_s}
+        phi = view.fields.volume_fraction
+        bed = phi > pr.min_phi
+        ex["h_integral_m"] = float(np.trapezoid(phi, z) / PHI_REF)   # CG solid depth at phi = 0.55 (z >= 0)
+        # the particles' solid volume over the window area at phi = 0.55 (issue 11's first look)
+        solid = np.zeros(nsp) if solid is None else np.asarray(solid, float)
+        ex["h_particles_m"] = float(solid.sum() / len(probe.frames) / self.screen_area / PHI_REF)
+        ex["small_volume_share_particles"] = float(solid[0] / solid.sum()) if solid.sum() > 0 else float("nan")
+        hb = R.scaling.h if R.scaling is not None else float("nan")
+        ex["phi_bed_mean"] = float(np.trapezoid(phi[z <= hb], z[z <= hb]) / hb) if np.isfinite(hb) and hb > 0 and np.sum(z <= hb) >= 2 else float("nan")
+        for g, nm in enumerate(names):   # depth-averaged constituent velocity, weighted by its phi
+            w = phi_s[bed, g]
+            ex["mean_velocity_%s_m_s" % nm] = float(np.sum(w * np.nan_to_num(u_s[bed, g])) / np.sum(w)) if w.sum() > 0 else float("nan")
+        if nsp >= 2:
+            ex.update(segregation(z, phi_s[:, 0], phi_s[:, 1]))
+        ex["layers_by_phi"] = regime_layers(z[bed], partition.regime_by_volume_fraction(phi[bed]))
+        ex["thickness_by_phi_m"] = layer_thickness(ex["layers_by_phi"])
+        r = R.rheology
+        if r is not None and np.any(r.valid):
+            v = r.valid
+            ex["layers_by_I"] = regime_layers(r.z[v], partition.regime_by_inertial_number(r.inertial_number[v]))
+        else:
+            ex["layers_by_I"] = []
+        ex["thickness_by_I_m"] = layer_thickness(ex["layers_by_I"])
+        if R.partition_fit is not None:
+            ex["partition_status"] = dict(R.partition_fit.status)
+            ex["dominant_shear"] = {k: [list(map(float, seg)) for seg in v] for k, v in
+                                    R.partition_fit.partition.dominance_ranges("shear").items()}
+        t0, t1 = probe.passage_span or R.meta["t_window_s"]
+        rate = passage_rate(info.passage, t0, t1, probe.x_window, probe.y_window, nsp)
+        ex["passage_rate_small_per_s_m2"] = float(rate[0])
+        if nsp > 1:
+            ex["passage_rate_large_per_s_m2"] = float(rate[1])
+        blocks = []
+        if probe.n_blocks > 1 and len(view.series) >= probe.n_blocks:
+            for part in np.array_split(np.arange(len(view.series)), probe.n_blocks):
+                f = time_average([view.series[i][1] for i in part])
+                try:
+                    sp = scaling.scaling_from_profile({"z": z, "phi": f.volume_fraction,
+                                                       "u": np.nan_to_num(f.velocity)}, R.meta["d_mean_m"],
+                                                      method=pr.bed_method)
+                    pm = f.volume_fraction[z <= sp.h]
+                    blocks.append((sp.h, sp.mean_velocity, float(np.trapezoid(pm, z[z <= sp.h]) / sp.h)
+                                   if pm.size >= 2 and sp.h > 0 else float("nan")))
+                except ValueError:
+                    blocks.append((np.nan, np.nan, np.nan))
+            view.series = []
+        return ex, blocks
+
+    # the results, read after compute()
+    @computed_property
+    def profile(self):
+        return self.results.profile
+
+    @computed_property
+    def meta(self):
+        return self.results.meta
+
+    @computed_property
+    def rheology(self):
+        return self.results.rheology
+
+    @computed_property
+    def scaling(self):
+        return self.results.scaling
+
+    @computed_property
+    def partition_fit(self):
+        return self.results.partition_fit
+
+    @computed_property
+    def partition(self):
+        f = self.results.partition_fit
+        return None if f is None else f.partition
+
+    @computed_property
+    def detail(self):
+        return self.results.detail
+
+    @property
+    def name(self):
+        return str(self.meta["name"])
+
+    # the probe's description (position probes: the positions report's columns)
+    run = property(lambda self: self.info.name)
+    label = property(lambda self: self.probe.label)
+    kind = property(lambda self: self.probe.kind)
+    when = property(lambda self: self.probe.when)
+    x_m = property(lambda self: self.probe.x_m)
+    x_window = property(lambda self: self.probe.x_window)
+    y_window = property(lambda self: self.probe.y_window)
+
+    def row(self):
+        """The probe's numbers (dict, SI units): the run and window (meta), the scaling point,
+        the rheology's ranges and regime shares, the partition fit's estimates, the screening
+        summary, the passage rate; for position probes also the probe's place, sqrt(Q*), the
+        detail (constituents, layers, h_part, local passage) and the time-block standard errors.
+        Every report and summary.json reads its columns from here."""
+        R = self._require()
+        m = dict(R.meta)
+        m["t_window_s"] = list(m["t_window_s"])
+        s, r = R.scaling, R.rheology
         if s is not None:
             m.update(h_m=s.h, h_over_d=s.h_over_d, mean_velocity_m_s=s.mean_velocity,
                      scaled_velocity=s.scaled_velocity, q_star=s.q_star_printed)
@@ -144,24 +306,33 @@ class RunAnalysis:
             v = r.valid
             reg = np.asarray(partition.regime_by_volume_fraction(r.volume_fraction[v]))
             m.update(I_min=float(np.min(r.inertial_number[v])), I_max=float(np.max(r.inertial_number[v])),
-                     share_quasi_static=float(np.mean(reg == 0)), share_dense=float(np.mean(reg == 1)),
-                     share_inertial=float(np.mean(reg == 2)))
+                     share_quasi_static=float(np.mean(reg == partition.Regime.QUASI_STATIC)),
+                     share_dense=float(np.mean(reg == partition.Regime.DENSE)),
+                     share_inertial=float(np.mean(reg == partition.Regime.INERTIAL)))
             m.update(I_median=float(np.median(r.inertial_number[v])), mu_median=float(np.median(r.effective_friction[v])),
                      phi_max_measured=float(np.max(r.volume_fraction)),
                      shear_rate_median=float(np.median(r.shear_rate[v])))
-        if self.partition_fit is not None:
-            for k, e in self.partition_fit.estimates.items():
+        if R.partition_fit is not None:
+            for k, e in R.partition_fit.estimates.items():
                 m.update(_estimate_columns(k, e))
-        if self.screening is not None:
-            m.update(asdict(self.screening))
-        if self.passage is not None and len(self.passage["time"]):
-            # passage rate of undersize through the apertures in the probe's time window, per
-            # screen area: meaningful also for periodic strips, where passed particles are re-fed
-            t0, t1 = self.meta["t_window_s"]
-            pt, sp, kind = (np.asarray(self.passage[k]) for k in ("time", "species", "kind"))
-            n = np.sum((pt >= t0) & (pt <= t1) & (sp == 0) & (kind == PASSAGE_THROUGH))
-            if t1 > t0 and self.screen_area > 0:
-                m["passage_rate_small_per_s_m2"] = float(n / (t1 - t0) / self.screen_area)
+        if R.screening is not None:
+            m.update(asdict(R.screening))
+        if R.passage_rate is not None:
+            m["passage_rate_small_per_s_m2"] = R.passage_rate
+        if self.probe.detail:
+            p = self.probe
+            m.update(run=self.run, label=p.label, kind=p.kind, when=p.when, x_m=p.x_m,
+                     x_window_m=list(p.x_window), y_window_m=list(p.y_window))
+            for k in ("h_m", "h_over_d", "mean_velocity_m_s", "scaled_velocity", "q_star"):
+                m.setdefault(k, float("nan"))       # no bed: the position tables show "-"
+            m["sqrt_q_star"] = scaling_row(s)["sqrt_q_star"] if s is not None else float("nan")
+            m.update({k: v for k, v in R.detail.items() if not k.startswith("_")})
+            if len(R.blocks) >= 2:
+                b = np.asarray(R.blocks, float)
+                with warnings.catch_warnings():      # blocks without a bed: NaN
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    se = np.nanstd(b, axis=0, ddof=1) / np.sqrt(len(b))
+                m["h_m_se"], m["mean_velocity_m_s_se"], m["phi_bed_mean_se"] = (float(v) for v in se)
         return m
 
 
@@ -173,16 +344,36 @@ def _estimate_columns(name, e):
             name + "_status": d["status"]}
 
 
-def _fmt_est(ra, name):
-    """A per-run fitted constant for the report: value when determined, else its status."""
-    f = ra.partition_fit
-    if f is None or name not in f.estimates:
-        return "-"
-    e = f.estimates[name]
-    return fmt(e.fit_value) if e.determined else e.status
+def analyse_probe(run, info, probe, config, mapper=None):
+    """The CG depth profile of one probe (its frames through the mapper, postproc.parallel;
+    default here) analysed: a ProfileAnalysis."""
+    from .cg import DepthProfile
+    from .parallel import Serial
+    mapper = mapper or Serial()
+    z = profile_depths(run, probe, config)
+    view = DepthProfile(z, x_window=probe.x_window, y_window=probe.y_window, config=config.cg)
+    nsp = len(run.species["radius"])
+    solid = np.zeros(nsp)      # particle volume with the centre in the window, summed over frames
+    each = None
+    if probe.detail:
+        xw, yw = probe.x_window, probe.y_window
+
+        def each(fr):
+            pp = fr.particles
+            pos = np.asarray(pp["pos"], float)
+            m = ((pos[:, 0] >= xw[0]) & (pos[:, 0] < xw[1]) & (pos[:, 1] >= yw[0])
+                 & (pos[:, 1] < yw[1])) if pos.size else np.zeros(0, bool)
+            vol = 4.0 / 3.0 * np.pi * np.asarray(pp["radius"], float)[m] ** 3
+            solid[:] += np.bincount(np.asarray(pp["species"])[m].astype(int), vol, minlength=nsp)[:nsp]
+    view.average(mapper.per_frame(run, view, probe.frames, each), keep_series=probe.n_blocks > 1)
+    fed = run.fed(int(probe.frames[-1]))
+    fed = None if fed is None else np.asarray(fed, float)
+    name = "%s_%s" % (info.name, probe.label) if probe.label else info.name
+    return ProfileAnalysis(config).compute(view, info, probe, fed, solid if probe.detail else None, name=name)
 
 
-# the across-run rheology fits: every law of these tables marked in_study
+# ------------------------------------------------------------------ the pool
+# the across-probe rheology fits: every law of these tables marked in_study
 _STUDY_LAWS = {"phi": (rheology.PHI_LAWS, rheology.PhiIFit), "mu": (rheology.MU_LAWS, rheology.MuIFit)}
 
 
@@ -205,34 +396,37 @@ def _law_of(name):
     return laws.get(law)
 
 
-@dataclass
-class Pool:
-    """The fits across probes (runs, windows, positions): {name: fit or the exception}, the
-    pooled (I, mu, phi) points with each point's probe index, and the chapter-4 transitions per
-    probe.  Every fit's parameters carry fitting.Estimate's one status rule."""
-    fits: dict
-    rheology_points: tuple | None = None      # (I, mu, phi) of the dense points
-    rheology_runs: np.ndarray | None = None   # probe index of each point (cluster bootstrap)
-    transitions: dict = field(default_factory=dict)
+@dataclass(frozen=True)
+class ScalingFit:
+    """A scaling law fitted across probes, y = a x^n (Figs 3.6-3.7): the x and y columns of a
+    probe's scaling_row; its thesis values: postproc.reference.THESIS[name]."""
+    x: str
+    y: str
+
+    def reference(self, name):
+        return reference.THESIS.get(name)
 
 
-# The scaling laws fitted across probes, a (x)^n (Figs 3.6-3.7): name -> (x, y) columns of a
-# probe's row (scaling_row, or a position profile's row with h_part_over_d); the thesis's values:
-# postproc.reference.  h is the threshold bed depth; h_part the particles' solid volume / (window
-# area x 0.55) (postproc.positions), which a sparse layer of beads does not pin to one bead.
+# h: the threshold bed depth; h_part: the particles' solid volume / (window area x 0.55) (position
+# probes), which a sparse layer of beads does not pin to one bead.  The h_part fits are pooled
+# after the shear-rate constant (the order of the positions report's fits table).
 SCALING_FITS = {
-    "scaling_velocity": ("h_over_d", "scaled_velocity"),
-    "scaling_flow_rate": ("h_over_d", "sqrt_q_star"),
-    "scaling_velocity_h_part": ("h_part_over_d", "scaled_velocity"),
-    "scaling_flow_rate_h_part": ("h_part_over_d", "sqrt_q_star"),
+    "scaling_velocity": ScalingFit("h_over_d", "scaled_velocity"),
+    "scaling_flow_rate": ScalingFit("h_over_d", "sqrt_q_star"),
+    "scaling_velocity_h_part": ScalingFit("h_part_over_d", "scaled_velocity"),
+    "scaling_flow_rate_h_part": ScalingFit("h_part_over_d", "sqrt_q_star"),
 }
 
 
-def scaling_row(s):
-    """The scaling columns of one probe from its scaling.ScalingPoint."""
+def scaling_row(s, h_particles=None, d_mean=None):
+    """The scaling columns of one probe from its scaling.ScalingPoint (and h_part/d if the
+    particles' depth h_particles and the mean diameter are given)."""
     q = s.q_star_printed
-    return {"h_over_d": s.h_over_d, "scaled_velocity": s.scaled_velocity, "mean_velocity_m_s": s.mean_velocity,
-            "sqrt_q_star": float(np.sqrt(q)) if np.isfinite(q) and q > 0 else float("nan")}
+    row = {"h_over_d": s.h_over_d, "scaled_velocity": s.scaled_velocity, "mean_velocity_m_s": s.mean_velocity,
+           "sqrt_q_star": float(np.sqrt(q)) if np.isfinite(q) and q > 0 else float("nan")}
+    if h_particles is not None:
+        row["h_part_over_d"] = h_particles / d_mean
+    return row
 
 
 def scaling_fits(rows, names):
@@ -240,7 +434,7 @@ def scaling_fits(rows, names):
     rows with x > 0 and a down-slope flow (<V> > 0); a fit needs three such probes."""
     out = {}
     for name in names:
-        xk, yk = SCALING_FITS[name]
+        xk, yk = SCALING_FITS[name].x, SCALING_FITS[name].y
         ok = [r for r in rows if r.get(xk, 0) > 0 and r.get("mean_velocity_m_s", 0) > 0]
         if len(ok) < 3:
             continue
@@ -251,11 +445,24 @@ def scaling_fits(rows, names):
     return out
 
 
-def pool_fits(analyses, probe):
-    """Fit across RunAnalysis objects (Study's runs, or a position study's steady centre
-    profiles): phi(I) and mu(I) of the law tables on the dense points (phi > fit_min_phi,
-    z > the kernel width), the scaling laws <V>/sqrt(gd) and sqrt(Q*) against h/d, the
-    shear-rate constant, and the chapter-4 transitions with each probe's fitted k_t."""
+@dataclass
+class Pool:
+    """The fits across probes (runs, windows, positions): {name: fit or the exception}, the
+    pooled (I, mu, phi) points with each point's probe index, the chapter-4 transitions per
+    probe and the phi(I) data's span.  Every fit's parameters carry fitting.Estimate's one
+    status rule."""
+    fits: dict
+    rheology_points: tuple | None = None      # (I, mu, phi) of the dense points
+    rheology_runs: np.ndarray | None = None   # probe index of each point (cluster bootstrap)
+    transitions: dict = field(default_factory=dict)
+    phi_of_I_data: dict | None = None
+
+
+def pool_fits(analyses, probe, scaling_names=("scaling_velocity", "scaling_flow_rate")):
+    """Fit across ProfileAnalysis objects: phi(I) and mu(I) of the law tables on the dense points
+    (phi > fit_min_phi, z > the kernel width), the SCALING_FITS `scaling_names` (h-based, then
+    after the shear-rate constant the h_part-based ones), the shear-rate constant, the chapter-4
+    transitions with each probe's fitted k_t, and the span of the phi(I) data."""
     fits, points, labels = {}, None, None
     I_all, mu_all, phi_all, lab = [], [], [], []
     for k, ra in enumerate(analyses):
@@ -271,8 +478,9 @@ def pool_fits(analyses, probe):
         # points of one probe are correlated (one profile, one kernel): the bootstrap resamples
         # whole probes (cluster bootstrap), not single points
         fits.update(_law_fits(I, {"phi": phi, "mu": mu}, labels))
-    fits.update(scaling_fits([scaling_row(ra.scaling) for ra in analyses if ra.scaling is not None],
-                             ("scaling_velocity", "scaling_flow_rate")))
+    rows = [scaling_row(ra.scaling, *((ra.detail["h_particles_m"], ra.meta["d_mean_m"]) if ra.probe.detail else ()))
+            for ra in analyses if ra.scaling is not None]
+    fits.update(scaling_fits(rows, [n for n in scaling_names if SCALING_FITS[n].x == "h_over_d"]))
     gd, dd = [], []
     for ra in analyses:
         r = ra.rheology
@@ -283,6 +491,8 @@ def pool_fits(analyses, probe):
             fits["shear_rate_scale"] = scaling.ShearRateScale().compute(np.concatenate(gd), np.concatenate(dd))
         except (ValueError, RuntimeError, TypeError) as e:
             fits["shear_rate_scale"] = e
+    if analyses:
+        fits.update(scaling_fits(rows, [n for n in scaling_names if SCALING_FITS[n].x != "h_over_d"]))
     # transitions (Tables 5.1/5.2 analogues): the chapter-4 model with each probe's fitted k_t
     transitions = {}
     for ra in analyses:
@@ -291,155 +501,222 @@ def pool_fits(analyses, probe):
         prm = ra.partition_fit.fitted_parameters
         transitions[ra.meta["name"]] = {
             v: partition.model_transitions(prm, variant=v) for v in ("printed", "consistent")}
-    return Pool(fits, points, labels, transitions)
+    return Pool(fits, points, labels, transitions, _phi_of_I_data(fits, points))
 
 
-@dataclass
-class Study:
-    """A sweep of runs -> fits across runs and one report (markdown + PNG)."""
-    probe: ProbeConfig = field(default_factory=ProbeConfig)
+def _phi_of_I_data(fits, points):
+    """The span of the pooled phi(I) points and the phi(I) fit's parameter correlations."""
+    if points is None:
+        return None
+    I, mu, phi = points
+    info = {"n_points": int(I.size)}
+    if I.size:
+        info.update(I_min=float(I.min()), I_max=float(I.max()),
+                    I_decades=float(np.log10(I.max() / I.min())) if I.min() > 0 else float("nan"),
+                    phi_min=float(phi.min()), phi_max=float(phi.max()))
+    f = fits.get("phi_exponential")
+    if f is not None and not isinstance(f, Exception):
+        cov = f.result.covariance
+        sd = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            corr = cov / np.outer(sd, sd)
+        info["corr_b_c"] = float(corr[1, 2]) if np.all(np.isfinite(corr)) else float("nan")
+        info["corr_phi_max_b"] = float(corr[0, 1]) if np.all(np.isfinite(corr)) else float("nan")
+    return info
+
+
+# ------------------------------------------------------------------ the study
+class Study(Compute):
+    """Runs -> probes (the layout) -> ProfileAnalysis per probe -> the pool of fits -> a report.
+
+    Study(layout, probe, cg): layout one of postproc.probes' (default whole()), probe a
+    ProbeConfig (times, spacing, bed rule), cg a CGConfig replacing probe.cg.  After compute():
+    runs ([RunInfo]), profiles ([ProfileAnalysis], every probe), pooled (the profiles the
+    layout pools), pool (Pool), fits, failed ([(path, reason)] of skipped runs), notes."""
+    _results = "pool"
+
+    def __init__(self, layout=None, probe: ProbeConfig | None = None, cg=None):
+        self.layout = layout or layouts.whole()
+        probe = probe or ProbeConfig()
+        self.probe = probe if cg is None else probe.replace(cg=cg)
+        self.pool = None
 
     def compute(self, paths, progress=True, mapper=None):
-        """mapper: None (serial) or a postproc.cluster.ClusterMap (runs and their frames over
-        Dask workers); both give the same numbers."""
+        """mapper: None (here) or a postproc.parallel mapper (DaskMap: the runs and their frames
+        over Dask workers); both give the same numbers.  Returns self."""
         from tqdm.auto import tqdm
-        self.runs, self.failed = [], []
+        from .parallel import Serial
+        mapper = mapper or Serial()
+        self.runs, self.profiles, self.failed, self.notes = [], [], [], []
         paths = list(paths)
-        if mapper is None:
-            done = (self._analyse(p) for p in paths)
-        else:
-            done = mapper.map(lambda p: self._analyse(p, mapper.frame_map), paths)
-        for ras, failure in tqdm(done, total=len(paths), desc="runs", disable=not progress):
-            self.runs.extend(ras)
+        done = mapper.map(lambda p: self._one_run(p, mapper), paths)
+        seen = {}
+        for info, profs, notes, failure in tqdm(done, total=len(paths), desc="runs", disable=not progress):
+            self.notes.extend(notes)
             if failure:
                 self.failed.append(failure)
-        seen = {}
-        for ra in self.runs:  # figure and table names must be unique
-            n = str(ra.meta["name"])
+            if info is None:
+                continue
+            n = info.name        # figure and table names must be unique
             seen[n] = seen.get(n, 0) + 1
             if seen[n] > 1:
-                ra.meta["name"] = "%s_%d" % (n, seen[n])
-        if not self.runs:
+                info.name = "%s_%d" % (n, seen[n])
+                if "name" in info.row:
+                    info.row["name"] = info.name
+                for pa in profs:
+                    pa.results.meta["name"] = info.name + pa.meta["name"][len(n):]
+            self.runs.append(info)
+            self.profiles.extend(profs)
+        if not self.profiles:
+            if self.layout.strict:
+                raise ValueError("no profile could be computed: " + "; ".join(self.notes))
             raise ValueError("no run could be analysed: " + "; ".join("%s (%s)" % f for f in self.failed))
-        return self.fit_across()
-
-    def _analyse(self, p, frame_map=None):
-        """([RunAnalysis] of one run's probes, None), or the probes done before it broke and
-        (path, reason): a broken run must not stop the study."""
-        ras = []
-        try:
-            for probe, tag in self._probes_for(p):
-                ra = RunAnalysis(probe).compute(p, frame_map=frame_map)
-                if tag:
-                    ra.meta["name"] = "%s_%s" % (ra.meta["name"], tag)
-                ras.append(ra)
-        except Exception as e:
-            return ras, (os.fspath(p), "%s: %s" % (type(e).__name__, e))
-        return ras, None
-
-    def _probes_for(self, path):
-        """[(ProbeConfig, name tag)]: the layout postproc.probes.whole, or x_windows(n) along a
-        plate open along x."""
-        from dataclasses import replace
-        from . import probes
-        pr = self.probe
-        if pr.n_x_windows <= 1 or pr.x_window_m is not None:
-            return [(pr, "")]
-        with open_run(path) as run:
-            windows = probes.x_windows(run, pr, pr.n_x_windows)
-        if not windows:
-            return [(pr, "")]
-        return [(replace(pr, x_window_m=p.x_window), p.label) for p in windows]
-
-    def fit_across(self):
-        """The fits across self.runs (pool_fits; compute() calls it).  Returns self."""
-        self.pool = pool_fits(self.runs, self.probe)
+        self.pooled = [pa for pa in self.profiles if self.layout.pools(pa.probe)]
+        self.pool = pool_fits(self.pooled, self.probe, self.layout.scaling_fits)
         self.fits = self.pool.fits
-        self.transitions = self.pool.transitions
-        if self.pool.rheology_points is not None:
-            self.rheology_points, self.rheology_runs = self.pool.rheology_points, self.pool.rheology_runs
         return self
 
-    # ------------------------------------------------------------------ report
+    def _one_run(self, path, mapper):
+        """(RunInfo, [ProfileAnalysis], notes, failure): a broken run of a non-strict layout is
+        (path, reason) and does not stop the study; a strict layout raises its errors (a bad
+        position) and notes a probe that could not be analysed."""
+        profs, notes, info = [], [], None
+        try:
+            with open_run(path) as run:
+                if run.n_frames == 0:
+                    raise ValueError("%s: the run has no complete frame" % path)
+                info = RunInfo.of(run, path)
+                probes, notes = self.layout.probes(run, self.probe)
+                info.row = self.layout.run_row(run, info, probes, self.probe)
+                for pb in probes:
+                    try:
+                        profs.append(analyse_probe(run, info, pb, self.probe, mapper))
+                    except (ValueError, RuntimeError) as e:
+                        if not self.layout.strict:
+                            raise
+                        notes.append("%s %s: %s" % (info.name, pb.label, e))
+        except Exception as e:
+            if self.layout.strict:
+                raise
+            return (info if profs else None), profs, notes, (os.fspath(path), "%s: %s" % (type(e).__name__, e))
+        return info, profs, notes, None
+
+    def select(self, kind="centre", when="steady", run=None):
+        """The profiles of one kind and time set (and run)."""
+        return [p for p in self.profiles if p.kind == kind and p.when == when and (run is None or p.run == run)]
+
+    @computed_property
+    def transitions(self):
+        return self.pool.transitions
+
+    @computed_property
+    def rheology_points(self):
+        return self.pool.rheology_points
+
+    @computed_property
+    def rheology_runs(self):
+        return self.pool.rheology_runs
+
     def write_report(self, out):
-        os.makedirs(out, exist_ok=True)
-        probe = {k: ("second half of the run" if k == "t_start_s" else "last frame") if v is None
-                 and k in ("t_start_s", "t_end_s") else v for k, v in asdict(self.probe).items()}
-        L = ["# Study report", "", "Generated by `screenflow post study` (postproc.study). Probe: %s." % (
-            ", ".join("%s = %s" % kv for kv in probe.items())), "",
-             "Fitted numbers are given as value [%d %% interval] when determined; otherwise the "
-             "status says why there is no number: *at a bound* (the fit stopped on a limit of "
-             "its range) or *not identifiable* (the data do not fix it). Bootstrap intervals "
-             "resample whole runs." % 95, ""]
-        if self.failed:
-            L += ["**Runs that could not be analysed:**", ""] + ["- `%s`: %s" % f for f in self.failed] + [""]
-        unfinished = [ra.meta["name"] for ra in self.runs if ra.meta.get("status") != "finished"]
-        if unfinished:
-            L += ["**Not finished (running or failed) when analysed:** " + ", ".join(unfinished), ""]
-        L += ["## Runs", "", "| run | f [Hz] | a [mm] | Gamma | frames | t window [s] | h/d | <V> [m/s] | "
-              "<V>/sqrt(gd) | median I | median mu | k_t | k (eq. 4.17) | undersize recovery | Newton eff. | passage rate [1/(s m^2)] |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for ra in self.runs:
-            s = ra.summary()
-            L.append("| %s | %s | %s | %s | %d | %s-%s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
-                s["name"], fmt(s["frequency_hz"]), fmt(s["amplitude_m"] * 1e3), fmt(s["Gamma"]),
-                s["n_frames"], fmt(s["t_window_s"][0]), fmt(s["t_window_s"][1]), fmt(s.get("h_over_d")),
-                fmt(s.get("mean_velocity_m_s")), fmt(s.get("scaled_velocity")), fmt(s.get("I_median")),
-                fmt(s.get("mu_median")), _fmt_est(ra, "k_t"), _fmt_est(ra, "k"), fmt(s.get("undersize_recovery")),
-                fmt(s.get("newton_efficiency")), fmt(s.get("passage_rate_small_per_s_m2"))))
-        L += ["", "## Transition inertial numbers (Tables 5.1 / 5.2 analogues)", "",
-              "Measured: the range of I over the bed and the share of bed points in each phi regime "
-              "(quasi-static phi >= 0.58, dense 0.4-0.58, inertial < 0.4). Model: the chapter-4 mu(I) "
-              "(eq. 4.31, Table 4.1 constants, k_t and the collisional prefactor k of eq. 4.17 fitted per "
-              "run to the measured tau(z)). Thesis base case: 0.018 (quasi-static -> dense) and 0.49 (dense -> "
-              "inertial). The consistent variant (p_c = tau_c/3) has no maximum with these constants.", "",
-              "| run | f [Hz] | a [mm] | Gamma | measured I range | bed share QS / dense / inertial (by phi) | QS->dense (model, printed) | dense->inertial (model, printed) | QS->dense (consistent) | dense->inertial (consistent) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
-        for ra in self.runs:
-            tr = self.transitions.get(ra.meta["name"])
-            if tr is None:
-                continue
-            sm = ra.summary()
-            L.append("| %s | %s | %s | %s | %s-%s | %s / %s / %s | %s | %s | %s | %s |" % (
-                ra.meta["name"], fmt(ra.meta["frequency_hz"]), fmt(ra.meta["amplitude_m"] * 1e3),
-                fmt(ra.meta["Gamma"]), fmt(sm.get("I_min")), fmt(sm.get("I_max")),
-                fmt(sm.get("share_quasi_static"), ".2f"), fmt(sm.get("share_dense"), ".2f"),
-                fmt(sm.get("share_inertial"), ".2f"),
-                fmt(tr["printed"].quasi_static_to_dense), fmt(tr["printed"].dense_to_inertial),
-                fmt(tr["consistent"].quasi_static_to_dense), fmt(tr["consistent"].dense_to_inertial)))
-        L += self._fits_table()
-        L += figure_section(self._figures(out))
-        path = os.path.join(out, "report.md")
-        write_text(path, "\n".join(L) + "\n")
-        rows = [dict((k, (v if not isinstance(v, tuple) else list(v))) for k, v in ra.summary().items()) for ra in self.runs]
-        write_text(os.path.join(out, "summary.json"), json.dumps(rows, indent=1, default=float))
-        fits = {name: ({"error": str(f)} if isinstance(f, Exception) else f.result.as_dict())
-                for name, f in self.fits.items()}
-        write_text(os.path.join(out, "fits.json"), json.dumps(fits, indent=1, default=float))
-        return path
-
-    def _fits_table(self):
-        """The report's "Fits across runs" section: each parameter as value [interval] when
-        determined, else its status; source and published values from the law table."""
-        L = ["", "## Fits across runs", "", "| fit | parameters: value [95 % interval] or status | R^2 | points (runs) | source | thesis |",
-             "|---|---|---|---|---|---|"]
-        for name, fit in self.fits.items():
-            law = _law_of(name)
-            src = law.source if law else ""
-            ref = law.reference if law else reference.text(name)
-            if isinstance(fit, Exception):
-                L.append("| %s | not fitted: %s | - | - | %s | %s |" % (name, fit, src, ref))
-                continue
-            ps = ", ".join("%s = %s" % (k, e.text()) for k, e in fit.estimates.items())
-            nruns = len(np.unique(self.rheology_runs)) if law else fit.result.n_points
-            L.append("| %s | %s | %s | %d (%d) | %s | %s |" % (name, ps, fmt(fit.r2), fit.result.n_points,
-                                                               nruns, src, ref))
-        return L
-
-    def _figures(self, out):
-        return study_figures(self.runs, self.pool, out)
+        """The layout's report in the folder out (markdown, JSON, CSV, PNG); its path."""
+        self._require()
+        if self.layout.report == "positions":
+            from .positions import write_report
+            return write_report(self, out)
+        return write_study_report(self, out)
 
 
+# ------------------------------------------------------------------ the study report
+def _fmt_est(pa, name):
+    """A per-probe fitted constant for the report: value when determined, else its status."""
+    f = pa.partition_fit
+    if f is None or name not in f.estimates:
+        return "-"
+    e = f.estimates[name]
+    return fmt(e.fit_value) if e.determined else e.status
+
+
+def _t_window(r):
+    return "%s-%s" % (fmt(r["t_window_s"][0]), fmt(r["t_window_s"][1]))
+
+
+RUN_COLUMNS = [
+    Column("run", lambda r: r["name"]), col("f [Hz]", "frequency_hz"), col("a [mm]", "amplitude_m", scale=1e3),
+    col("Gamma", "Gamma"), Column("frames", lambda r: "%d" % r["n_frames"]), Column("t window [s]", _t_window),
+    col("h/d", "h_over_d"), col("<V> [m/s]", "mean_velocity_m_s"), col("<V>/sqrt(gd)", "scaled_velocity"),
+    col("median I", "I_median"), col("median mu", "mu_median"),
+    Column("k_t", lambda r: _fmt_est(r["_pa"], "k_t")), Column("k (eq. 4.17)", lambda r: _fmt_est(r["_pa"], "k")),
+    col("undersize recovery", "undersize_recovery"), col("Newton eff.", "newton_efficiency"),
+    col("passage rate [1/(s m^2)]", "passage_rate_small_per_s_m2"),
+]
+
+TRANSITION_COLUMNS = [
+    Column("run", lambda r: str(r["name"])), col("f [Hz]", "frequency_hz"), col("a [mm]", "amplitude_m", scale=1e3),
+    col("Gamma", "Gamma"), Column("measured I range", lambda r: "%s-%s" % (fmt(r.get("I_min")), fmt(r.get("I_max")))),
+    Column("bed share QS / dense / inertial (by phi)", lambda r: " / ".join(
+        fmt(r.get(k), ".2f") for k in ("share_quasi_static", "share_dense", "share_inertial"))),
+    Column("QS->dense (model, printed)", lambda r: fmt(r["_tr"]["printed"].quasi_static_to_dense)),
+    Column("dense->inertial (model, printed)", lambda r: fmt(r["_tr"]["printed"].dense_to_inertial)),
+    Column("QS->dense (consistent)", lambda r: fmt(r["_tr"]["consistent"].quasi_static_to_dense)),
+    Column("dense->inertial (consistent)", lambda r: fmt(r["_tr"]["consistent"].dense_to_inertial)),
+]
+
+
+def write_study_report(st, out):
+    """The study report of whole / x-window layouts: report.md, summary.json, fits.json, PNGs."""
+    os.makedirs(out, exist_ok=True)
+    probe = {k: ("second half of the run" if k == "t_start_s" else "last frame") if v is None
+             and k in ("t_start_s", "t_end_s") else v for k, v in asdict(st.probe).items()}
+    L = ["# Study report", "", "Generated by `screenflow post study` (postproc.study). Probe: %s." % (
+        ", ".join("%s = %s" % kv for kv in probe.items())), "",
+         "Fitted numbers are given as value [%d %% interval] when determined; otherwise the "
+         "status says why there is no number: *at a bound* (the fit stopped on a limit of "
+         "its range) or *not identifiable* (the data do not fix it). Bootstrap intervals "
+         "resample whole runs." % 95, ""]
+    if st.failed:
+        L += ["**Runs that could not be analysed:**", ""] + ["- `%s`: %s" % f for f in st.failed] + [""]
+    unfinished = [pa.meta["name"] for pa in st.profiles if pa.meta.get("status") != "finished"]
+    if unfinished:
+        L += ["**Not finished (running or failed) when analysed:** " + ", ".join(unfinished), ""]
+    rows = [dict(pa.row(), _pa=pa) for pa in st.profiles]
+    L += ["## Runs", ""] + table(RUN_COLUMNS, rows)
+    L += ["", "## Transition inertial numbers (Tables 5.1 / 5.2 analogues)", "",
+          "Measured: the range of I over the bed and the share of bed points in each phi regime "
+          "(quasi-static phi >= 0.58, dense 0.4-0.58, inertial < 0.4). Model: the chapter-4 mu(I) "
+          "(eq. 4.31, Table 4.1 constants, k_t and the collisional prefactor k of eq. 4.17 fitted per "
+          "run to the measured tau(z)). Thesis base case: 0.018 (quasi-static -> dense) and 0.49 (dense -> "
+          "inertial). The consistent variant (p_c = tau_c/3) has no maximum with these constants.", ""]
+    L += table(TRANSITION_COLUMNS, [dict(r, _tr=st.transitions[r["name"]]) for r in rows
+                                    if r["name"] in st.transitions])
+    L += fits_table(st)
+    L += figure_section(study_figures(st.profiles, st.pool, out))
+    path = os.path.join(out, "report.md")
+    write_text(path, "\n".join(L) + "\n")
+    write_json(os.path.join(out, "summary.json"), [pa.row() for pa in st.profiles], default=float)
+    write_json(os.path.join(out, "fits.json"), {
+        name: ({"error": str(f)} if isinstance(f, Exception) else f.result.as_dict())
+        for name, f in st.fits.items()}, default=float)
+    return path
+
+
+def fits_table(st):
+    """The study report's "Fits across runs" section: each parameter as value [interval] when
+    determined, else its status; source and published values from the law table."""
+    L = ["", "## Fits across runs", ""]
+    cells = []
+    for name, fit in st.fits.items():
+        law = _law_of(name)
+        src = law.source if law else ""
+        ref = law.reference if law else reference.text(name)
+        if isinstance(fit, Exception):
+            cells.append([name, "not fitted: %s" % fit, "-", "-", src, ref])
+            continue
+        ps = ", ".join("%s = %s" % (k, e.text()) for k, e in fit.estimates.items())
+        nruns = len(np.unique(st.rheology_runs)) if law else fit.result.n_points
+        cells.append([name, ps, fmt(fit.r2), "%d (%d)" % (fit.result.n_points, nruns), src, ref])
+    from ._util import markdown_table
+    return L + markdown_table(["fit", "parameters: value [95 % interval] or status", "R^2", "points (runs)",
+                               "source", "thesis"], cells)
 def study_figures(runs, pool, out):
     """The per-probe figures (phi, u, stresses against depth), mu(I) and phi(I) with the pooled
     fits, <V>/sqrt(gd) against h/d and the regime map: [(title, path)]."""

@@ -1,6 +1,6 @@
 """The study's settings and their defaults, in one place: `ProbeConfig` (where and how a run is
-probed: `screenflow study`, postproc.study) and `PositionsConfig` (the positions along the
-screen: `screenflow study --positions`, postproc.positions).  Each field carries its help, its
+probed: every layout of postproc.study.Study) and `PositionsConfig` (the positions along the
+screen: `screenflow study --positions`, the layout postproc.probes.positions).  Each field carries its help, its
 bounds and its flag (postproc.options.opt): the dataclass checks itself on construction (one
 line naming the bad field), and `screenflow study`'s flags are generated from these tables
 (postproc.cli).  Standard library only, as postproc/cg/config.py: the CLI imports it to build
@@ -145,8 +145,10 @@ class PositionsConfig:
         "frames within +- dt of --t [s]", flag="--dt", positive=True))
     n_blocks: int = field(default=3, metadata=opt(
         "time blocks of the steady window for the scatter", flag="--blocks", at_least=1))
-    probe: ProbeConfig = field(default_factory=lambda: ProbeConfig(t_start_s=1.5), metadata=opt(
-        "the probe (times, spacing, CG)", cli=False, check=_is(ProbeConfig)))
+    # the steady window's start when --t0 is not given (the thesis's steady flow from 1.5 s);
+    # the other layouts start at Run.window's default (the second half of the run)
+    t_steady_s: float = field(default=1.5, metadata=opt(
+        "start of the steady window without --t0 [s]", cli=False, finite=True))
 
     def __post_init__(self):
         options.check_fields(self)
