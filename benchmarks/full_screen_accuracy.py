@@ -26,9 +26,11 @@ import numpy as np
 
 from _harness import ROOT, rel_l2, shown  # noqa: F401  (rel_l2: ||a - b|| / ||b|| over a mask, NaNs left out)
 
+from postproc.along import PHI_REF as PHI_BULK, solid_depth  # noqa: E402  (postproc's along-x bookkeeping)
 from postproc.io import open_run  # noqa: E402
+from screenlib.schema import PASSAGE_THROUGH  # noqa: E402
 
-PHI_BULK, D_MEAN = 0.55, 4e-3
+D_MEAN = 4e-3
 DX, BAND = 0.045, 0.200
 
 
@@ -65,18 +67,15 @@ def along(run, t0):
     if n == 0:
         raise SystemExit("%s: no frame at t >= %g s" % (run.path, t0))
     area = DX * BAND
-    h = vol / n / (area * PHI_BULK)
+    h = solid_depth(vol, n, area, PHI_BULK)
     with np.errstate(invalid="ignore", divide="ignore"):
         V = mom / mass
         small_frac = vol_s / vol
         zmean = zc / nc
-    pas = run.passage
+    pas = run.screen_passage          # the passage positions in screen coordinates
     tp = pas["time"]
-    through = (pas["kind"] == 0) & (tp >= t0)
-    # the passage position in screen coordinates (the log holds lab positions)
-    R = np.asarray(run.screen_axes, float)
-    o = np.asarray(run.screen_origin, float)
-    pp = (np.asarray(pas["pos"], float) - o) @ R.T
+    through = (pas["kind"] == PASSAGE_THROUGH) & (tp >= t0)
+    pp = pas["pos"]
     t_last = float(run.times[-1])
     rate = np.zeros((nx, 2))
     for s in (0, 1):
@@ -90,8 +89,8 @@ def along(run, t0):
             "z_small_mm": (1e3 * zmean[:, 0]).tolist(), "z_large_mm": (1e3 * zmean[:, 1]).tolist(),
             "passage_rate_small": rate[:, 0].tolist(), "frames": n, "t_last": t_last,
             "fed": None if fed is None else fed.tolist(), "present": int(present),
-            "passed_small_total": int(np.sum((pas["kind"] == 0) & (pas["species"] == 0))),
-            "passed_large_total": int(np.sum((pas["kind"] == 0) & (pas["species"] == 1)))}
+            "passed_small_total": int(np.sum((pas["kind"] == PASSAGE_THROUGH) & (pas["species"] == 0))),
+            "passed_large_total": int(np.sum((pas["kind"] == PASSAGE_THROUGH) & (pas["species"] == 1)))}
 
 
 def profiles(run, t0, xs, width=3e-3):

@@ -12,7 +12,8 @@ Per window along the slope (time-averaged over the frames with t0 <= t <= t1):
 
 And per run: the fraction of frames with beads on the deck but none touching the screen
 (a bed thrown off the deck, Gamma > 1), the discharge throughput [kg/s per m of width] and the
-fraction of the fed fines that passed.  Pure numpy on postproc.io frames (screen coordinates).
+fraction of the fed fines that passed.  Pure numpy on postproc.io frames (screen coordinates);
+the depth and the passage per window are postproc.along's, the code of the position probes.
 """
 from __future__ import annotations
 
@@ -25,8 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import io as pio
-
-PHI_REF = 0.55        # issue 11: depth = solid volume / (area x 0.55)
+from .along import PHI_REF, passage_counts, solid_depth
+from screenlib.schema import PASSAGE_DISCHARGE, PASSAGE_THROUGH
 D_MEAN = 4e-3         # thesis Table 4.1: average particle diameter d
 
 
@@ -46,7 +47,7 @@ def depth_velocity(x, volume, mass, vx, edges, area, n_frames, phi_ref=PHI_REF):
     vol = np.bincount(k[ok], weights=volume[ok], minlength=nw)
     m = np.bincount(k[ok], weights=mass[ok], minlength=nw)
     p = np.bincount(k[ok], weights=(mass * vx)[ok], minlength=nw)
-    h = vol / (max(n_frames, 1) * area * phi_ref)
+    h = solid_depth(vol, max(n_frames, 1), area, phi_ref)
     with np.errstate(invalid="ignore", divide="ignore"):
         v = np.where(m > 0, p / np.where(m > 0, m, 1.0), np.nan)
     return h, v
@@ -94,18 +95,18 @@ class BedProfile:
             cat = (lambda a: np.concatenate(a) if a else np.zeros(0))
             h, v = depth_velocity(cat(xs), cat(vols), cat(ms), cat(vxs), edges, area, nf,
                                   self.phi_ref)
-            pas = run.passage
+            pas = run.screen_passage          # positions in screen coordinates
             t1 = max(t_last, self.t0 + 1e-9)   # the frames' window (passage counted over it)
             sel = (pas["time"] >= self.t0) & (pas["time"] <= t1)
-            thr = sel & (pas["kind"] == 0)
-            xp = (pas["pos"][thr] - run.screen_origin) @ np.asarray(run.screen_axes).T
-            npass = np.histogram(xp[:, 0], bins=edges)[0] if len(xp) else np.zeros(len(edges) - 1)
+            nsp = len(run.species["radius"])
+            npass = np.array([passage_counts(pas, self.t0, t1, (a, b), None, nsp).sum()
+                              for a, b in zip(edges[:-1], edges[1:])])
             dur = t1 - self.t0
             rho = cfg["material"]["particle_density_kg_m3"]
-            dis = sel & (pas["kind"] == 1)
+            dis = sel & (pas["kind"] == PASSAGE_DISCHARGE)
             m_dis = float(np.sum(rho * 4.0 / 3.0 * math.pi * pas["radius"][dis] ** 3))
             fed = run.fed(-1)
-            allpass = pas["kind"] == 0
+            allpass = pas["kind"] == PASSAGE_THROUGH
             small_passed = int(np.sum(allpass & (pas["species"] == 0)))
             self.results = {
                 "path": str(path), "t0": self.t0, "t1": t_last, "frames": nf,

@@ -36,7 +36,7 @@ import numpy as np
 from . import figures, partition, probes as layouts, reference, rheology, screening
 from .report import Column, cfg_get, col, figure_section, fmt, jsonable, table, write_csv, write_json, write_text
 from .study_config import PositionsConfig, parse_positions  # noqa: F401 (parse_positions: re-exported)
-from screenlib.schema import PASSAGE_THROUGH
+from .along import passage_rate  # noqa: F401  (the local passage rate; re-exported)
 
 REGIMES = ("quasi-static", "dense", "inertial")
 
@@ -81,26 +81,6 @@ def segregation(z, phi_small, phi_large):
     share = ms / (ms + ml) if ms + ml > 0 else float("nan")
     return {"z_com_small": zs, "z_com_large": zl, "segregation_index": float(S),
             "small_volume_share": float(share)}
-
-
-def passage_rate(passage, t0, t1, x_window=None, y_window=None, n_species=2):
-    """Passage through the apertures (/passage rows of kind PASSAGE_THROUGH) in t0 <= t <= t1
-    removed under the window (screen coordinates): rate per deck area [1/(s m^2)] per species
-    (the local screening rate).  passage: Run.screen_passage (the stored log is in the lab
-    frame, 20 mm off along x on the open strip: refused)."""
-    if passage is None or t1 <= t0:
-        return np.full(n_species, np.nan)
-    if passage.get("frame") != "screen":
-        raise ValueError("passage_rate: the passage positions must be in screen coordinates "
-                         "(Run.screen_passage), not the stored lab-frame log (Run.passage)")
-    t, sp, kind, pos = (np.asarray(passage[k]) for k in ("time", "species", "kind", "pos"))
-    sel = (t >= t0) & (t <= t1) & (kind == PASSAGE_THROUGH)
-    area = 1.0
-    for a, w in ((0, x_window), (1, y_window)):
-        if w is not None:
-            sel &= (pos[:, a] >= w[0]) & (pos[:, a] < w[1]) if len(pos) else sel
-            area *= w[1] - w[0]
-    return np.array([np.sum(sel & (sp == s)) for s in range(n_species)], float) / ((t1 - t0) * area)
 
 
 # ------------------------------------------------------------------ per run, per profile

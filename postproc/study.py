@@ -25,14 +25,12 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import figures, partition, probes as layouts, reference, rheology, scaling, screening
+from . import along, figures, partition, probes as layouts, reference, rheology, scaling, screening
 from .compute import Compute, computed_property
 from .io import open_run
 from .report import Column, cfg_get, col, figure_section, fmt, table, write_json, write_text
 from .study_config import ProbeConfig
-from screenlib.schema import PASSAGE_THROUGH
 
-PHI_REF = 0.55      # issue 11's depth measure: solid volume / (area x 0.55) (h_int, h_part)
 
 
 # ------------------------------------------------------------------ one run
@@ -165,9 +163,7 @@ class ProfileAnalysis(Compute):
         t0, t1 = meta["t_window_s"]
         area = self.screen_area
         if passage is not None and len(passage["time"]) and t1 > t0 and area > 0:
-            pt, sp, kind = (np.asarray(passage[k]) for k in ("time", "species", "kind"))
-            R.passage_rate = float(np.sum((pt >= t0) & (pt <= t1) & (sp == 0) & (kind == PASSAGE_THROUGH))
-                                   / (t1 - t0) / area)
+            R.passage_rate = float(along.passage_counts(passage, t0, t1)[0] / (t1 - t0) / area)
         self.results = R
         if probe.detail:
             R.detail, R.blocks = self._detail(view, solid)
@@ -187,7 +183,7 @@ class ProfileAnalysis(Compute):
         phi in the bed, constituent velocities, segregation, regime layers, the passage under
         the window, the dominant shear stress; and the time blocks' (h, <V>, phi_bed_mean)."""
         from .cg import time_average
-        from .positions import layer_thickness, passage_rate, regime_layers, segregation
+        from .positions import layer_thickness, regime_layers, segregation
         R, pr, info, probe = self.results, self.config, self.info, self.probe
         z = view.z
         nsp = len(info.species["radius"])
@@ -200,10 +196,10 @@ class ProfileAnalysis(Compute):
         ex = {"_species": names, "_phi_s": phi_s, "_u_s": u_s}
         phi = view.fields.volume_fraction
         bed = phi > pr.min_phi
-        ex["h_integral_m"] = float(np.trapezoid(phi, z) / PHI_REF)   # CG solid depth at phi = 0.55 (z >= 0)
+        ex["h_integral_m"] = float(np.trapezoid(phi, z) / along.PHI_REF)   # CG solid depth at phi = 0.55 (z >= 0)
         # the particles' solid volume over the window area at phi = 0.55 (issue 11's first look)
         solid = np.zeros(nsp) if solid is None else np.asarray(solid, float)
-        ex["h_particles_m"] = float(solid.sum() / len(probe.frames) / self.screen_area / PHI_REF)
+        ex["h_particles_m"] = float(along.solid_depth(solid.sum(), len(probe.frames), self.screen_area))
         ex["small_volume_share_particles"] = float(solid[0] / solid.sum()) if solid.sum() > 0 else float("nan")
         hb = R.scaling.h if R.scaling is not None else float("nan")
         ex["phi_bed_mean"] = float(np.trapezoid(phi[z <= hb], z[z <= hb]) / hb) if np.isfinite(hb) and hb > 0 and np.sum(z <= hb) >= 2 else float("nan")
@@ -226,7 +222,7 @@ class ProfileAnalysis(Compute):
             ex["dominant_shear"] = {k: [list(map(float, seg)) for seg in v] for k, v in
                                     R.partition_fit.partition.dominance_ranges("shear").items()}
         t0, t1 = probe.passage_span or R.meta["t_window_s"]
-        rate = passage_rate(info.passage, t0, t1, probe.x_window, probe.y_window, nsp)
+        rate = along.passage_rate(info.passage, t0, t1, probe.x_window, probe.y_window, nsp)
         ex["passage_rate_small_per_s_m2"] = float(rate[0])
         if nsp > 1:
             ex["passage_rate_large_per_s_m2"] = float(rate[1])
@@ -271,6 +267,10 @@ class ProfileAnalysis(Compute):
     def partition(self):
         f = self.results.partition_fit
         return None if f is None else f.partition
+
+    @computed_property
+    def screening(self):
+        return self.results.screening
 
     @computed_property
     def detail(self):
@@ -361,8 +361,7 @@ def analyse_probe(run, info, probe, config, mapper=None):
         def each(fr):
             pp = fr.particles
             pos = np.asarray(pp["pos"], float)
-            m = ((pos[:, 0] >= xw[0]) & (pos[:, 0] < xw[1]) & (pos[:, 1] >= yw[0])
-                 & (pos[:, 1] < yw[1])) if pos.size else np.zeros(0, bool)
+            m = along.in_window(pos, xw, yw) if pos.size else np.zeros(0, bool)
             vol = 4.0 / 3.0 * np.pi * np.asarray(pp["radius"], float)[m] ** 3
             solid[:] += np.bincount(np.asarray(pp["species"])[m].astype(int), vol, minlength=nsp)[:nsp]
     view.average(mapper.per_frame(run, view, probe.frames, each), keep_series=probe.n_blocks > 1)
@@ -536,9 +535,10 @@ class Study(Compute):
     _results = "pool"
 
     def __init__(self, layout=None, probe: ProbeConfig | None = None, cg=None):
-        self.layout = layout or layouts.whole()
         probe = probe or ProbeConfig()
         self.probe = probe if cg is None else probe.replace(cg=cg)
+        self.layout = layout or layouts.x_windows(self.probe.n_x_windows)
+        self.runs, self.profiles, self.failed, self.notes = [], [], [], []
         self.pool = None
 
     def compute(self, paths, progress=True, mapper=None):
@@ -571,7 +571,14 @@ class Study(Compute):
             if self.layout.strict:
                 raise ValueError("no profile could be computed: " + "; ".join(self.notes))
             raise ValueError("no run could be analysed: " + "; ".join("%s (%s)" % f for f in self.failed))
-        self.pooled = [pa for pa in self.profiles if self.layout.pools(pa.probe)]
+        return self.fit(self.profiles)
+
+    def fit(self, profiles):
+        """The fits across analysed profiles (compute() calls it; ProfileAnalysis objects, or
+        anything with their rheology, scaling, partition_fit, meta, probe): the layout's pooled
+        ones through pool_fits.  Returns self."""
+        self.profiles = list(profiles)
+        self.pooled = [pa for pa in self.profiles if self.layout.pools(getattr(pa, "probe", None))]
         self.pool = pool_fits(self.pooled, self.probe, self.layout.scaling_fits)
         self.fits = self.pool.fits
         return self

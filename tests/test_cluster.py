@@ -277,23 +277,22 @@ def test_study_on_the_cluster_equals_the_serial_study(local_pool_run, local2, tm
     """The two batch runs (and a missing one), studied serially and on the LocalCluster with
     each run's frames cut into tasks of 2 frames: the same profiles, fits and report numbers
     (1e-12), the same failure."""
-    from postproc.cluster import ClusterMap
+    from postproc.parallel import DaskMap
     from postproc.cg.config import CGConfig
     from postproc.study import ProbeConfig, Study
     out, _ = local_pool_run
     runs = [out / "long" / "small_strip.h5", out / "short" / "small_strip.h5", tmp_path / "missing.h5"]
     probe = ProbeConfig(t_start_s=0.0, dz_m=2e-3, fit_partition=False, cg=CGConfig.for_rheology(width=3e-3))
-    serial = Study(probe).compute(runs, progress=False)
-    mapper = ClusterMap(local2, frames_per_task=2)
+    serial = Study(probe=probe).compute(runs, progress=False)
+    mapper = DaskMap(local2, frames_per_task=2)
     assert len(mapper._chunks(range(9))) == 5
-    dist = Study(probe).compute(runs, progress=False, mapper=mapper)
-    assert [ra.meta["name"] for ra in serial.runs] == [ra.meta["name"] for ra in dist.runs]
-    assert len(serial.runs) == 2 and serial.failed == dist.failed and len(serial.failed) == 1
-    assert serial.runs[0].meta["n_frames"] == 9 and serial.runs[0].rheology is not None
-    for ra, rb in zip(serial.runs, dist.runs):
+    dist = Study(probe=probe).compute(runs, progress=False, mapper=mapper)
+    assert [ra.meta["name"] for ra in serial.profiles] == [ra.meta["name"] for ra in dist.profiles]
+    assert len(serial.profiles) == 2 and serial.failed == dist.failed and len(serial.failed) == 1
+    assert serial.profiles[0].meta["n_frames"] == 9 and serial.profiles[0].rheology is not None
+    for ra, rb in zip(serial.profiles, dist.profiles):
         _assert_same(ra.profile, rb.profile, "profile")
-        _assert_same(ra.summary(), rb.summary(), "summary")
-        _assert_same(list(ra.times), list(rb.times), "times")
+        _assert_same(ra.row(), rb.row(), "row")
     assert sorted(serial.fits) == sorted(dist.fits)
     for k, f in serial.fits.items():
         g = dist.fits[k]

@@ -13,7 +13,7 @@ from hypothesis import given, settings, strategies as st
 from postproc import fitting, rheology
 from postproc.fitting import AT_BOUND, DETERMINED, NOT_IDENTIFIABLE, fit_curve, parameter_status
 from postproc.cg.config import CGConfig
-from postproc.study import ProbeConfig, Study
+from postproc.study import ProbeConfig, Study, fits_table
 
 
 def line(x, a, b):
@@ -94,9 +94,7 @@ def fake_runs(n_runs=8, n_points=30, run_sd=0.03, point_sd=0.003, seed=4):
 
 
 def test_study_bootstrap_resamples_runs_and_widens_the_interval():
-    st_ = Study(ProbeConfig())                       # fits use z > cg.width (5 mm)
-    st_.runs = fake_runs()
-    st_.fit_across()
+    st_ = Study(probe=ProbeConfig()).fit(fake_runs())          # fits use z > cg.width (5 mm)
     I, mu, phi = st_.rheology_points
     assert len(np.unique(st_.rheology_runs)) == 8 and len(st_.rheology_runs) == len(I)
     clustered = st_.fits["mu_jop"].result
@@ -114,9 +112,7 @@ def test_study_bootstrap_resamples_runs_and_widens_the_interval():
 
 
 def test_every_study_law_comes_from_the_law_tables():
-    st_ = Study(ProbeConfig())
-    st_.runs = fake_runs(n_runs=3, n_points=12)
-    st_.fit_across()
+    st_ = Study(probe=ProbeConfig()).fit(fake_runs(n_runs=3, n_points=12))
     expected = {"mu_" + n for n, law in rheology.MU_LAWS.items() if law.in_study} | {
         "phi_" + n for n, law in rheology.PHI_LAWS.items() if law.in_study}
     assert expected <= set(st_.fits) and "mu_jop" in expected and "phi_exponential" in expected
@@ -127,7 +123,7 @@ def test_report_and_json_carry_statuses_and_no_placeholder(tmp_path):
     from postproc.testing import make_run
     paths = [make_run(tmp_path / ("r%g.h5" % f), "strip", vibration=(f, 1e-3), name="f%g" % f)
              for f in (4.0, 8.0, 12.0)]
-    st_ = Study(ProbeConfig(cg=CGConfig(cutoff=3.0), dz_m=1e-3, fit_partition=True)).compute(paths, progress=False)
+    st_ = Study(probe=ProbeConfig(cg=CGConfig(cutoff=3.0), dz_m=1e-3, fit_partition=True)).compute(paths, progress=False)
     rep = open(st_.write_report(str(tmp_path / "rep"))).read()
     assert "t_start_s = -1" not in rep and "t_end_s = -1" not in rep
     assert "t_start_s = second half of the run" in rep
@@ -146,12 +142,10 @@ def test_report_and_json_carry_statuses_and_no_placeholder(tmp_path):
 
 
 def test_fits_table_gives_intervals_or_statuses_never_bare_numbers():
-    st_ = Study(ProbeConfig())
-    st_.runs = fake_runs(n_runs=4, n_points=15)
-    st_.fit_across()
+    st_ = Study(probe=ProbeConfig()).fit(fake_runs(n_runs=4, n_points=15))
     st_.fits["flat"] = rheology.MuIFit(n_boot=0).compute(np.geomspace(1e-3, 1, 40), np.full(40, 0.4) +
                                                          0.001 * np.sin(np.arange(40)))
-    rows = [l for l in st_._fits_table() if l.startswith("| mu_jop") or l.startswith("| phi_exponential")
+    rows = [l for l in fits_table(st_) if l.startswith("| mu_jop") or l.startswith("| phi_exponential")
             or l.startswith("| flat")]
     assert len(rows) == 3
     for row in rows:

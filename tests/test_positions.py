@@ -19,7 +19,8 @@ from hypothesis import strategies as st
 
 from postproc import positions as P
 from postproc.cg import CGConfig
-from postproc.study import ProbeConfig
+from postproc.probes import positions
+from postproc.study import ProbeConfig, Study
 from screenlib import schema
 from test_cg_synth import lattice
 
@@ -73,18 +74,25 @@ def make_full(path, nz=(10, 6), jitter=0.0, wall_slow=True, periodic_y=False, na
     return path
 
 
+PROBE = ProbeConfig(t_start_s=1.5, cg=CGConfig(width=W_CG, cutoff=3.0), dz_m=0.5e-3, fit_partition=False)
+
+
 def config(**kw):
     base = dict(positions_m=(0.02, 0.06), x_length_m=0.016, central_width_m=0.01, wall_band_m=0.008,
-                wall_x_m=0.02, t_instant_s=1.5, instant_half_window_s=0.03, n_blocks=2,
-                probe=ProbeConfig(t_start_s=1.5, cg=CGConfig(width=W_CG, cutoff=3.0), dz_m=0.5e-3, fit_partition=False))
+                wall_x_m=0.02, t_instant_s=1.5, instant_half_window_s=0.03, n_blocks=2)
     base.update(kw)
     return P.PositionsConfig(**base)
+
+
+def PS(cfg, probe=PROBE):
+    """The study with the positions layout (the one pipeline, postproc.study.Study)."""
+    return Study(positions(cfg), probe)
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     path = make_full(tmp_path_factory.mktemp("pos") / "full.h5")
-    return P.PositionStudy(config()).compute([path], progress=False)
+    return PS(config()).compute([path], progress=False)
 
 
 def _get(study, kind="centre", when="steady", x=0.02):
@@ -99,7 +107,7 @@ def _bulk(z, lo, hi):
 @pytest.mark.parametrize("x, h", [(0.02, 10 * A), (0.06, 6 * A)])
 def test_centre_recovers_phi_u_and_depth_at_each_position(study, x, h):
     p = _get(study, x=x)
-    pr = p.analysis.profile
+    pr = p.profile
     z = pr["z"]
     bulk = _bulk(z, 3 * W_CG, h - 3 * W_CG)     # 3 kernel widths from the deck and the surface
     assert bulk.sum() >= 4
@@ -119,7 +127,7 @@ def test_centre_recovers_phi_u_and_depth_at_each_position(study, x, h):
 
 def test_wall_band_selects_the_wall_and_misses_the_kernel_beyond_it(study):
     p = _get(study, kind="wall")
-    pr = p.analysis.profile
+    pr = p.profile
     z = pr["z"]
     bulk = _bulk(z, 3 * W_CG, 10 * A - 3 * W_CG)
     # the slow strip along the wall: half the centre's velocity
@@ -132,8 +140,8 @@ def test_wall_band_selects_the_wall_and_misses_the_kernel_beyond_it(study):
 
 def test_constituent_velocity_and_segregation(study):
     p = _get(study)
-    z = p.analysis.profile["z"]
-    us = p.extras["_u_s"]
+    z = p.profile["z"]
+    us = p.detail["_u_s"]
     h = 10 * A
     small = _bulk(z, 3 * W_CG, 0.5 * h - 3 * W_CG)
     large = _bulk(z, 0.5 * h + 3 * W_CG, h - 3 * W_CG)
@@ -156,7 +164,7 @@ def test_local_passage_rates(study):
     assert w == pytest.approx(20 / (dt * 0.016 * 0.008))
     far = _get(study, x=0.06).row()["passage_rate_small_per_s_m2"]
     assert far == pytest.approx(10 / (dt * 0.016 * 0.01))
-    run = study.runs[0]
+    run = study.runs[0].row
     total = np.sum([r[0] for r in run["passage_along_x"]["rate_per_s_m2"]]) * (NX * A / 10) * NY * A * dt
     assert total == pytest.approx(90)
 
@@ -167,13 +175,13 @@ def test_passage_rates_in_screen_coordinates_with_an_offset_origin(tmp_path, stu
     that origin must give the same local rates and passage along x (it gave 0 and rates shifted
     by 20 mm when the lab x was compared with the screen windows)."""
     path = make_full(tmp_path / "offset.h5", origin=(0.02, 0.0, 0.03))
-    off = P.PositionStudy(config()).compute([path], progress=False)
+    off = PS(config()).compute([path], progress=False)
     for kind, x in (("centre", 0.02), ("wall", 0.02), ("centre", 0.06)):
         a, b = (_get(s, kind=kind, x=x).row() for s in (study, off))
         assert b["passage_rate_small_per_s_m2"] == pytest.approx(a["passage_rate_small_per_s_m2"])
         assert b["passage_rate_small_per_s_m2"] > 0
         assert b["h_m"] == pytest.approx(a["h_m"], rel=1e-4)   # positions rounded by the shift
-    assert off.runs[0]["passage_along_x"] == study.runs[0]["passage_along_x"]
+    assert off.runs[0].row["passage_along_x"] == study.runs[0].row["passage_along_x"]
 
 
 def test_instant_profile_uses_the_frames_around_t(study):
@@ -184,7 +192,7 @@ def test_instant_profile_uses_the_frames_around_t(study):
 
 def test_regime_layers_of_the_lattice_bed(study):
     # phi = 0.52: dense by phi all through the bed's core, no quasi-static layer
-    t = _get(study).extras["thickness_by_phi_m"]
+    t = _get(study).detail["thickness_by_phi_m"]
     assert t["quasi-static"] == 0.0 and t["dense"] > 0.012
 
 
@@ -233,7 +241,7 @@ def test_frames_without_particles_give_a_report(tmp_path):
         w.write_frame(t, k, none, schema.empty_contacts(0), fed=[0, 0])
     w.set_status("finished")
     w.close()
-    st = P.PositionStudy(config()).compute([path], progress=False)
+    st = PS(config()).compute([path], progress=False)
     assert all(math.isnan(p.row()["h_m"]) and p.row()["h_particles_m"] == 0 for p in st.profiles)
     assert os.path.exists(st.write_report(str(tmp_path / "rep")))
 
@@ -242,21 +250,21 @@ def test_periodic_along_x_is_refused(tmp_path):
     from test_study import make_run
     path = make_run(tmp_path / "per.h5")
     with pytest.raises(ValueError, match="periodic along x"):
-        P.PositionStudy(config()).compute([path], progress=False)
+        PS(config()).compute([path], progress=False)
 
 
 def test_instant_outside_the_run_is_a_note_not_an_error(tmp_path):
     path = make_full(tmp_path / "full.h5")
-    st = P.PositionStudy(config(t_instant_s=5.0)).compute([path], progress=False)
+    st = PS(config(t_instant_s=5.0)).compute([path], progress=False)
     assert not [p for p in st.profiles if p.when == "instant"]
     assert any("no instant profiles" in n for n in st.notes)
 
 
 def test_strip_against_full_centre(tmp_path):
-    full = P.PositionStudy(config()).compute([make_full(tmp_path / "f.h5", jitter=0.02)], progress=False)
-    same = P.PositionStudy(config(wall_x_m=float("nan"))).compute(
+    full = PS(config()).compute([make_full(tmp_path / "f.h5", jitter=0.02)], progress=False)
+    same = PS(config(wall_x_m=float("nan"))).compute(
         [make_full(tmp_path / "s.h5", jitter=0.02, wall_slow=False, periodic_y=True, name="strip")], progress=False)
-    thin = P.PositionStudy(config(wall_x_m=float("nan"))).compute(
+    thin = PS(config(wall_x_m=float("nan"))).compute(
         [make_full(tmp_path / "t.h5", nz=(7, 6), jitter=0.02, wall_slow=False, periodic_y=True, name="strip")],
         progress=False)
     rows = P.compare_scenes(full, same)
@@ -325,9 +333,9 @@ def test_passage_rate_refuses_the_lab_frame_log():
 
 def test_one_status_rule_in_the_pooled_fits(tmp_path):
     """The pooled-fit table and summary.json carry fitting.Estimate's statuses (no second rule)."""
-    study = P.PositionStudy(config(positions_m=(0.01, 0.03, 0.05, 0.07), wall_x_m=float("nan"))).compute(
+    study = PS(config(positions_m=(0.01, 0.03, 0.05, 0.07), wall_x_m=float("nan"))).compute(
         [make_full(tmp_path / "full.h5")], progress=False)
-    s = study.summary()
+    s = P.summary(study)
     assert "scaling_velocity" in s["fits"] and "scaling_velocity_h_part" in s["fits"]
     assert s["fits"]["scaling_velocity"]["n"]["thesis"] == 0.4017
     text = (tmp_path / "rep" / "report.md").read_text() if study.write_report(str(tmp_path / "rep")) else ""
@@ -356,18 +364,18 @@ def test_real_reduced_full_screen(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     path = tmp_path / "full_screen.h5"
     c = P.PositionsConfig(positions_m=(0.015, 0.045), x_length_m=0.02, central_width_m=0.03, wall_band_m=0.01,
-                          t_instant_s=0.1, n_blocks=2,
-                          probe=ProbeConfig(t_start_s=0.075, cg=CGConfig.for_rheology(width=3e-3), fit_partition=False))
-    st = P.PositionStudy(c).compute([path], progress=False)
+                          t_instant_s=0.1, n_blocks=2)
+    st = PS(c, ProbeConfig(t_start_s=0.075, cg=CGConfig.for_rheology(width=3e-3), fit_partition=False)).compute(
+        [path], progress=False)
     first = _get(st, x=0.015).row()
     assert first["h_m"] > 3e-3 and 0.05 < first["phi_max_measured"] < 0.64
-    assert all(p.row()["mean_velocity_m_s"] > 0 for p in st.profiles if p.analysis.scaling is not None)
+    assert all(p.row()["mean_velocity_m_s"] > 0 for p in st.profiles if p.scaling is not None)
     assert _get(st, kind="wall", x=0.015).y_window == (0.0, 0.01)
     with open_run(path) as run:
         pg = run.passage
-    t0, t1 = st.runs[0]["t_steady_s"]
+    t0, t1 = st.runs[0].row["t_steady_s"]
     n = np.sum((pg["time"] >= t0) & (pg["time"] <= t1) & (pg["kind"] == PASSAGE_THROUGH) & (pg["species"] == 0))
-    pa = st.runs[0]["passage_along_x"]
+    pa = st.runs[0].row["passage_along_x"]
     counted = np.sum([v[0] for v in pa["rate_per_s_m2"]]) * (0.06 / 10) * 0.05 * (t1 - t0)
     assert counted == pytest.approx(n) and n > 0
     st.write_report(str(tmp_path / "rep"))
@@ -380,18 +388,18 @@ def test_positions_on_a_local_cluster_equal_the_serial_study(tmp_path, study):
     """`--positions` honours --cluster: each profile's frames go to the workers (2 frames a
     task) and the time average is the view's own, so every number equals the serial study's."""
     pytest.importorskip("distributed")
-    from postproc.cluster import ClusterMap
+    from postproc.parallel import DaskMap
     from screenlib import cluster
     path = make_full(tmp_path / "full.h5")
     with cluster.dask_client(cluster="local:1") as client:
-        dist = P.PositionStudy(config()).compute([path], progress=False, mapper=ClusterMap(client, 2))
+        dist = PS(config()).compute([path], progress=False, mapper=DaskMap(client, 2))
     assert [p.label for p in dist.profiles] == [p.label for p in study.profiles]
     for a, b in zip(study.profiles, dist.profiles):
         ra, rb = a.row(), b.row()
         for k, v in ra.items():
             if isinstance(v, float):
                 assert (math.isnan(v) and math.isnan(rb[k])) or rb[k] == pytest.approx(v, rel=1e-12, abs=1e-300), k
-        np.testing.assert_allclose(a.analysis.profile["phi"], b.analysis.profile["phi"], rtol=1e-12)
+        np.testing.assert_allclose(a.profile["phi"], b.profile["phi"], rtol=1e-12)
 
 
 @pytest.mark.parametrize("args, msg", [

@@ -235,11 +235,11 @@ def test_study_flags_left_out_keep_the_probe_defaults(monkeypatch, tmp_path):
     seen = {}
 
     class FakeStudy:
-        def __init__(self, probe):
+        def __init__(self, layout=None, probe=None, cg=None):
             seen["probe"] = probe
-            self.failed, self.runs = [], []
+            self.failed, self.runs, self.profiles = [], [], []
 
-        def compute(self, runs):
+        def compute(self, runs, progress=True, mapper=None):
             return self
 
         def write_report(self, out):

@@ -10,7 +10,8 @@ import pytest
 
 from postproc import testing
 from postproc.cg import CGConfig
-from postproc.study import ProbeConfig, RunAnalysis
+from postproc.probes import positions
+from postproc.study import ProbeConfig, Study
 
 ORIGINS = {"zero": (0.0, 0.0, 0.0), "offset": tuple(testing.SCREEN_ORIGIN)}
 
@@ -27,7 +28,7 @@ def runs(tmp_path_factory):
 
 def test_study_profile_does_not_see_the_origin(runs):
     cfg = ProbeConfig(cg=CGConfig.for_rheology(width=2e-3), dz_m=0.5e-3, fit_partition=False)
-    a, b = (RunAnalysis(cfg).compute(runs["strip", k]) for k in ORIGINS)
+    a, b = (Study(probe=cfg).compute([runs["strip", k]], progress=False).profiles[0] for k in ORIGINS)
     for key in ("z", "phi", "shear_rate"):
         assert np.allclose(a.profile[key], b.profile[key], rtol=1e-6, atol=1e-9, equal_nan=True), key
     assert a.scaling.h == pytest.approx(b.scaling.h, rel=1e-6)
@@ -46,14 +47,13 @@ def test_bed_profile_and_its_passage_along_x_do_not_see_the_origin(runs):
 def test_local_passage_rates_do_not_see_the_origin(runs):
     from postproc import positions as P
     cfg = P.PositionsConfig(positions_m=(0.02, 0.06), x_length_m=0.016, central_width_m=0.01, wall_band_m=0.008,
-                            wall_x_m=0.02, t_instant_s=1.5, instant_half_window_s=0.03, n_blocks=2,
-                            probe=ProbeConfig(t_start_s=1.5, cg=CGConfig(width=1.5e-3, cutoff=3.0), dz_m=0.5e-3,
-                                              fit_partition=False))
+                            wall_x_m=0.02, t_instant_s=1.5, instant_half_window_s=0.03, n_blocks=2)
+    probe = ProbeConfig(t_start_s=1.5, cg=CGConfig(width=1.5e-3, cutoff=3.0), dz_m=0.5e-3, fit_partition=False)
     rates = {}
     for k in ORIGINS:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            st = P.PositionStudy(cfg).compute([runs["full", k]], progress=False)
+            st = Study(positions(cfg), probe).compute([runs["full", k]], progress=False)
         rates[k] = {(p.kind, round(p.x_m, 6)): p.row()["passage_rate_small_per_s_m2"]
                     for p in st.profiles if p.when == "steady"}
     # 60 small beads at (20, 30) mm in the steady window 1.5-1.8 s, over 16 x 10 mm

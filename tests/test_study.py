@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from postproc.cg import CGConfig
-from postproc.study import ProbeConfig, RunAnalysis, Study
+from postproc.study import ProbeConfig, Study
 from screenlib import schema
 from test_cg_synth import lattice
 
@@ -40,7 +40,8 @@ def make_run(path, freq=4.0, amp=1e-3, n_frames=4, passed=(30, 0), fed=(100, 40)
 @pytest.fixture(scope="module")
 def analysis(tmp_path_factory):
     p = make_run(tmp_path_factory.mktemp("st") / "run.h5")
-    return RunAnalysis(ProbeConfig(cg=CGConfig.for_rheology(width=2e-3), dz_m=0.5e-3, fit_partition=False)).compute(p)
+    st = Study(probe=ProbeConfig(cg=CGConfig.for_rheology(width=2e-3), dz_m=0.5e-3, fit_partition=False))
+    return st.compute([p], progress=False).profiles[0]
 
 
 def test_bulk_volume_fraction_is_the_lattice_value(analysis):
@@ -79,8 +80,8 @@ def test_study_report_and_bad_run_does_not_stop_it(tmp_path):
     paths = [make_run(tmp_path / ("r%d.h5" % k), freq=f) for k, f in enumerate((4.0, 8.0, 12.0))]
     bad = tmp_path / "broken.h5"
     bad.write_bytes(b"garbage")
-    st = Study(ProbeConfig(cg=CGConfig(cutoff=3.0), dz_m=1e-3, fit_partition=False)).compute(paths + [bad], progress=False)
-    assert len(st.runs) == 3 and len(st.failed) == 1 and "broken.h5" in st.failed[0][0]
+    st = Study(probe=ProbeConfig(cg=CGConfig(cutoff=3.0), dz_m=1e-3, fit_partition=False)).compute(paths + [bad], progress=False)
+    assert len(st.runs) == 3 and len(st.profiles) == 3 and len(st.failed) == 1 and "broken.h5" in st.failed[0][0]
     rep = st.write_report(str(tmp_path / "rep"))
     text = open(rep).read()
     assert "| f4 | 4 |" in text and "| f12 | 12 |" in text and "broken.h5" in text
@@ -142,10 +143,10 @@ def test_cli_plane_series_reads_back(tmp_path):
 
 def test_open_strip_probed_in_windows_along_x(tmp_path):
     p = make_run(tmp_path / "open.h5", periodic_x=False)
-    st = Study(ProbeConfig(cg=CGConfig.for_rheology(width=2e-3), dz_m=0.5e-3, fit_partition=False,
-                           n_x_windows=2)).compute([p], progress=False)
-    assert [ra.meta["name"] for ra in st.runs] == ["f4_x00", "f4_x01"]
-    for ra in st.runs:
+    st = Study(probe=ProbeConfig(cg=CGConfig.for_rheology(width=2e-3), dz_m=0.5e-3, fit_partition=False,
+                                 n_x_windows=2)).compute([p], progress=False)
+    assert [ra.meta["name"] for ra in st.profiles] == ["f4_x00", "f4_x01"]
+    for ra in st.profiles:
         z, phi = ra.profile["z"], ra.profile["phi"]
         bulk = (z > 8e-3) & (z < 12e-3)
         # each window holds half the lattice: the bulk fraction is at most pi/6, less the part of

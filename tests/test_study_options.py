@@ -23,13 +23,14 @@ def _study_parser():
 
 
 def _fake(monkeypatch, module, name, seen, **attrs):
-    """Replace module.name by a class that records its config and computes nothing."""
+    """Replace module.name (the one Study) by a class that records its layout and probe
+    settings and computes nothing."""
     class Fake:
-        def __init__(self, config):
-            seen["config"] = config
+        def __init__(self, layout=None, probe=None, cg=None):
+            seen["config"], seen["layout"] = probe, layout
             self.failed, self.runs, self.profiles, self.notes = [], [], [], []
 
-        def compute(self, runs, mapper=None):
+        def compute(self, runs, progress=True, mapper=None):
             return self
 
         def write_report(self, out):
@@ -84,12 +85,15 @@ def test_a_new_positions_field_is_a_flag_with_no_other_edit(monkeypatch, run_fil
     monkeypatch.setattr(study_config, "PositionsConfig", New)
     monkeypatch.setattr(positions, "PositionsConfig", New)
     seen = {}
-    _fake(monkeypatch, positions, "PositionStudy", seen)
+    from postproc import study
+    _fake(monkeypatch, study, "Study", seen)
     assert cli.main(["study", run_file, "--out", str(tmp_path / "o"), "--positions", "0.01,0.02",
                      "--n-rows", "5", "--wall-x", "-1", "--spacing", "1e-3"]) == 0
-    c = seen["config"]
+    layout, probe = seen["layout"], seen["config"]
+    c = layout.config
+    assert layout.name == "positions"
     assert c.n_rows == 5 and c.positions_m == (0.01, 0.02) and c.wall_x_m != c.wall_x_m   # < 0: NaN, none
-    assert c.probe.t_start_s == 1.5 and c.probe.dz_m == 1e-3      # the layout's steady window
+    assert layout.t_start(probe) == 1.5 and probe.dz_m == 1e-3      # the layout's steady window
 
 
 def test_flags_left_out_keep_the_defaults_and_spacing_reaches_the_study(monkeypatch, run_file, tmp_path):
@@ -125,7 +129,7 @@ def test_a_bad_probe_setting_is_one_line_naming_it(kw, words):
     (dict(positions_m=()), "positions_m must be one or more finite x [m], got ()"),
     (dict(x_length_m=0.0), "x_length_m must be a positive number, got 0.0"),
     (dict(n_blocks=0), "n_blocks must be an integer >= 1, got 0"),
-    (dict(probe=None), "probe must be a ProbeConfig, got None"),
+    (dict(t_steady_s=float("inf")), "t_steady_s must be a finite number, got inf"),
 ])
 def test_a_bad_positions_setting_is_one_line_naming_it(kw, words):
     with pytest.raises(ValueError, match="^%s$" % __import__("re").escape(words)):
@@ -187,5 +191,5 @@ def test_the_defaults_did_not_move():
         ("bed_method", "threshold"), ("fit_partition", True)]
     c = PositionsConfig()
     assert (c.positions_m, c.x_length_m, c.across, c.central_width_m, c.wall_band_m, c.wall_x_m, c.t_instant_s,
-            c.instant_half_window_s, c.n_blocks, c.probe) == (
-        (0.05, 0.15, 0.25, 0.35), 0.04, "central", 0.2, 0.025, None, 1.5, 0.03, 3, ProbeConfig(t_start_s=1.5))
+            c.instant_half_window_s, c.n_blocks, c.t_steady_s) == (
+        (0.05, 0.15, 0.25, 0.35), 0.04, "central", 0.2, 0.025, None, 1.5, 0.03, 3, 1.5)

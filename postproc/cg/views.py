@@ -81,7 +81,7 @@ class _View(Compute):
     def compute_frame(self, frame):
         """The per-frame result (time, CGFields, [partial CGFields per species]) of one frame,
         without storing it: what compute_series averages, and what a parallel mapper computes on
-        its workers (postproc.cluster) before average() on the client."""
+        its workers (postproc.parallel) before average() on the client."""
         parts, cont, cell, corg, t = _frame_parts(frame)
         cg = CoarseGrainer(axes=self.axes, windows=self._windows_for(parts, cell, corg), **self.config.kwargs())
         cg.compute(parts, cont, self.points, cell=cell, cell_origin=corg)
