@@ -8,6 +8,7 @@ probes of one run, `layout.probes(run, probe_config) -> ([Probe], [note])`:
 - `whole()`: one probe, the configured x window (default the whole plate) over the steady
   window (`Run.window`);
 - `x_windows(n)`: n windows along a plate open along x (the whole run if periodic along x);
+- `instant(t, dt)`: one probe over the frames within t +- dt (`Run.around`);
 - `positions(config)`: windows centred on positions along the deck, across the central band,
   plus one near-wall band, each over the steady window and at the instant (the thesis's
   Fig. 3.2a layout; the positions report, postproc.positions).
@@ -97,6 +98,26 @@ def whole():
 def x_windows(n):
     """The layout of `screenflow study --x-windows N`."""
     return XWindows(n) if n > 1 else Whole()
+
+
+class Instant(Whole):
+    """One probe per run over the frames within t +- dt (Run.around): the whole plate at one
+    instant, as the thesis's t = 1.5 s profiles (Fig. 4.3); written into the study report."""
+    name = "instant"
+
+    def __init__(self, t, dt):
+        self.t, self.dt = float(t), float(dt)
+
+    def probes(self, run, probe):
+        idx = tuple(int(i) for i in run.around(self.t, self.dt))
+        if not idx:
+            raise ValueError("%s: no frame within %g +- %g s" % (run.path, self.t, self.dt))
+        return [Probe("t%g" % self.t, "whole", "instant", idx, x_window=probe.x_window_m)], []
+
+
+def instant(t, dt):
+    """The layout of one instant: each run's frames within t +- dt [s]."""
+    return Instant(t, dt)
 
 
 def central_band(run, config):

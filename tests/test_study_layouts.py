@@ -1,0 +1,46 @@
+"""The probe layouts of the one study pipeline (postproc.probes -> postproc.study.Study): a
+layout is one class; the study, the pool and the report come with it."""
+import numpy as np
+import pytest
+
+from postproc import probes, testing
+from postproc.cg import CGConfig
+from postproc.study import ProbeConfig, Study
+
+PROBE = ProbeConfig(cg=CGConfig.for_rheology(width=2e-3), dz_m=0.5e-3, fit_partition=False)
+
+
+@pytest.fixture(scope="module")
+def strip(tmp_path_factory):
+    # frames at 0.1, 0.2, 0.3, 0.4 s; u_x = u0 (1 + drift (k - 1.5)) + shear z in frame k
+    return testing.make_run(tmp_path_factory.mktemp("lay") / "strip.h5", "strip", u0=0.1, drift=0.5, shear=0.0)
+
+
+def test_instant_layout_averages_only_the_frames_around_t(strip, tmp_path):
+    st = Study(probes.instant(0.2, 0.03), PROBE).compute([strip], progress=False)
+    [pa] = st.profiles
+    assert pa.meta["t_window_s"] == (0.2, 0.2) and pa.meta["n_frames"] == 1 and pa.when == "instant"
+    assert pa.name == "%s_t0.2" % st.runs[0].name
+    z, phi, u = pa.profile["z"], pa.profile["phi"], pa.profile["u"][:, 0]
+    bulk = (z > 8e-3) & (z < 12e-3)
+    assert np.allclose(phi[bulk], np.pi / 6, rtol=0.01)          # the lattice's solid fraction
+    # frame k = 1 moves at u0 (1 + 0.5 (1 - 1.5)) = 0.75 u0; the steady window (Run.window: frames
+    # 0.3 and 0.4 s, k = 2, 3) at the mean of 1.25 u0 and 1.75 u0
+    assert np.allclose(u[bulk], 0.075, rtol=1e-6)
+    steady = Study(probes.whole(), PROBE).compute([strip], progress=False).profiles[0]
+    assert np.allclose(steady.profile["u"][bulk, 0], 0.15, rtol=1e-6)
+    text = open(st.write_report(str(tmp_path / "rep"))).read()
+    assert "| %s | 4 | 1 |" % pa.name in text          # the study report's runs table, f and a
+
+
+def test_instant_without_a_frame_skips_the_run_in_one_line(strip):
+    st = Study(probes.instant(5.0, 0.03), PROBE)
+    with pytest.raises(ValueError, match="no run could be analysed: .*no frame within 5 \\+- 0.03 s"):
+        st.compute([strip], progress=False)
+
+
+def test_every_layout_names_its_report_and_pooling():
+    from postproc.study_config import PositionsConfig
+    for lay in (probes.whole(), probes.x_windows(3), probes.instant(1.5, 0.03), probes.positions(PositionsConfig())):
+        assert lay.report in ("study", "positions") and isinstance(lay.strict, bool)
+        assert callable(lay.probes) and callable(lay.pools) and callable(lay.run_row)
