@@ -3,7 +3,7 @@
     probes (a layout) -> CG depth profile per probe -> ProfileAnalysis -> pool of fits -> report
 
 `Study(layout, probe, cg).compute(paths)` takes each run, asks the layout (postproc.probes:
-`whole()`, `x_windows(n)`, `positions(config)`) for its probes, coarse-grains each probe's frames
+`whole()`, `x_windows(n)`, `instant(t, dt)`, `positions(config)`) for its probes, coarse-grains each probe's frames
 into a time-averaged depth profile (the thesis's "red line", Fig. 3.5: a window along the flow,
 averaged across), and analyses it (`ProfileAnalysis`): the rheology along it (I, mu, phi), the
 stress partition of chapter 4 with k_t fitted, the scaling point (h, <V>, Q*), the screening
@@ -30,7 +30,6 @@ from .compute import Compute, computed_property
 from .io import open_run
 from .report import Column, cfg_get, col, figure_section, fmt, table, write_json, write_text
 from .study_config import ProbeConfig
-
 
 
 # ------------------------------------------------------------------ one run
@@ -401,9 +400,6 @@ class ScalingFit:
     probe's scaling_row; its thesis values: postproc.reference.THESIS[name]."""
     x: str
     y: str
-
-    def reference(self, name):
-        return reference.THESIS.get(name)
 
 
 # h: the threshold bed depth; h_part: the particles' solid volume / (window area x 0.55) (position
