@@ -44,3 +44,13 @@ def test_every_layout_names_its_report_and_pooling():
     for lay in (probes.whole(), probes.x_windows(3), probes.instant(1.5, 0.03), probes.positions(PositionsConfig())):
         assert lay.report in ("study", "positions") and isinstance(lay.strict, bool)
         assert callable(lay.probes) and callable(lay.pools) and callable(lay.run_row)
+
+
+def test_duplicate_run_names_are_numbered_once_for_runs_and_profiles(strip, tmp_path):
+    other = testing.make_run(tmp_path / "b.h5", "strip", name=Study(probe=PROBE).compute(
+        [strip], progress=False).runs[0].name)
+    st = Study(probes.instant(0.2, 0.03), PROBE, cg=CGConfig.for_rheology(width=3e-3)).compute(
+        [strip, other], progress=False)
+    a, b = (r.name for r in st.runs)
+    assert b == a + "_2" and [p.name for p in st.profiles] == [a + "_t0.2", b + "_t0.2"]
+    assert st.probe.cg.width == 3e-3 and st.probe.dz_m == PROBE.dz_m      # cg replaces the probe's CG only
