@@ -31,7 +31,7 @@ def yade_child(args, threads=1, timeout=3600, stderr=subprocess.PIPE, cwd=ROOT):
     the venv; OMP_NUM_THREADS = threads, fixed when YADE is imported: one child per thread
     count) and return the object of its RESULT line.  stderr=None lets the child's progress
     through to the terminal.  A failed child: its stderr tail and SystemExit."""
-    from screenlib.launcher import SYSTEM_PYTHON, clean_env
+    from screenflow.launcher import SYSTEM_PYTHON, clean_env
     p = subprocess.run([SYSTEM_PYTHON, "-s", *map(str, args)], env=clean_env(threads), stdout=subprocess.PIPE,
                        stderr=stderr, text=True, timeout=timeout, cwd=cwd)
     if p.returncode != 0:

@@ -48,7 +48,7 @@ def _noop(x):
 
 def dask_overhead(n=400):
     sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    from screenlib.cluster import dask_client
+    from screenflow.backends import dask_client
     with dask_client(cluster="local:2") as c:
         c.wait_for_workers(2)
         c.gather(c.map(_noop, range(20), pure=False))        # warm up

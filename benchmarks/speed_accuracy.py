@@ -40,7 +40,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 from screenlib import timestep as ts  # noqa: E402
 from screenlib import config as C  # noqa: E402
-from screenlib.launcher import RUN_SCRIPT, clean_env, run_yade_script, yade_command  # noqa: E402
+from screenflow.launcher import RUN_SCRIPT, clean_env, run_yade_script, yade_command  # noqa: E402
 from screenlib import result  # noqa: E402
 from screenlib.xdmf import write_text_atomic  # noqa: E402
 from _harness import rel_l2  # noqa: E402,F401  (||a - ref|| / ||ref||, used below)

@@ -15,7 +15,7 @@ import sys
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 from screenlib import result  # noqa: E402
-from screenlib.launcher import run_yade_script  # noqa: E402
+from screenflow.launcher import run_yade_script  # noqa: E402
 
 DRIVER = os.path.join(ROOT, "benchmarks", "drivers", "stability_bed.py")
 

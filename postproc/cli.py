@@ -242,8 +242,8 @@ def cmd_study(a):
     P = study_config.ProbeConfig
     given = options.given(P, a)          # a flag left out keeps ProbeConfig's default
     probe = P(cg=cg_config(a, CGConfig.for_rheology()), **given)
-    from screenlib import cluster
-    backend = cluster.backend_from_args(a)     # the option checks hold for every layout
+    from screenflow import backends
+    backend = backends.backend_from_args(a)     # the option checks hold for every layout
     if a.positions:   # profiles at positions along the screen (postproc.positions)
         for name in ("n_x_windows", "x_window_m"):
             if name in given:
@@ -253,14 +253,14 @@ def cmd_study(a):
         if backend is None:
             return run_cli(a, probe)
         from .cluster import ClusterMap
-        with cluster.dask_client(**backend) as client:
+        with backends.dask_client(**backend) as client:
             return run_cli(a, probe, ClusterMap(client, a.frames_per_task))
     from .study import Study
     if backend is None:
         st = Study(probe).compute(a.runs)
     else:
         from .cluster import ClusterMap
-        with cluster.dask_client(**backend) as client:
+        with backends.dask_client(**backend) as client:
             st = Study(probe).compute(a.runs, mapper=ClusterMap(client, a.frames_per_task))
     path = st.write_report(a.out)
     for p, why in st.failed:
@@ -307,7 +307,7 @@ def add_study_parser(sub):
 def _study_args(s):
     """The study's flags: ProbeConfig's and PositionsConfig's generated from their field metadata
     (postproc/study_config.py, postproc.options), the CG settings (add_cg_options), the Dask
-    backend (screenlib.cluster)."""
+    backend (screenflow.backends)."""
     from . import options, study_config
     from .cg.config import CGConfig
     s.add_argument("runs", nargs="+")
@@ -320,7 +320,7 @@ def _study_args(s):
     g.add_argument("--compare-strip", nargs="+", default=None, metavar="STRIP.h5",
                    help="also compare these open-strip runs with the runs' centre at the same x "
                         "(comparison.md, issue 11 section 4)")
-    from screenlib.cluster import add_cluster_args
+    from screenflow.backends import add_cluster_args
     add_cluster_args(s)
     s.add_argument("--frames-per-task", type=int, default=0,
                    help="with a Dask cluster: frames per worker task (default: about one task per worker over all runs)")

@@ -191,7 +191,7 @@ def write_xdmf(h5_path, out=None):
 
 
 def add_parser(sub):
-    """`screenflow xdmf RUN.h5 [...]` (screenlib.cli)."""
+    """`screenflow xdmf RUN.h5 [...]` (screenflow.cli)."""
     q = sub.add_parser("xdmf", help="write RUN.xdmf next to run files: open the raw run in ParaView")
     q.add_argument("files", nargs="+")
     q.set_defaults(func=lambda a: main(a.files))

@@ -42,7 +42,7 @@ def project_root():
 
 
 def _screenflow_cmd(*argv):
-    return [sys.executable, "-m", "screenlib.cli", *map(str, argv)]
+    return [sys.executable, "-m", "screenflow.cli", *map(str, argv)]
 
 
 def _screenflow(*argv, env=None, timeout=300):
@@ -55,7 +55,7 @@ _screenflow.cmd = _screenflow_cmd      # the command line, for a Popen the test 
 
 
 def _run_screen(config, out, *sets, timeout=120, extra=()):
-    from screenlib.launcher import RUN_SCRIPT, SYSTEM_PYTHON, clean_env
+    from screenflow.launcher import RUN_SCRIPT, SYSTEM_PYTHON, clean_env
     args = [SYSTEM_PYTHON, "-s", RUN_SCRIPT, str(config), "--out", str(out), "--quiet"]
     for s in sets:
         args += ["--set", s]
@@ -65,7 +65,7 @@ def _run_screen(config, out, *sets, timeout=120, extra=()):
 
 def _yade_driver(name, *args, timeout=120):
     from screenlib import result
-    from screenlib.launcher import SYSTEM_PYTHON, clean_env
+    from screenflow.launcher import SYSTEM_PYTHON, clean_env
     p = subprocess.run([SYSTEM_PYTHON, "-s", os.path.join(ROOT, "tests", "yade_drivers", name), *map(str, args)],
                        env=clean_env(1), capture_output=True, text=True, timeout=timeout, cwd=ROOT)
     assert p.returncode == 0, p.stderr[-3000:]

@@ -4,7 +4,8 @@ import os
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from screenlib import batch, config
+from screenflow import batch
+from screenlib import config
 
 
 @pytest.fixture

@@ -1,17 +1,24 @@
-"""The command table (screenlib.cli.COMMANDS): `screenflow --help` lists every command, each
-module adds the command its row names, a command whose module fails to import still shows and
-says which import failed, and the renamed flags keep their old spellings."""
+"""The command table (screenflow.cli.COMMANDS): `screenflow --help` lists every command, each
+module adds the command its row names (with the row's help line, which `--help` shows without
+importing the module), a command whose module fails to import still shows and says which
+import failed, and the renamed flags keep their old spellings."""
 import sys
 
 import pytest
 
-from screenlib import cli
+from screenflow import cli
 
 
 def _subcommands(parser):
     import argparse
     [act] = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
     return act.choices
+
+
+def _listing(parser):
+    """{command: the line `screenflow --help` shows for it}."""
+    [act] = [a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction"]
+    return {c.dest: c.help for c in act._choices_actions}
 
 
 def test_help_lists_every_command_of_the_table(screenflow):
@@ -21,24 +28,32 @@ def test_help_lists_every_command_of_the_table(screenflow):
     assert len(set(names)) == len(names)
     listed = r.stdout.split("{", 1)[1].split("}", 1)[0].split(",")
     assert listed == names
-    assert "UNAVAILABLE" not in r.stdout          # in the venv every module imports
     assert {"run", "validate", "post", "study", "bedprofile", "snapshot", "xdmf", "batch"} <= set(names)
+
+
+def test_help_without_imports_shows_what_the_modules_say():
+    # `screenflow --help` imports no command module: its lines are the table's; with every
+    # module imported (argv None) the lines are the modules' own: the same, and none is broken
+    light, full = _listing(cli.build_parser(["--help"])), _listing(cli.build_parser())
+    assert light == full == {name: text for name, _, _, text in cli.COMMANDS}
+    assert "UNAVAILABLE" not in cli.build_parser().format_help()   # in the venv every module imports
 
 
 def test_each_row_adds_exactly_its_command():
     import argparse
-    for name, module, adder in cli.COMMANDS:
+    for name, module, adder, text in cli.COMMANDS:
         if adder is None:
-            assert module == "screenlib.cli"
+            assert module == "screenflow.cli"
             continue
         p = argparse.ArgumentParser()
         sub = p.add_subparsers()
         getattr(__import__(module, fromlist=[adder]), adder)(sub)
         assert list(sub.choices) == [name], (module, adder, list(sub.choices))
+        assert _listing(p) == {name: text}, (module, "its parser's help is not the table's line")
 
 
 def test_a_broken_import_surfaces_as_a_one_line_error(monkeypatch, capsys):
-    rows = list(cli.COMMANDS) + [("ghost", "postproc.no_such_module", "add_parser")]
+    rows = list(cli.COMMANDS) + [("ghost", "postproc.no_such_module", "add_parser", "a ghost")]
     monkeypatch.setattr(cli, "COMMANDS", tuple(rows))
     p = cli.build_parser()
     assert "ghost" in _subcommands(p) and "post" in _subcommands(p)   # the others are still there
@@ -53,7 +68,7 @@ def test_a_broken_import_surfaces_as_a_one_line_error(monkeypatch, capsys):
 def test_a_module_that_raises_on_import_surfaces_too(monkeypatch, capsys, tmp_path):
     (tmp_path / "broken_cmd_mod.py").write_text("import numpy\nraise RuntimeError('half-installed')\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setattr(cli, "COMMANDS", cli.COMMANDS + (("broken", "broken_cmd_mod", "add_parser"),))
+    monkeypatch.setattr(cli, "COMMANDS", cli.COMMANDS + (("broken", "broken_cmd_mod", "add_parser", "broken"),))
     assert cli.main(["broken"]) == 2
     err = capsys.readouterr().err
     assert "importing broken_cmd_mod failed: RuntimeError: half-installed" in err

@@ -1,4 +1,4 @@
-"""The Dask backend of `screenflow batch` (screenlib.cluster): the same jobs, files and summary
+"""The Dask backend of `screenflow batch` (screenflow.backends): the same jobs, files and summary
 as the local pool on a LocalCluster of 2 workers, a worker killed mid-job, the SLURM job script
 (rendered, never submitted) and the option checks."""
 import os
@@ -11,7 +11,8 @@ import numpy as np
 import psutil
 import pytest
 
-from screenlib import batch, cli, cluster, schema
+from screenflow import backends, batch, cli
+from screenlib import schema
 
 # ~50 s on a quiet 2-core machine; starting worker processes at `nice 15` on a machine at load
 # 15 took 2 min here, so the per-test limit is raised above the suite's 300 s
@@ -60,7 +61,7 @@ def table(tmp_path_factory):
 @pytest.fixture(scope="module")
 def local2():
     """A LocalCluster of 2 workers shared by the tests that reach it by address (--scheduler)."""
-    with cluster.dask_client(cluster="local:2") as c:
+    with backends.dask_client(cluster="local:2") as c:
         c.wait_for_workers(2, timeout=60)
         yield c
 
@@ -78,7 +79,7 @@ def test_local_cluster_gives_the_same_files_and_summary_as_the_local_pool(table,
     out_a, res_a = local_pool_run
     out_b = tmp_path_factory.mktemp("dask") / "out"
     res_b = batch.run_batch(table, out_b, base=SMALL, timeout=240, log=quiet,
-                            pool=cluster.dask_pool(cluster="local:2"))
+                            pool=backends.dask_pool(cluster="local:2"))
     assert table_rows(res_a) == table_rows(res_b) == [("long", "ok", 0), ("short", "ok", 0)]
     assert layout(out_a) == layout(out_b)
     for job in ("short", "long"):
@@ -93,7 +94,7 @@ def test_local_cluster_gives_the_same_files_and_summary_as_the_local_pool(table,
         assert (out_a / job / "config.toml").read_text() == (out_b / job / "config.toml").read_text()
     # a rerun on a running cluster (--scheduler) skips both finished jobs, as the local pool does
     res_c = batch.run_batch(table, out_b, base=SMALL, log=quiet,
-                            pool=cluster.dask_pool(scheduler=local2.scheduler.address))
+                            pool=backends.dask_pool(scheduler=local2.scheduler.address))
     assert all(v[0] == "skipped (finished)" for v in res_c.values())
 
 
@@ -141,7 +142,7 @@ def test_killed_worker_job_is_resumed_elsewhere_nothing_lost(table, local_pool_r
     result = {}
     th = threading.Thread(target=lambda: result.update(batch.run_batch(
         table, out, base=SMALL, timeout=240, log=quiet,
-        pool=cluster.dask_pool(scheduler=local2.scheduler.address))))
+        pool=backends.dask_pool(scheduler=local2.scheduler.address))))
     th.start()
     killed = None
     t_end = time.time() + 120
@@ -193,9 +194,9 @@ def test_slurm_job_script_renders_the_options(tmp_path):
     cfg = tmp_path / "slurm.toml"
     cfg.write_text('[slurm]\nqueue = "short"\naccount = "dem"\ncores = 8\nmemory = "16GB"\n'
                    'walltime = "04:00:00"\njobs = 3\njob_extra = ["--exclusive"]\n')
-    o = cluster.slurm_options(cfg, walltime="02:00:00")            # an option beats the file
+    o = backends.slurm_options(cfg, walltime="02:00:00")            # an option beats the file
     assert (o.queue, o.cores, o.jobs, o.walltime) == ("short", 8, 3, "02:00:00")
-    s = cluster.slurm_job_script(o, scheduler="tcp://10.1.2.3:8786")
+    s = backends.slurm_job_script(o, scheduler="tcp://10.1.2.3:8786")
     for line in ("#SBATCH -p short", "#SBATCH -A dem", "#SBATCH --cpus-per-task=8", "#SBATCH --mem=15G",
                  "#SBATCH -t 02:00:00", "#SBATCH --exclusive"):
         assert line in s, s
@@ -235,12 +236,12 @@ def test_bad_cluster_options_one_line(tmp_path, capsys, args, message):
 def test_slurm_config_rejects_unknown_keys(tmp_path):
     cfg = tmp_path / "s.toml"
     cfg.write_text('[slurm]\nqueu = "x"\n')
-    with pytest.raises(cluster.ClusterError, match="unknown SLURM option 'queu'"):
-        cluster.slurm_options(cfg)
+    with pytest.raises(backends.ClusterError, match="unknown SLURM option 'queu'"):
+        backends.slurm_options(cfg)
 
 
 def test_unreachable_scheduler_is_one_line(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", "2s")
+    monkeypatch.setattr(backends, "CONNECT_TIMEOUT", "2s")
     t = tmp_path / "t.table"
     t.write_text("description frequency_hz\nf4 4\n")
     import socket

@@ -6,7 +6,8 @@ import time
 
 import pytest
 
-from screenlib import launcher, schema
+from screenflow import launcher
+from screenlib import schema
 
 pytestmark = pytest.mark.yade
 DRIVER = os.path.join(os.path.dirname(__file__), "yade_drivers", "tiny_plate.py")

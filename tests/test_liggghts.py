@@ -21,7 +21,7 @@ SYSTEM_PYTHON = "/usr/bin/python3"
 
 def screenflow(*args, timeout=600, **kw):
     env = dict(os.environ, MPLBACKEND="Agg", PYVISTA_OFF_SCREEN="true")
-    return subprocess.run([sys.executable, "-m", "screenlib.cli", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "screenflow.cli", *map(str, args)], capture_output=True,
                           text=True, timeout=timeout, cwd=ROOT, env=env, **kw)
 
 
@@ -73,7 +73,7 @@ def test_every_post_processing_command_runs_on_a_liggghts_file(strip_run, tmp_pa
 
 def _run_child(code, timeout=300):
     """Python code on the engine side (Debian's /usr/bin/python3 with the project on its path)."""
-    from screenlib.launcher import clean_env
+    from screenflow.launcher import clean_env
     p = subprocess.run([SYSTEM_PYTHON, "-c", code], capture_output=True, text=True, timeout=timeout,
                        env=clean_env(1), cwd=ROOT)
     assert p.returncode == 0, p.stderr[-2000:]
@@ -133,7 +133,7 @@ def test_restitution_and_rolling_resistance_on_liggghts():
 
 def test_a_killed_liggghts_run_resumes_and_loses_at_most_one_export_period(tmp_path):
     out = tmp_path / "kill"
-    cmd = [sys.executable, "-m", "screenlib.cli", "run", "examples/small_strip.toml", "--out", str(out),
+    cmd = [sys.executable, "-m", "screenflow.cli", "run", "examples/small_strip.toml", "--out", str(out),
            "--set", "engine=liggghts", "--set", "duration_s=0.4"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
@@ -192,7 +192,7 @@ def test_a_liggghts_run_listens_on_no_port(tmp_path):
     process tree holds no listening TCP socket at any time we look."""
     sys.path.insert(0, os.path.dirname(__file__))
     from netutil import ports_of_tree
-    proc = subprocess.Popen([sys.executable, "-m", "screenlib.cli", "run", "examples/small_strip.toml",
+    proc = subprocess.Popen([sys.executable, "-m", "screenflow.cli", "run", "examples/small_strip.toml",
                              "--out", str(tmp_path / "p"), "--set", "engine=liggghts", "--set", "duration_s=0.1"],
                             cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     seen, looks = set(), 0

@@ -191,7 +191,7 @@ def test_regime_layers_of_the_lattice_bed(study):
 def test_report_files_and_cli(tmp_path):
     path = make_full(tmp_path / "full.h5")
     out = tmp_path / "rep"
-    cmd = [sys.executable, "-m", "screenlib.cli", "study", str(path), "--positions", "0.02,0.06",
+    cmd = [sys.executable, "-m", "screenflow.cli", "study", str(path), "--positions", "0.02,0.06",
            "--x-length", "0.016", "--central-width", "0.01", "--wall-band", "0.008", "--t", "1.5",
            "--t0", "1.5", "--width", "1.5e-3", "--cutoff", "3", "--out", str(out)]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
@@ -215,7 +215,7 @@ def test_report_files_and_cli(tmp_path):
 ])
 def test_cli_user_errors_are_one_line(tmp_path, args, msg):
     path = make_full(tmp_path / "full.h5")
-    p = subprocess.run([sys.executable, "-m", "screenlib.cli", "study", str(path), "--out",
+    p = subprocess.run([sys.executable, "-m", "screenflow.cli", "study", str(path), "--out",
                         str(tmp_path / "o")] + args, capture_output=True, text=True, timeout=120)
     assert p.returncode == 2
     errors = [ln for ln in p.stderr.splitlines() if "error" in ln]    # (progress bars aside)
@@ -381,9 +381,9 @@ def test_positions_on_a_local_cluster_equal_the_serial_study(tmp_path, study):
     task) and the time average is the view's own, so every number equals the serial study's."""
     pytest.importorskip("distributed")
     from postproc.cluster import ClusterMap
-    from screenlib import cluster
+    from screenflow import backends
     path = make_full(tmp_path / "full.h5")
-    with cluster.dask_client(cluster="local:1") as client:
+    with backends.dask_client(cluster="local:1") as client:
         dist = P.PositionStudy(config()).compute([path], progress=False, mapper=ClusterMap(client, 2))
     assert [p.label for p in dist.profiles] == [p.label for p in study.profiles]
     for a, b in zip(study.profiles, dist.profiles):
@@ -401,7 +401,7 @@ def test_positions_on_a_local_cluster_equal_the_serial_study(tmp_path, study):
 ])
 def test_positions_with_study_only_options_is_one_line(tmp_path, args, msg):
     path = make_full(tmp_path / "full.h5")
-    p = subprocess.run([sys.executable, "-m", "screenlib.cli", "study", str(path), "--out", str(tmp_path / "o"),
+    p = subprocess.run([sys.executable, "-m", "screenflow.cli", "study", str(path), "--out", str(tmp_path / "o"),
                         "--positions", "0.02"] + args, capture_output=True, text=True, timeout=120)
     errors = [ln for ln in p.stderr.splitlines() if "error" in ln]
     assert p.returncode == 2 and len(errors) == 1 and msg in errors[0], p.stderr[-1500:]

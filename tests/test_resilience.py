@@ -21,8 +21,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from screenlib import batch, cli, config, launcher, result, schema
-from screenlib.launcher import RUN_SCRIPT, clean_env
+from screenflow import batch, cli, launcher
+from screenflow.launcher import RUN_SCRIPT, clean_env
+from screenlib import config, result, schema
 from postproc import io as pio
 from postproc import testing
 

@@ -9,7 +9,8 @@ import warnings
 import numpy as np
 import pytest
 
-from screenlib import cli, config, launcher, schema
+from screenflow import cli, launcher
+from screenlib import config, schema
 from postproc import io as pio
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -253,7 +254,7 @@ def test_study_flags_left_out_keep_the_probe_defaults(monkeypatch, tmp_path):
 
 
 def test_batch_job_without_a_threads_column_keeps_the_base_threads(tmp_path, monkeypatch):
-    from screenlib import batch
+    from screenflow import batch
     base = tmp_path / "base.toml"
     cfg = config.RunConfig()
     cfg.time.threads = 2

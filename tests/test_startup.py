@@ -1,7 +1,8 @@
 """Start-up stays light and a normal run stays quiet (issue 20): building the `screenflow` parser
-imports no scipy, pyvista or matplotlib; `screenflow post profile --help` not even numpy or
-h5py (a command line that names a command imports that command's module only); `screenflow
-snapshot` on a machine without a display prints no VTK "bad X server connection" warning."""
+imports no scipy, pyvista or matplotlib; `screenflow --help` and `screenflow post profile --help`
+not even numpy or h5py (a command line that names a command imports that command's module only,
+`--help` none); `screenflow snapshot` on a machine without a display prints no VTK "bad X
+server connection" warning."""
 import json
 import os
 import subprocess
@@ -28,13 +29,14 @@ def _loaded_after(code):
 
 
 def test_building_the_parser_imports_no_plotting_nor_scipy():
-    loaded = _loaded_after("from screenlib.cli import build_parser\nbuild_parser()")
+    loaded = _loaded_after("from screenflow.cli import build_parser\nbuild_parser()")
     assert not loaded & set(HEAVY), sorted(loaded & set(HEAVY))
 
 
-@pytest.mark.parametrize("argv", [["post", "profile", "--help"], ["study", "--help"], ["snapshot", "--help"]])
+@pytest.mark.parametrize("argv", [["--help"], ["post", "profile", "--help"], ["study", "--help"],
+                                  ["snapshot", "--help"], ["batch", "--help"]])
 def test_a_command_line_loads_only_its_command(argv):
-    code = ("import contextlib, io\nfrom screenlib.cli import main\n"
+    code = ("import contextlib, io\nfrom screenflow.cli import main\n"
             "with contextlib.redirect_stdout(io.StringIO()):\n"
             "    try:\n        main(%r)\n    except SystemExit:\n        pass" % argv)
     loaded = _loaded_after(code)
@@ -42,7 +44,7 @@ def test_a_command_line_loads_only_its_command(argv):
 
 
 def test_a_named_command_still_rejects_an_unknown_one(capsys):
-    from screenlib import cli
+    from screenflow import cli
     with pytest.raises(SystemExit):
         cli.main(["frobnicate"])
     err = capsys.readouterr().err
@@ -57,9 +59,10 @@ def test_snapshot_without_a_display_prints_no_vtk_warning(tmp_path):
         env.pop(k, None)
     out = tmp_path / "s.png"
     for _ in range(2):                  # the second time over the first picture
-        r = subprocess.run([sys.executable, "-m", "screenlib.cli", "snapshot", str(path), "--out", str(out)],
+        r = subprocess.run([sys.executable, "-m", "screenflow.cli", "snapshot", str(path), "--out", str(out)],
                            capture_output=True, text=True, timeout=300, env=env)
         assert r.returncode == 0, r.stderr
         assert "bad X server" not in r.stderr and "WARN" not in r.stderr, r.stderr
         assert r.stderr.strip() == "", r.stderr
         assert out.stat().st_size > 10_000
+

@@ -137,7 +137,7 @@ def test_not_a_replica_is_refused(tmp_path):
 
 
 def test_the_command(tmp_path, capsys):
-    from screenlib import cli
+    from screenflow import cli
     good = _run(tmp_path, "good")
     growing = _run(tmp_path, "grow", present=lambda t: 0.2 + 0.4 * t)
     out = tmp_path / "s.json"
@@ -159,7 +159,7 @@ def test_the_command(tmp_path, capsys):
     (["--min-frames", "2", "RUN"], "min_frames"),
 ])
 def test_user_mistakes_are_one_line(tmp_path, capsys, args, says):
-    from screenlib import cli
+    from screenflow import cli
     run = _run(tmp_path, "r")
     args = [run if a == "RUN" else str(tmp_path / a) if a == "nope.h5" else a for a in args]
     assert cli.main(["steady"] + args) == 2
@@ -168,7 +168,7 @@ def test_user_mistakes_are_one_line(tmp_path, capsys, args, says):
 
 
 def test_bad_file_is_one_line(tmp_path, capsys):
-    from screenlib import cli
+    from screenflow import cli
     bad = tmp_path / "bad.h5"
     bad.write_bytes(b"not an hdf5 file")
     assert cli.main(["steady", str(bad)]) == 2

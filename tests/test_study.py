@@ -91,7 +91,7 @@ def test_study_report_and_bad_run_does_not_stop_it(tmp_path):
 def test_cli_profile_writes_vtk_and_csv(tmp_path):
     import pyvista as pv
     p = make_run(tmp_path / "run.h5")
-    r = subprocess.run([sys.executable, "-m", "screenlib.cli", "post", "profile", str(p), "--out",
+    r = subprocess.run([sys.executable, "-m", "screenflow.cli", "post", "profile", str(p), "--out",
                         str(tmp_path / "cg"), "--spacing", "1e-3", "--cutoff", "4", "--width", "2e-3",
                         "--kinetic-reference", "point"],
                        capture_output=True, text=True, timeout=300)
@@ -103,11 +103,11 @@ def test_cli_profile_writes_vtk_and_csv(tmp_path):
 
 
 def test_cli_errors_are_one_line(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "screenlib.cli", "post", "profile", str(tmp_path / "none.h5"),
+    r = subprocess.run([sys.executable, "-m", "screenflow.cli", "post", "profile", str(tmp_path / "none.h5"),
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "does not exist" in r.stderr and "Traceback" not in r.stderr
     p = make_run(tmp_path / "run.h5")
-    r = subprocess.run([sys.executable, "-m", "screenlib.cli", "post", "profile", str(p), "--out",
+    r = subprocess.run([sys.executable, "-m", "screenflow.cli", "post", "profile", str(p), "--out",
                         str(tmp_path / "o"), "--t0", "5", "--t1", "6"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "no frame in" in r.stderr
 
@@ -115,7 +115,7 @@ def test_cli_errors_are_one_line(tmp_path):
 def test_cli_particles_series_reads_back(tmp_path):
     import pyvista as pv
     p = make_run(tmp_path / "run.h5", n_frames=3)
-    r = subprocess.run([sys.executable, "-m", "screenlib.cli", "post", "particles", str(p), "--out",
+    r = subprocess.run([sys.executable, "-m", "screenflow.cli", "post", "particles", str(p), "--out",
                         str(tmp_path / "pp")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     reader = pv.get_reader(str(tmp_path / "pp" / "particles.pvd"))
@@ -129,7 +129,7 @@ def test_cli_particles_series_reads_back(tmp_path):
 def test_cli_plane_series_reads_back(tmp_path):
     import pyvista as pv
     p = make_run(tmp_path / "run.h5", n_frames=2)
-    r = subprocess.run([sys.executable, "-m", "screenlib.cli", "post", "plane", str(p), "--out",
+    r = subprocess.run([sys.executable, "-m", "screenflow.cli", "post", "plane", str(p), "--out",
                         str(tmp_path / "pl"), "--t0", "0", "--spacing", "2e-3", "--width", "2e-3"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
@@ -156,7 +156,7 @@ def test_open_strip_probed_in_windows_along_x(tmp_path):
 
 def test_cli_study_top_level_command(tmp_path):
     paths = [str(make_run(tmp_path / ("r%d.h5" % k), freq=f)) for k, f in enumerate((4.0, 8.0))]
-    r = subprocess.run([sys.executable, "-m", "screenlib.cli", "study", *paths, "--out", str(tmp_path / "rep"),
+    r = subprocess.run([sys.executable, "-m", "screenflow.cli", "study", *paths, "--out", str(tmp_path / "rep"),
                         "--width", "2e-3"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     text = (tmp_path / "rep" / "report.md").read_text()

@@ -9,7 +9,7 @@ import pytest
 from postproc import options, study_config
 from postproc.options import opt
 from postproc.study_config import PositionsConfig, ProbeConfig
-from screenlib import cli
+from screenflow import cli
 
 
 @pytest.fixture

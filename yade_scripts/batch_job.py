@@ -7,7 +7,7 @@ and an XMLRPC server (21000) on all interfaces, and serves its own HTTP monitor 
 it also exits 0 when a job fails.  `screenflow batch TABLE` runs the same table with no open
 port, in parallel, and reports failures.
 
-yade-batch passes the row as YADE_BATCH=<table>:<line>.  The row is parsed by screenlib.batch
+yade-batch passes the row as YADE_BATCH=<table>:<line>.  The row is parsed by screenlib.batch_table
 (values are parsed by type, never evaluated) and run by run_screen.main in
 $SCREENFLOW_OUT/<description>/ (default runs/yade-batch).  The table's `base` column (or
 $SCREENFLOW_BASE) names the TOML configuration the row modifies.
@@ -19,7 +19,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 sys.path.insert(0, HERE)
 
-from screenlib import batch  # noqa: E402
+from screenlib import batch_table  # noqa: E402
 
 
 def main():
@@ -30,8 +30,8 @@ def main():
         return 2
     table, line = spec.rsplit(":", 1)
     try:
-        jobs = batch.jobs_from_table(table, base=os.environ.get("SCREENFLOW_BASE"))
-    except batch.TableError as e:
+        jobs = batch_table.jobs_from_table(table, base=os.environ.get("SCREENFLOW_BASE"))
+    except batch_table.TableError as e:
         print("batch_job.py: %s" % e, file=sys.stderr)
         return 2
     job = [j for j in jobs if str(j.line) == line.strip()]
@@ -39,7 +39,7 @@ def main():
         print("batch_job.py: %s has no row at line %s" % (table, line), file=sys.stderr)
         return 2
     job = job[0]
-    out = batch.safe_job_dir(os.environ.get("SCREENFLOW_OUT", os.path.join("runs", "yade-batch")), job.name)
+    out = batch_table.safe_job_dir(os.environ.get("SCREENFLOW_OUT", os.path.join("runs", "yade-batch")), job.name)
     args = [job.base, "--out", out, "--set", "name=%s" % job.name]
     if job.threads is not None:
         args += ["--threads", str(job.threads)]

@@ -2,7 +2,7 @@
 
     screenflow run CONFIG [--out DIR] [--threads N] [--resume] [--set key=value ...]
     screenflow validate RUN.h5 [...]           check run files against the HDF5 contract
-    screenflow batch TABLE --base CONFIG       a parameter table of runs (screenlib.batch)
+    screenflow batch TABLE --base CONFIG       a parameter table of runs (screenflow.batch)
     screenflow post {profile,plane,grid,particles,study} RUN.h5 --out DIR   (postproc.cli)
     screenflow study RUNS... --out DIR         the study report (postproc.cli)
     screenflow bedprofile RUN.h5               depth, <V> and passage along x (postproc.bedprofile)
@@ -27,8 +27,8 @@ def _err(msg, code=2):
 
 
 def cmd_run(a):
-    from . import config as cfgmod
-    from . import timestep
+    from screenlib import config as cfgmod
+    from screenlib import timestep
     from .launcher import run_config
     if not os.path.isfile(a.config):
         return _err("configuration file %s does not exist" % a.config)
@@ -44,11 +44,11 @@ def cmd_run(a):
     return run_config(cfg, out, resume=a.resume)
 
 
-from .rundir import MIN_FREE_BYTES, check_output_dir, min_free_bytes  # noqa: E402,F401
+from screenlib.rundir import MIN_FREE_BYTES, check_output_dir, min_free_bytes  # noqa: E402,F401
 
 
 def cmd_validate(a):
-    from .schema import SchemaError, validate
+    from screenlib.schema import SchemaError, validate
     code = 0
     for p in a.files:
         try:
@@ -78,13 +78,15 @@ def cmd_validate(a):
 
 
 def build_parser(argv=None):
-    """The `screenflow` parser.  argv: the command line it is about to parse; when that starts
-    with a command of COMMANDS, only that command's module is imported (start-up: `screenflow
-    post profile` loads no numpy-heavy module of the other commands; the others are listed by
-    name only, their help is not on this command line).  None: every command (`--help`, tests)."""
+    """The `screenflow` parser.  argv: the command line it is about to parse.  Start-up: a
+    command line that starts with a command of COMMANDS imports that command's module only
+    (`screenflow post profile` loads no numpy-heavy module of the other commands); any other
+    (`--help`, none, an unknown command) imports none and lists every command with its row's
+    summary.  None: every command's module (tests; a broken one shows as UNAVAILABLE)."""
     p = argparse.ArgumentParser(prog="screenflow", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run", help="run a YADE scene from a TOML configuration")
+    summary = {name: text for name, _, _, text in COMMANDS}
+    r = sub.add_parser("run", help=summary["run"])
     r.add_argument("config")
     r.add_argument("--out", help="output folder (default runs/<config name>)")
     r.add_argument("--threads", type=int, default=None,
@@ -96,17 +98,17 @@ def build_parser(argv=None):
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a configuration value (leaf name or section.key)")
     r.set_defaults(func=cmd_run)
-    v = sub.add_parser("validate", help="check run files against the HDF5 contract")
+    v = sub.add_parser("validate", help=summary["validate"])
     v.add_argument("files", nargs="+")
     v.add_argument("--allow-incomplete", action="store_true",
                    help="accept a last frame cut off by a killed run")
     v.set_defaults(func=cmd_validate)
-    wanted = argv[0] if argv and argv[0] in {row[0] for row in COMMANDS} else None
-    for name, module, adder in COMMANDS:
+    wanted = argv[0] if argv and argv[0] in summary else None
+    for name, module, adder, text in COMMANDS:
         if adder is None:
             continue                      # run and validate: built above
-        if wanted is not None and name != wanted:
-            sub.add_parser(name, add_help=False)   # not this command line's: no import
+        if argv is not None and name != wanted:
+            sub.add_parser(name, help=text, add_help=False)   # not this command line's: no import
             continue
         try:
             add = getattr(__import__(module, fromlist=[adder]), adder)
@@ -118,18 +120,25 @@ def build_parser(argv=None):
 
 
 # Every subcommand: (name, module, the function of that module that adds the command's parser
-# to the subparsers; None: built in build_parser).  The help text is the module's own.
-# `screenflow --help` lists each row (tests/test_cli_commands.py).
+# to the subparsers (None: built in build_parser), the one line `screenflow --help` shows).
+# `screenflow --help` lists the rows without importing their modules; the line a module's parser
+# gives itself must be the row's (tests/test_cli_commands.py ties the two).
 COMMANDS = (
-    ("run", "screenlib.cli", None),
-    ("validate", "screenlib.cli", None),
-    ("batch", "screenlib.batch", "add_parser"),
-    ("post", "postproc.cli", "add_parser"),
-    ("study", "postproc.cli", "add_study_parser"),
-    ("bedprofile", "postproc.bedprofile", "add_parser"),
-    ("steady", "postproc.steady", "add_parser"),
-    ("xdmf", "screenlib.xdmf", "add_parser"),
-    ("snapshot", "postproc.snapshot", "add_parser"),
+    ("run", "screenflow.cli", None, "run a YADE scene from a TOML configuration"),
+    ("validate", "screenflow.cli", None, "check run files against the HDF5 contract"),
+    ("batch", "screenflow.batch", "add_parser",
+     "run a yade-batch parameter table (module-mode YADE, no servers)"),
+    ("post", "postproc.cli", "add_parser", "post-process run files (coarse-graining, VTK, study)"),
+    ("study", "postproc.cli", "add_study_parser",
+     "post-process a sweep of runs into one report (markdown + PNG)"),
+    ("bedprofile", "postproc.bedprofile", "add_parser",
+     "bed depth, mean velocity and passage along x (one run)"),
+    ("steady", "postproc.steady", "add_parser",
+     "when did a run become steady (deck inventory, h(x), <V>(x))"),
+    ("xdmf", "screenlib.xdmf", "add_parser",
+     "write RUN.xdmf next to run files: open the raw run in ParaView"),
+    ("snapshot", "postproc.snapshot", "add_parser",
+     "a PNG of one frame: particles on the plate + a CG field plane"),
 )
 
 

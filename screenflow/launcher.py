@@ -11,7 +11,7 @@ import signal
 import subprocess
 import sys
 
-from .yadeenv import SYSTEM_PYTHON
+from screenlib.yadeenv import SYSTEM_PYTHON
 
 PROJECT_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN_SCRIPT = os.path.join(PROJECT_ROOT, "yade_scripts", "run_screen.py")
@@ -124,7 +124,7 @@ def run_config(config, out, threads=None, resume=False, overrides=(), timeout=No
     does not parse the TOML again.  A configuration error gives exit code 2 and one line
     (stderr, or the CompletedProcess's stderr with stream=False), as the child's would."""
     import tempfile
-    from . import config as cfgmod
+    from screenlib import config as cfgmod
     try:
         cfg = config if isinstance(config, cfgmod.RunConfig) else cfgmod.resolve(config, overrides, threads, ranks)
     except cfgmod.ConfigError as e:       # as the child would report it: one line, exit 2

@@ -9,8 +9,8 @@ Three ways to run the same work:
 * `--cluster slurm`: dask-jobqueue's SLURMCluster; queue, account, cores, memory, walltime and
   the number of SLURM jobs from options or the `[slurm]` table of a TOML file (--slurm-config).
 
-A batch job is the same function on every backend (screenlib.batch._run_job: the module-mode
-YADE subprocess of screenlib.launcher), so failures, skip-finished and resume-killed behave the
+A batch job is the same function on every backend (screenflow.batch._run_job: the module-mode
+YADE subprocess of screenflow.launcher), so failures, skip-finished and resume-killed behave the
 same.  A job whose worker dies is rescheduled by the Dask scheduler on another worker (up to
 distributed.scheduler.allowed-failures = 3 times, then reported FAILED with KilledWorker); its
 YADE child dies with the worker (parent-death signal) and the retry resumes the run file from
@@ -171,7 +171,7 @@ def slots(client, expected=None):
 
 
 def dask_pool(scheduler=None, cluster=None, slurm=None, dashboard=False):
-    """For screenlib.batch.run_batch(pool=...): a callable yielding (executor, job slots)."""
+    """For screenflow.batch.run_batch(pool=...): a callable yielding (executor, job slots)."""
     @contextlib.contextmanager
     def pool():
         with dask_client(scheduler, cluster, slurm, dashboard) as client:
