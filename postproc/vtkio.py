@@ -22,6 +22,7 @@ os.replace, so a reader never sees a half-written file; it gets the mode of a pl
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -146,27 +147,80 @@ def _set_components(dataset_arrays, name, comps):
         arr.SetComponentName(k, c)
 
 
+# ---------------------------------------------------------------- VTK without pyvista
+# The grid writers (every `screenflow post profile / plane / grid` output) use vtkmodules
+# directly: importing pyvista costs a `post` process ~0.3 s more than the bare VTK classes
+# (docs/performance.md).  The datasets they build are plain VTK objects; pyvista's datasets are
+# VTK objects too, so annotate() and _add_array() serve both.  The files are byte for byte the
+# ones pyvista's `data[name] = array` and `save(binary=True)` wrote (tests/test_vtkio.py).
+@functools.lru_cache(maxsize=None)
+def _vtk():
+    import types
+
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkCommonCore import vtkDataArray, vtkStringArray
+    from vtkmodules.vtkCommonDataModel import vtkImageData, vtkRectilinearGrid, vtkStructuredGrid
+    from vtkmodules.vtkIOXML import (vtkXMLImageDataWriter, vtkXMLRectilinearGridWriter,
+                                     vtkXMLStructuredGridWriter)
+    return types.SimpleNamespace(
+        numpy_to_vtk=numpy_to_vtk, vtkDataArray=vtkDataArray, vtkStringArray=vtkStringArray,
+        vtkImageData=vtkImageData, vtkRectilinearGrid=vtkRectilinearGrid,
+        writers={vtkImageData: (vtkXMLImageDataWriter, ".vti"),
+                 vtkRectilinearGrid: (vtkXMLRectilinearGridWriter, ".vtr"),
+                 vtkStructuredGrid: (vtkXMLStructuredGridWriter, ".vts")})
+
+
+def _array_names(data):
+    return [data.GetAbstractArray(i).GetName() for i in range(data.GetNumberOfArrays())]
+
+
+def _add_array(data, name, values, active=True):
+    """Add the named array `values` to a vtkDataSetAttributes (point / cell data, active=True:
+    the first data array becomes the active scalars) or a vtkFieldData (active=False); text as a
+    vtkStringArray.  As pyvista's `data[name] = values` for a new name."""
+    V = _vtk()
+    a = np.asarray(values)
+    if a.dtype.kind in "US":
+        flat = a.reshape(-1).tolist()
+        arr = V.vtkStringArray()
+        if a.ndim == 2:
+            arr.SetNumberOfComponents(a.shape[1])
+        arr.SetNumberOfValues(len(flat))
+        for i, v in enumerate(flat):
+            arr.SetValue(i, v)
+    else:
+        arr = V.numpy_to_vtk(np.ascontiguousarray(a.reshape(1) if a.ndim == 0 else a), deep=True)
+    arr.SetName(name)
+    data.AddArray(arr)
+    if active and isinstance(arr, V.vtkDataArray) and data.GetScalars() is None:
+        data.SetActiveScalars(name)
+    return arr
+
+
 def annotate(ds, frame=FRAME_SCREEN, time=None, provenance=None, species=None, table=None):
-    """Field data on a dataset: coordinate_frame, one row per point/cell array in array_name,
-    array_unit, array_meaning, TimeValue (time [s]), species_names, provenance (JSON text)."""
+    """Field data on a dataset (VTK or pyvista): coordinate_frame, one row per point/cell array
+    in array_name, array_unit, array_meaning, TimeValue (time [s]), species_names, provenance
+    (JSON text)."""
     names, units, meanings = [], [], []
-    for data in (ds.point_data, ds.cell_data):
-        for k in data.keys():
+    for data in (ds.GetPointData(), ds.GetCellData()):
+        for k in _array_names(data):
             u, m = describe(k, table)
             names.append(k)
             units.append(u)
             meanings.append(m)
-    ds.field_data["coordinate_frame"] = np.array([frame])
+    fd = ds.GetFieldData()
+    _add_array(fd, "coordinate_frame", np.array([frame]), active=False)
     if names:
-        ds.field_data["array_name"] = np.array(names)
-        ds.field_data["array_unit"] = np.array(units)
-        ds.field_data["array_meaning"] = np.array(meanings)
+        _add_array(fd, "array_name", np.array(names), active=False)
+        _add_array(fd, "array_unit", np.array(units), active=False)
+        _add_array(fd, "array_meaning", np.array(meanings), active=False)
     if time is not None and np.isfinite(time):
-        ds.field_data["TimeValue"] = np.array([float(time)])
+        _add_array(fd, "TimeValue", np.array([float(time)]), active=False)
     if species:
-        ds.field_data["species_names"] = np.array(list(species))
+        _add_array(fd, "species_names", np.array(list(species)), active=False)
     if provenance:
-        ds.field_data["provenance"] = np.array([json.dumps(provenance, sort_keys=True, default=_jsonable)])
+        _add_array(fd, "provenance", np.array([json.dumps(provenance, sort_keys=True, default=_jsonable)]),
+                   active=False)
     return ds
 
 
@@ -248,6 +302,12 @@ def make_grid(x, y, z, fields, axes=(0, 1, 2), dtype=np.float64, to_global=None)
     to_global=(R, o): points and components in the run's global frame (a StructuredGrid if
     the screen axes are not the global ones)."""
     import pyvista as pv
+    return pv.wrap(_grid(x, y, z, fields, axes=axes, dtype=dtype, to_global=to_global))
+
+
+def _grid(x, y, z, fields, axes=(0, 1, 2), dtype=np.float64, to_global=None):
+    """make_grid's dataset as a plain VTK object (no pyvista, except for a rotated frame)."""
+    V = _vtk()
     x, y, z = _coord("x", x), _coord("y", y), _coord("z", z)
     shape = (x.size, y.size, z.size)
     n = x.size * y.size * z.size
@@ -256,12 +316,21 @@ def make_grid(x, y, z, fields, axes=(0, 1, 2), dtype=np.float64, to_global=None)
     off = tg[1] if tg is not None and not rotated else np.zeros(3)
     if _uniform(x) and _uniform(y) and _uniform(z):
         sp = [float(v[1] - v[0]) if v.size > 1 else 1.0 for v in (x, y, z)]
-        g = pv.ImageData(dimensions=shape, spacing=sp, origin=(x[0] + off[0], y[0] + off[1], z[0] + off[2]))
+        g = V.vtkImageData()
+        g.SetDimensions(shape)
+        g.SetSpacing(sp)
+        g.SetOrigin((x[0] + off[0], y[0] + off[1], z[0] + off[2]))
     else:
-        g = pv.RectilinearGrid(x + off[0], y + off[1], z + off[2])
-    if rotated:
-        g = g.cast_to_structured_grid()
+        g = V.vtkRectilinearGrid()
+        g.SetDimensions(shape)
+        g.SetXCoordinates(V.numpy_to_vtk(x + off[0], deep=True))
+        g.SetYCoordinates(V.numpy_to_vtk(y + off[1], deep=True))
+        g.SetZCoordinates(V.numpy_to_vtk(z + off[2], deep=True))
+    if rotated:                           # rare (--global on a tilted run): pyvista's cast
+        import pyvista as pv
+        g = pv.wrap(g).cast_to_structured_grid()
         g.points = np.asarray(g.points) @ tg[0] + tg[1]
+    pd = g.GetPointData()
     for name, a in fields.items():
         if a is None:
             continue
@@ -277,9 +346,25 @@ def make_grid(x, y, z, fields, axes=(0, 1, 2), dtype=np.float64, to_global=None)
         flat, comps = vtk_components(name, a, axes)
         if tg is not None:
             flat = _rotate_field(name, flat, comps, tg[0])
-        g.point_data[name] = np.ascontiguousarray(flat, dtype)
-        _set_components(g.point_data, name, comps)
+        _add_array(pd, name, np.ascontiguousarray(flat, dtype))
+        _set_components(pd, name, comps)
     return g
+
+
+def _save(g, path):
+    """Write a VTK dataset as XML: binary, zlib-compressed (pyvista's save(binary=True))."""
+    V = _vtk()
+    for cls, (writer, _) in V.writers.items():
+        if isinstance(g, cls):
+            w = writer()
+            w.SetFileName(path)
+            w.SetInputData(g)
+            w.SetDataModeToBinary()
+            w.SetCompressorTypeToZLib()
+            if not w.Write():
+                raise OSError("VTK could not write %s" % path)
+            return
+    raise TypeError("no XML writer for %s" % type(g).__name__)
 
 
 def write_grid(path, x, y, z, fields, axes=(0, 1, 2), dtype=np.float64, to_global=None,
@@ -287,14 +372,14 @@ def write_grid(path, x, y, z, fields, axes=(0, 1, 2), dtype=np.float64, to_globa
     """Write fields on a rectilinear grid to path (.vti for uniform spacing, else .vtr; .vts
     in a rotated global frame; the extension is corrected to match), annotated (units,
     frame, provenance in field data).  Returns the path written."""
-    g = make_grid(x, y, z, fields, axes=axes, dtype=dtype, to_global=to_global)
+    g = _grid(x, y, z, fields, axes=axes, dtype=dtype, to_global=to_global)
     annotate(g, FRAME_GLOBAL if to_global is not None else FRAME_SCREEN, time, provenance, species)
     path = os.fspath(path)
     stem, ext = os.path.splitext(path)
-    want = {"ImageData": ".vti", "RectilinearGrid": ".vtr"}.get(g.__class__.__name__, ".vts")
+    want = next(e for cls, (_, e) in _vtk().writers.items() if isinstance(g, cls))
     if ext.lower() != want:
         path = stem + want
-    return _atomic(path, lambda tmp: g.save(tmp, binary=True))
+    return _atomic(path, lambda tmp: _save(g, tmp))
 
 
 def write_pvd(path, entries):

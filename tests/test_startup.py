@@ -66,3 +66,15 @@ def test_snapshot_without_a_display_prints_no_vtk_warning(tmp_path):
         assert r.stderr.strip() == "", r.stderr
         assert out.stat().st_size > 10_000
 
+
+def test_a_profile_imports_no_pyvista_nor_matplotlib(tmp_path):
+    # `screenflow post profile RUN.h5` writes its grid with bare VTK: pyvista (~0.3 s) stays out
+    from postproc import testing
+    path = testing.make_run(tmp_path / "run.h5", "strip")
+    code = ("import contextlib, io\nfrom screenflow.cli import main\n"
+            "with contextlib.redirect_stderr(io.StringIO()):\n"
+            "    assert main(['post', 'profile', %r, '--out', %r]) == 0" % (str(path), str(tmp_path / "o")))
+    loaded = _loaded_after(code)
+    assert {"numpy", "h5py", "vtkmodules"} <= loaded
+    assert not loaded & {"pyvista", "matplotlib"}, sorted(loaded & {"pyvista", "matplotlib"})
+    assert (tmp_path / "o" / "profile.vti").stat().st_size > 1000

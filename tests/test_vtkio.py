@@ -188,3 +188,29 @@ def test_screen_geometry_is_the_scenes_plate(surface):
                                 lay.periodic_x, lay.periodic_y)
     expect = lay.plate_length * lay.plate_width - len(holes) * s.aperture_m ** 2
     assert area == pytest.approx(expect, rel=1e-9)        # the plate minus its holes, displaced
+
+
+@pytest.mark.parametrize("case", ["uniform", "rectilinear", "rotated", "float32"])
+def test_grid_files_are_what_pyvista_writes(tmp_path, case):
+    # write_grid builds and writes with bare VTK (no pyvista import: start-up); pyvista reading
+    # the file and saving it again must give the same bytes (arrays, active scalars, component
+    # names, field data, binary + zlib)
+    x, y, z = np.linspace(0, 0.01, 4), np.linspace(0, 0.02, 3), np.linspace(0, 0.005, 5)
+    X, Y, Z = np.meshgrid(x, y, z, indexing="ij")
+    T = np.random.default_rng(1).normal(size=X.shape + (3, 3))
+    fields = {"volume_fraction": X, "stress": T, "velocity": np.stack([X, Y, Z], -1)}
+    t = np.radians(20)
+    R = np.array([[np.cos(t), 0, -np.sin(t)], [0, 1, 0], [np.sin(t), 0, np.cos(t)]])
+    kw = {"uniform": dict(time=0.5, provenance={"view": "Grid3D"}, species=["small", "large"]),
+          "rectilinear": {}, "rotated": dict(to_global=(R, np.array([0.01, 0.0, 0.02]))),
+          "float32": dict(dtype=np.float32)}[case]
+    p = vtkio.write_grid(tmp_path / "g.vti", x ** 2 if case == "rectilinear" else x, y, z, fields, **kw)
+    assert p.endswith({"rectilinear": ".vtr", "rotated": ".vts"}.get(case, ".vti"))
+    g = pv.read(p)
+    q = str(tmp_path / ("again" + os.path.splitext(p)[1]))
+    g.save(q, binary=True)
+    assert open(p, "rb").read() == open(q, "rb").read()
+    assert g.point_data.active_scalars_name == "volume_fraction"
+    assert g.point_data.GetArray("stress").GetComponentName(1) == "XY"
+    if case == "uniform":
+        assert list(g.field_data["species_names"]) == ["small", "large"] and g.field_data["TimeValue"][0] == 0.5
