@@ -33,7 +33,7 @@ if [ ! -x .venv/bin/python ]; then
 fi
 stamp=.venv/.screenflow-installed
 hash=$(cat pyproject.toml constraints.txt | sha256sum | cut -c1-16)
-if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$hash" ] || ! .venv/bin/python -c "import screenlib, postproc, pyvista, scipy, pytest, hypothesis" 2>/dev/null; then
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$hash" ] || ! .venv/bin/python -c "import screenlib, screenflow.cli, postproc, pyvista, scipy, pytest, hypothesis" 2>/dev/null; then
     echo "setup.sh: installing screenflow (editable) into .venv"
     .venv/bin/python -m pip install -q --upgrade pip
     .venv/bin/python -m pip install -q -c constraints.txt -e ".[test]"
