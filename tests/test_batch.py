@@ -110,3 +110,23 @@ def test_real_batch_failed_job_does_not_stop_the_other_and_rerun_skips(tmp_path,
     assert "run guard" in (out / "bad" / "log.txt").read_text()
     res2 = batch.run_batch(t, out, base=base, jobs=2, timeout=240, log=lambda *a: None)
     assert res2["good"][0].startswith("skipped") and res2["bad"][0] == "FAILED"
+
+
+def test_yade_batch_job_script_runs_its_row(tmp_path, base, monkeypatch):
+    # yade_scripts/batch_job.py (run by yade-batch inside YADE) reads its row through
+    # screenlib.batch_table and hands run_screen.main the row's settings; a missing row: exit 2
+    here = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "yade_scripts")
+    monkeypatch.syspath_prepend(here)
+    import batch_job
+    import run_screen
+    seen = []
+    monkeypatch.setattr(run_screen, "main", lambda args: seen.append(args) or 0)
+    t = write(tmp_path, "description frequency_hz !THREADS\nf4 4 1\nf6 6 2\n")
+    monkeypatch.setenv("SCREENFLOW_BASE", str(base))
+    monkeypatch.setenv("SCREENFLOW_OUT", str(tmp_path / "out"))
+    monkeypatch.setenv("YADE_BATCH", "%s:3" % t)
+    assert batch_job.main() == 0
+    assert seen == [[str(base), "--out", str(tmp_path / "out" / "f6"), "--set", "name=f6",
+                     "--threads", "2", "--set", "frequency_hz=6"]]
+    monkeypatch.setenv("YADE_BATCH", "%s:9" % t)
+    assert batch_job.main() == 2
