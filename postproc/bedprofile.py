@@ -133,7 +133,7 @@ def _add_args(ap):
 
 
 def add_parser(sub):
-    """`screenflow bedprofile RUN.h5 ...` (screenlib.cli's command table)."""
+    """`screenflow bedprofile RUN.h5 ...` (screenflow.cli's command table)."""
     q = sub.add_parser("bedprofile", help="bed depth, mean velocity and passage along x (one run)",
                        description=__doc__.splitlines()[0])
     _add_args(q)

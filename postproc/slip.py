@@ -678,7 +678,7 @@ def report_lines(res):
 
 
 def add_parser(sub):
-    """`screenflow slip RUN.h5` (screenlib.cli's command table)."""
+    """`screenflow slip RUN.h5` (screenflow.cli's command table)."""
     q = sub.add_parser("slip", help="the slip at the deck: basal and seated beads against the deck's velocity",
                        description=__doc__.splitlines()[0])
     q.add_argument("run", metavar="RUN.h5")

@@ -571,7 +571,7 @@ def _add_args(ap):
 
 
 def add_parser(sub):
-    """`screenflow steady RUN.h5 [REPLICA.h5 ...]` (screenlib.cli's command table)."""
+    """`screenflow steady RUN.h5 [REPLICA.h5 ...]` (screenflow.cli's command table)."""
     q = sub.add_parser("steady", help="when did a run become steady (deck inventory, h(x), <V>(x))",
                        description=__doc__.splitlines()[0])
     _add_args(q)
