@@ -125,7 +125,7 @@ def build_parser(argv=None):
 # `screenflow --help` lists the rows without importing their modules; the line a module's parser
 # gives itself must be the row's (tests/test_cli_commands.py ties the two).
 COMMANDS = (
-    ("run", "screenflow.cli", None, "run a scene from a TOML configuration (YADE, or LIGGGHTS with engine = "liggghts")"),
+    ("run", "screenflow.cli", None, "run a scene from a TOML configuration (YADE, or LIGGGHTS with engine = liggghts)"),
     ("validate", "screenflow.cli", None, "check run files against the HDF5 contract"),
     ("batch", "screenflow.batch", "add_parser",
      "run a yade-batch parameter table (module-mode YADE, no servers)"),
