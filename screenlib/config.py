@@ -18,7 +18,10 @@ from typing import Optional
 
 
 BOX_LAYOUTS = ("pieces", "grid")   # screen.box_layout: geometry.plate_boxes / plate_grid_boxes
-SURFACES = ("facets", "boxes")   # how the plate (and walls) are built, see screenlib/scene.py
+SURFACES = ("facets", "boxes", "woven")   # how the deck (and walls) are built, see screenlib/scene.py
+# woven: a plain-weave wire mesh (geometry.woven_mesh) instead of the plate; its triangle count
+# grows with the deck's area, the full screen is refused above this many (docs/scene.md)
+WOVEN_MAX_TRIANGLES = 400000
 # rolling resistance: "mindlin" = YADE's Law2_ScGeom_MindlinPhys_Mindlin moment (elastic-plastic on
 # the pair's relative rotation, |M| <= eta R_mean |F_n|); "cdt" = EDEM's constant directional torque
 # on each particle's own spin, T_i = -mu_r R_i |F_n| w_i/|w_i| per contact (Ai et al. 2011, model A)
@@ -44,9 +47,11 @@ class ScreenConfig:
     back_wall: bool = True
     wall_height_m: float = 0.04
     expect_screening: bool = True  # then the small diameter must be below the aperture
-    surface: str = "boxes"         # boxes: Box bodies; facets: triangles (diagonal artefact), docs/scene.md
+    surface: str = "boxes"         # boxes: Box bodies; facets: triangles (diagonal artefact); woven: wire mesh, docs/scene.md
     box_layout: str = "pieces"     # boxes: "pieces" (disjoint) or "grid" (long bars, 40x fewer bodies), docs/scene.md
     grid_step_m: float = 2e-5      # grid: the cross bars' top this far below the rows' (hides the crossings)
+    weave_sides: int = 8           # woven: flat faces around a wire (a multiple of 4: faces on top and at the sides)
+    weave_segments: int = 6        # woven: rings per pitch along a wire
 
 
 @dataclass
@@ -362,6 +367,9 @@ def validate(cfg: RunConfig):
     _need(s.box_layout in BOX_LAYOUTS, "screen.box_layout", s.box_layout, "one of " + ", ".join(BOX_LAYOUTS))
     _need(0 < s.grid_step_m < s.bar_m, "screen.grid_step_m", s.grid_step_m,
           "0 < x < screen.bar_m (the plate is one bar width thick)")
+    _need(4 <= s.weave_sides <= 64 and s.weave_sides % 4 == 0, "screen.weave_sides", s.weave_sides,
+          "a multiple of 4 from 4 to 64")
+    _need(2 <= s.weave_segments <= 64, "screen.weave_segments", s.weave_segments, "2..64")
     for k in ("particle_shear_modulus_pa", "screen_shear_modulus_pa",
               "particle_density_kg_m3", "screen_density_kg_m3"):
         _need(getattr(m, k) > 0, "material." + k, getattr(m, k), "> 0")
@@ -406,6 +414,8 @@ def validate(cfg: RunConfig):
               "scene.strip_width_m", sc.strip_width_m,
               ">= 2 large diameters and >= one pitch (%g m)" % pitch)
         _need(sc.strip_length_m >= 0, "scene.strip_length_m", sc.strip_length_m, ">= 0")
+    if s.surface == "woven":
+        _woven_feasible(cfg)
     _need(t.duration_s > 0, "time.duration_s", t.duration_s, "> 0")
     _need(t.dt_s >= 0, "time.dt_s", t.dt_s, ">= 0 (0 = automatic)")
     _need(0 < t.dt_safety <= 4, "time.dt_safety", t.dt_safety, "0 < x <= 4")
@@ -433,6 +443,24 @@ def validate(cfg: RunConfig):
     _need(g.check_every_steps >= 1, "guard.check_every_steps", g.check_every_steps, ">= 1")
     _need(g.speed_check_steps >= 1, "guard.speed_check_steps", g.speed_check_steps, ">= 1")
     return cfg
+
+
+def _woven_feasible(cfg):
+    """screen.surface = "woven": the weave (2 wire diameters deep) must lie above the removal
+    depth (2 large diameters, scene_spec.layout), and the deck's triangles must stay below
+    WOVEN_MAX_TRIANGLES (the full screen is ~1.3 million: a strip only)."""
+    from . import geometry as geo        # numpy: imported only when a woven deck is asked for
+    s, fd = cfg.screen, cfg.feed
+    _need(2 * s.bar_m < 2 * fd.d_large_m, "screen.bar_m", s.bar_m,
+          "< feed.d_large_m with screen.surface = \"woven\" (the weave is 2 wires deep, beads are "
+          "removed 2 large diameters below the deck)")
+    L, W, px, py = geo.plate_extent(cfg)
+    n = geo.woven_triangle_count(L, W, s.aperture_m, s.bar_m, s.weave_sides, s.weave_segments, px, py)
+    if n > WOVEN_MAX_TRIANGLES:
+        raise ConfigError(
+            "screen.surface = \"woven\" on a %.4g x %.4g m deck is %d triangles (limit %d): too many "
+            "for either engine; use scene.kind = \"strip\" (a shorter scene.strip_length_m) or fewer "
+            "screen.weave_sides / screen.weave_segments" % (L, W, n, WOVEN_MAX_TRIANGLES))
 
 
 def dump_toml(cfg: RunConfig) -> str:

@@ -63,17 +63,19 @@ def periodic_extent(extent, aperture, bar):
 def plate_extent(cfg):
     """(length, width, periodic_x, periodic_y) [m] of the plate a RunConfig builds: the whole
     screen (scene.kind = "full"), or the strip, whose periodic lengths are rounded to whole
-    pitches.  The scene (screenlib.scene.layout) and postproc (a run's stored configuration)
+    pitches (whole weave periods of two pitches for screen.surface = "woven").  The scene (screenlib.scene.layout) and postproc (a run's stored configuration)
     both read the layout through this function."""
     s, sc = cfg.screen, cfg.scene
     if sc.kind == "full":
         return s.length_m, s.width_m, False, False
     a, b = s.aperture_m, s.bar_m
-    W = periodic_extent(sc.strip_width_m, a, b)
+    # a woven deck repeats every two pitches (weave_period_extent): 22.5 mm -> 27 mm
+    per = weave_period_extent if getattr(s, "surface", "") == "woven" else periodic_extent
+    W = per(sc.strip_width_m, a, b)
     L = sc.strip_length_m if sc.strip_length_m > 0 else s.length_m
     px = bool(sc.periodic_flow)
     if px:
-        L = periodic_extent(L, a, b)
+        L = per(L, a, b)
     return L, W, px, True
 
 
@@ -511,3 +513,315 @@ def place_spheres(rng, radii, lo, hi, others_pos=None, others_r=None, period=(0,
         op = np.vstack([op, p])
         orr = np.append(orr, r)
     return np.array(out, float).reshape(-1, 3), ok
+
+
+# ---------------------------------------------------------------- the woven wire mesh
+# A plain square weave of round wires (ISO 9044:2016 industrial woven wire cloth: aperture w,
+# wire d, pitch w + d, open area A0 = (w / (w + d))^2).  Warp wires run along x, weft wires
+# along y, one wire on every bar of the plate's hole layout (hole_layout), so the clear apertures
+# are the plate's holes.  Each wire is crimped over and under the crossing wires; its centre line
+# is the sinusoid z = z_mid +- (d/2) cos(pi s / pitch) (the sinusoidal approximation of the
+# plain-weave crimp; Peirce 1937, J. Text. Inst. 28 T45, draws it as arcs and straight lines),
+# the sign alternating from wire to wire so that the two wires touch at every crossing (centre
+# lines d apart there).  The top of the weave (a crest) is at z = 0, the plate's top plane; the
+# weave fills -2 d <= z <= 0.
+
+def weave_period_extent(extent, aperture, wire):
+    """The nearest whole number (>= 1, halves up) of weave periods (two pitches: a wire goes
+    over and under once) to `extent`: a periodic axis of the woven mesh must be whole periods."""
+    period = 2.0 * (aperture + wire)
+    return max(1, int(math.floor(extent / period + 0.5 + 1e-9))) * period
+
+
+def weave_wire_positions(extent, aperture, wire, periodic=False):
+    """Centres of the wires across one axis: one per bar of hole_layout, the edge bars' wires
+    against the hole (so the spacing is one pitch throughout and every hole is exactly
+    `aperture` wide).  Periodic: extent must be a whole number of weave periods."""
+    if periodic:
+        p = aperture + wire
+        n = int(round(extent / p))
+        if n % 2:
+            raise ValueError("periodic extent %g is an odd number of pitches (%d): the weave's period "
+                             "is two pitches" % (extent, n))
+    _, holes = hole_layout(extent, aperture, wire, periodic)
+    c = [h0 - 0.5 * wire for h0, _ in holes]
+    if not periodic:
+        c.append(holes[-1][1] + 0.5 * wire)
+    return np.array(c, float)
+
+
+def crimp_centre(s, s0, pitch, wire, sign):
+    """Height of a wire's centre line at s along it (z = 0 the top of the weave): the plain-weave
+    crimp z = -d + sign (d/2) cos(pi (s - s0) / pitch), s0 a crossing (Peirce 1937, sinusoidal
+    form), and its slope dz/ds."""
+    k = math.pi / pitch
+    ph = k * (np.asarray(s, float) - s0)
+    return -wire + sign * 0.5 * wire * np.cos(ph), -sign * 0.5 * wire * k * np.sin(ph)
+
+
+def _ring_stations(extent, s0, pitch, segments):
+    """Ring positions along a wire from 0 to extent: s0 + k pitch / segments (so rings fall on
+    every crossing and mid-span), plus the two ends (a station closer than a quarter segment to
+    an end is dropped)."""
+    h = pitch / segments
+    k0, k1 = math.ceil(-s0 / h), math.floor((extent - s0) / h)
+    inner = [s0 + k * h for k in range(k0, k1 + 1)]
+    inner = [s for s in inner if 0.25 * h < s < extent - 0.25 * h]
+    return np.array([0.0] + inner + [extent], float)
+
+
+def tube_triangles(centre, tangent, e1, radius, sides):
+    """A tube of `sides` flat faces around a centre-line polyline (m, 3): rings perpendicular to
+    the tangents (m, 3), e1 (3,) a unit vector perpendicular to every tangent (the ring's angle
+    0).  The polygon circumscribes the circle of `radius` (its faces are tangent to the round
+    wire, with face normals at angles 2 pi k / sides from e1: the faces at e1, e2 = t x e1 ...
+    touch the round wire's top, bottom and sides exactly).  Two triangles per face and segment,
+    normals outward.  Returns (2 sides (m - 1), 3, 3)."""
+    c, t = np.asarray(centre, float), np.asarray(tangent, float)
+    t = t / np.linalg.norm(t, axis=1, keepdims=True)
+    e1 = np.broadcast_to(np.asarray(e1, float), c.shape)
+    e2 = np.cross(t, e1)
+    th = 2.0 * math.pi * (np.arange(sides) + 0.5) / sides            # vertices between the faces
+    rc = radius / math.cos(math.pi / sides)
+    v = (c[:, None, :] + rc * (np.cos(th)[None, :, None] * e1[:, None, :]
+                               + np.sin(th)[None, :, None] * e2[:, None, :]))   # (m, sides, 3)
+    a, b = v[:-1], np.roll(v[:-1], -1, axis=1)                        # ring i, vertices k, k+1
+    c2, d = v[1:], np.roll(v[1:], -1, axis=1)                         # ring i+1
+    tri1 = np.stack([a, b, c2], axis=2)
+    tri2 = np.stack([b, d, c2], axis=2)
+    return np.concatenate([tri1, tri2], axis=1).reshape(-1, 3, 3)
+
+
+def weave_wires(length, width, aperture, wire, periodic_x=False, periodic_y=False):
+    """The wires of the plain weave: list of (axis, position, sign, s0) with axis 0 a warp (along
+    x at y = position) and 1 a weft (along y at x = position); s0 the first crossing along the
+    wire, sign +1 if the wire is over at s0.  Warp j is over at weft i when i + j is even."""
+    xs = weave_wire_positions(length, aperture, wire, periodic_x)
+    ys = weave_wire_positions(width, aperture, wire, periodic_y)
+    out = [(0, float(y), 1.0 if j % 2 == 0 else -1.0, float(xs[0])) for j, y in enumerate(ys)]
+    out += [(1, float(x), -1.0 if i % 2 == 0 else 1.0, float(ys[0])) for i, x in enumerate(xs)]
+    return out
+
+
+def woven_mesh(length, width, aperture, wire, sides, segments, periodic_x=False, periodic_y=False):
+    """Triangles (n, 3, 3) of the plain-weave mesh in the plate frame (top at z = 0): every wire
+    of weave_wires as a tube (tube_triangles) of `sides` faces, `segments` rings per pitch, from
+    one edge of the plate to the other (along a periodic axis the end rings coincide modulo the
+    period)."""
+    p = aperture + wire
+    parts = []
+    for axis, pos, sign, s0 in weave_wires(length, width, aperture, wire, periodic_x, periodic_y):
+        ext = length if axis == 0 else width
+        s = _ring_stations(ext, s0, p, segments)
+        z, dz = crimp_centre(s, s0, p, wire, sign)
+        if axis == 0:      # warp along x: e1 = +y, e2 = t x e1 (up)
+            centre = np.c_[s, np.full_like(s, pos), z]
+            tang = np.c_[np.ones_like(s), np.zeros_like(s), dz]
+            e1 = (0.0, 1.0, 0.0)
+        else:              # weft along y: e1 = -x, so e2 = t x e1 is up as for the warps
+            centre = np.c_[np.full_like(s, pos), s, z]
+            tang = np.c_[np.zeros_like(s), np.ones_like(s), dz]
+            e1 = (-1.0, 0.0, 0.0)
+        parts.append(tube_triangles(centre, tang, e1, 0.5 * wire, sides))
+    return np.concatenate(parts)
+
+
+def woven_triangle_count(length, width, aperture, wire, sides, segments, periodic_x=False,
+                         periodic_y=False):
+    """The number of triangles woven_mesh builds, without building it."""
+    p = aperture + wire
+    n = 0
+    for axis, _, _, s0 in weave_wires(length, width, aperture, wire, periodic_x, periodic_y):
+        n += 2 * sides * (len(_ring_stations(length if axis == 0 else width, s0, p, segments)) - 1)
+    return n
+
+
+def projected_cover(tris, points):
+    """True where a point (x, y) lies under a triangle's projection on the xy plane (inclusive of
+    the edges; a face seen edge-on covers nothing); points (k, 2), triangles (n, 3, 3).  The
+    triangles are hashed on a grid of cells as large as the largest triangle, so a point is
+    tested against the triangles of its own and the neighbouring cells only."""
+    t = np.asarray(tris, float)[:, :, :2]
+    pts = np.asarray(points, float).reshape(-1, 2)
+    out = np.zeros(len(pts), bool)
+    if not len(t) or not len(pts):
+        return out
+    lo, hi = t.min(axis=1), t.max(axis=1)
+    cs = float(np.max(hi - lo)) * (1 + 1e-9) + 1e-300
+    o = lo.min(axis=0)
+    tk = np.floor((lo - o) / cs).astype(np.int64)                  # a triangle's cell: its bbox corner
+    nx = int(tk[:, 0].max()) + 3
+    key = tk[:, 0] + 1 + nx * (tk[:, 1] + 1)
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    pk = np.floor((pts - o) / cs).astype(np.int64)
+
+    def cr(u, v, w):
+        return (v[:, 0] - u[:, 0]) * (w[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (w[:, 0] - u[:, 0])
+    for dx in (-1, 0):
+        for dy in (-1, 0):
+            k = (pk[:, 0] + dx + 1) + nx * (pk[:, 1] + dy + 1)
+            ok = (pk[:, 0] + dx + 1 >= 0) & (pk[:, 0] + dx + 1 < nx) & (pk[:, 1] + dy + 1 >= 0)
+            a0 = np.searchsorted(skey, k, "left")
+            a1 = np.searchsorted(skey, k, "right")
+            cnt = np.where(ok, a1 - a0, 0)
+            if not cnt.sum():
+                continue
+            pi_ = np.repeat(np.arange(len(pts)), cnt)
+            ti = order[np.concatenate([np.arange(b0, b0 + c) for b0, c in zip(a0[cnt > 0], cnt[cnt > 0])])]
+            a, b, c = t[ti, 0], t[ti, 1], t[ti, 2]
+            q = pts[pi_]
+            d1, d2, d3 = cr(a, b, q), cr(b, c, q), cr(c, a, q)
+            tol = 1e-18
+            inside = ~(((d1 < -tol) | (d2 < -tol) | (d3 < -tol)) & ((d1 > tol) | (d2 > tol) | (d3 > tol)))
+            inside &= np.abs(cr(a, b, c)) > 1e-18
+            out[pi_[inside]] = True
+    return out
+
+
+def check_weave(tris, holes, length, width, aperture, wire, periodic_x=False, periodic_y=False,
+                samples=24):
+    """Raise AssertionError unless the woven mesh stands where the plate's bars are: every
+    triangle inside one bar band (all three vertices within the wire's footprint |y - y_j| <= d/2
+    of a warp or |x - x_i| <= d/2 of a weft, so none reaches over a hole), the projection of
+    the triangles covers every bar band and no point of a hole (sampled on `samples` x `samples`
+    points per hole and per pitch of bar), and the projected open area fraction of the interior
+    of the weave equals (aperture / pitch)^2 (ISO 9044): every wire's footprint exactly d wide.
+    Returns that open-area fraction."""
+    t = np.asarray(tris, float)
+    r = 0.5 * wire
+    tol = 1e-9 * max(length, width)
+    xs = weave_wire_positions(length, aperture, wire, periodic_x)
+    ys = weave_wire_positions(width, aperture, wire, periodic_y)
+    def band(v, centres, per):
+        d = v[..., None] - centres
+        if per > 0:
+            d -= per * np.round(d / per)
+        return np.argmin(np.abs(d), axis=-1), np.min(np.abs(d), axis=-1)
+    jy, dy = band(t[:, :, 1], ys, width if periodic_y else 0.0)
+    ix, dx = band(t[:, :, 0], xs, length if periodic_x else 0.0)
+    in_warp = np.all(dy <= r + tol, axis=1) & np.all(jy == jy[:, :1], axis=1)
+    in_weft = np.all(dx <= r + tol, axis=1) & np.all(ix == ix[:, :1], axis=1)
+    assert np.all(in_warp | in_weft), "a triangle reaches out of its wire's footprint"
+    # sampled: the holes are open, the pitch cells' bars covered
+    u = (np.arange(samples) + 0.5) / samples
+    H = np.asarray(holes, float).reshape(-1, 4)
+    hp = np.stack([H[:, None, None, 0] + (H[:, 2] - H[:, 0])[:, None, None] * u[None, :, None]
+                   + 0 * u[None, None, :],
+                   H[:, None, None, 1] + (H[:, 3] - H[:, 1])[:, None, None] * u[None, None, :]
+                   + 0 * u[None, :, None]], axis=-1).reshape(-1, 2)
+    assert not projected_cover(t, hp).any(), "a triangle covers a hole"
+    p = aperture + wire
+    cx = xs[:-1] if not periodic_x else xs
+    cy = ys[:-1] if not periodic_y else ys
+    g = np.stack(np.meshgrid(u * p, u * p, indexing="ij"), -1).reshape(-1, 2)   # one pitch cell
+    cells = (np.stack(np.meshgrid(cx - r, cy - r, indexing="ij"), -1).reshape(-1, 1, 2) + g[None]).reshape(-1, 2)
+    if periodic_x:
+        cells[:, 0] = np.mod(cells[:, 0], length)
+    if periodic_y:
+        cells[:, 1] = np.mod(cells[:, 1], width)
+    cov = projected_cover(t, cells)
+    # a cell point is a bar point iff it lies within d/2 of a wire centre line
+    _, ddx = band(cells[:, 0], xs, length if periodic_x else 0.0)
+    _, ddy = band(cells[:, 1], ys, width if periodic_y else 0.0)
+    on_bar = (ddx < r) | (ddy < r)
+    assert np.all(cov[on_bar]), "a bar point of the weave is not covered"
+    assert not np.any(cov[~on_bar]), "an aperture point of the weave is covered"
+    # the footprint of every wire is exactly d wide (its side faces at +-d/2): with the samples
+    # above, a pitch cell is open over (pitch - d)^2, the fraction (aperture / pitch)^2
+    for axis, centres, lat in ((0, ys, 1), (1, xs, 0)):
+        k = (jy if axis == 0 else ix)[:, 0]
+        sel = in_warp if axis == 0 else (in_weft & ~in_warp)
+        for j in range(len(centres)):
+            v = t[sel & (k == j)][:, :, lat]
+            if len(v):
+                per = (width if lat == 1 else length) if (periodic_y if lat == 1 else periodic_x) else 0.0
+                d = v - centres[j]
+                if per > 0:
+                    d -= per * np.round(d / per)
+                assert abs(d.max() - r) <= tol and abs(d.min() + r) <= tol, "a wire's footprint is not d wide"
+    return ((p - wire) / p) ** 2
+
+
+# ---------------------------------------------------------------- distances (seats, checks)
+def point_triangle_distance(p, tris):
+    """Distance from a point p (3,) to each triangle (n, 3, 3) (closest point on the triangle,
+    Ericson 2005, Real-Time Collision Detection, sec. 5.1.5, vectorised)."""
+    t = np.asarray(tris, float)
+    p = np.asarray(p, float)
+    a, b, c = t[:, 0], t[:, 1], t[:, 2]
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
+    bp = p - b
+    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
+    cp = p - c
+    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    denom = va + vb + vc
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v = vb / denom
+        w = vc / denom
+        q = a + ab * v[:, None] + ac * w[:, None]                     # inside the face
+        # edges
+        vab = d1 / (d1 - d3)
+        qab = a + ab * vab[:, None]
+        wac = d2 / (d2 - d6)
+        qac = a + ac * wac[:, None]
+        wbc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        qbc = b + (c - b) * wbc[:, None]
+    conds = [
+        (d1 <= 0) & (d2 <= 0), (d3 >= 0) & (d4 <= d3), (d6 >= 0) & (d5 <= d6),
+        (vc <= 0) & (d1 >= 0) & (d3 <= 0), (vb <= 0) & (d2 >= 0) & (d6 <= 0),
+        (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)]
+    choice = [a, b, c, qab, qac, qbc]
+    out = q.copy()
+    done = np.zeros(len(t), bool)
+    for cond, val in zip(conds, choice):
+        m = cond & ~done
+        out[m] = val[m]
+        done |= m
+    return np.linalg.norm(out - p, axis=1)
+
+
+def wire_distance(p, axis, pos, sign, s0, pitch, wire, n=4001, span=None):
+    """Distance from a point p (3,) to a crimped wire's centre line (weave_wires' tuple),
+    minimised over a dense sampling of the centre line within `span` (default one pitch) of p."""
+    p = np.asarray(p, float)
+    span = pitch if span is None else span
+    along = p[0] if axis == 0 else p[1]
+    s = np.linspace(along - span, along + span, n)
+    z, _ = crimp_centre(s, s0, pitch, wire, sign)
+    if axis == 0:
+        q = np.c_[s, np.full_like(s, pos), z]
+    else:
+        q = np.c_[np.full_like(s, pos), s, z]
+    return float(np.min(np.linalg.norm(q - p, axis=1)))
+
+
+def weave_seat(radius, aperture, wire, tris=None, tol=1e-9):
+    """Height of the centre of a bead of `radius` seated in an interior aperture of the weave (its
+    centre on the aperture's axis, touching the wires around it), z = 0 the top of the weave:
+    on the round wires (centre lines at radius + d/2) or, given `tris` of a woven_mesh over a
+    cell of 2 x 2 weave periods (length = width = 4 pitches, periodic), on those triangles.
+    Bisection on the height."""
+    p = aperture + wire
+    L = 4 * p
+    wires = weave_wires(L, L, aperture, wire, True, True)
+    xs = weave_wire_positions(L, aperture, wire, True)
+    c = np.array([xs[1] + 0.5 * p, xs[1] + 0.5 * p])            # an aperture's centre
+    def clear(z):
+        q = np.array([c[0], c[1], z])
+        if tris is not None:
+            return float(np.min(point_triangle_distance(q, tris))) >= radius
+        return min(wire_distance(q, *w, p, wire) for w in wires) >= radius + 0.5 * wire
+    lo, hi = -2 * wire - radius, radius + wire
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if clear(mid) else (mid, hi)
+    return hi
+
+
+def plate_seat(radius, aperture):
+    """Height of the centre of a bead of `radius` resting in a square hole of side `aperture` of
+    a flat plate (top at z = 0), on the four edges' midpoints: sqrt(R^2 - (a/2)^2)."""
+    return math.sqrt(radius ** 2 - (0.5 * aperture) ** 2)

@@ -1,9 +1,10 @@
 """The YADE engine: the scene of screenlib.scene_spec (layout, species, run state, the removal
 and guard rules) built in YADE from a RunConfig; the LIGGGHTS engine is screenlib.liggghts.
 
-Screen surface (screen.surface): "facets" (triangles, two per rectangle of the plate) or
-"boxes" (Box bodies: full-length bar rows plus the pieces between holes, walls as slabs), see
-docs/scene.md and docs/facet-artefact.md.
+Screen surface (screen.surface): "facets" (triangles, two per rectangle of the plate),
+"boxes" (Box bodies: full-length bar rows plus the pieces between holes, walls as slabs), or
+"woven" (a plain-weave wire mesh as facets, walls as facets), see docs/scene.md and
+docs/facet-artefact.md.
 
 Engines: collider (masks: screen 6, spheres 3, avoidSelfInteractionMask 4; explicit
 verletDist), Hertz-Mindlin with per-pair MatchMakers for restitution and friction, the screen

@@ -137,13 +137,24 @@ def layout(cfg) -> Layout:
                   rate=rate, back_wall=back, side_walls=sides)
 
 
-def screen_triangles(cfg, lay: Layout):
-    """All facets of the screen (plate + walls) as triangles (n, 3, 3) in the global frame,
-    and the number of plate triangles (they come first)."""
+def deck_triangles(cfg, lay: Layout):
+    """The deck's triangles (n, 3, 3) in the plate frame (top at z = 0, not yet at the layout's
+    origin): the facet plate (geometry.perforated_plate), or with screen.surface = "woven" the
+    plain-weave wire mesh (geometry.woven_mesh, 2 wire diameters deep below z = 0)."""
     s = cfg.screen
-    plate = geo.perforated_plate(lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m,
-                                 lay.periodic_x, lay.periodic_y)
-    parts = [plate]
+    if s.surface == "woven":
+        return geo.woven_mesh(lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m, s.weave_sides,
+                              s.weave_segments, lay.periodic_x, lay.periodic_y)
+    return geo.perforated_plate(lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m,
+                                lay.periodic_x, lay.periodic_y)
+
+
+def screen_triangles(cfg, lay: Layout):
+    """All facets of the screen (plate or woven deck + walls) as triangles (n, 3, 3) in the global
+    frame, and the number of deck triangles (they come first)."""
+    parts = [deck_triangles(cfg, lay)]
+    plate = parts[0]
+    s = cfg.screen
     piece = 0.01 if lay.kind == "full" else min(0.01, 0.3 * lay.plate_width)
     if lay.side_walls:
         parts.append(geo.side_walls(lay.plate_length, lay.plate_width, s.wall_height_m, piece))

@@ -8,6 +8,8 @@ The plate is the top face of the YADE plate in each layout:
   between holes), two coplanar triangles per rectangle;
 * "boxes" + box_layout "grid": geometry.plate_grid_rects, the rows at z = 0 and the full-width
   cross bars screen.grid_step_m lower, so a crossing belongs to its row (as the grid boxes).
+* "woven": geometry.woven_mesh, the plain-weave wire mesh (wires as tubes of flat faces, the
+  top of the weave at z = 0, as YADE's woven facets).
 In the box layouts no triangle is longer than liggghts.mesh_max_pitches pitches (the rows are
 cut at mid-hole positions): a long triangle sits in the neighbour bins of every particle along
 it.  The walls (side, back) are a second mesh of rectangles cut likewise.
@@ -37,6 +39,8 @@ def plate_triangles(cfg, lay):
     cap = cfg.liggghts.mesh_max_pitches * (s.aperture_m + s.bar_m)
     if s.surface == "facets":
         tris = geo.perforated_plate(L, W, s.aperture_m, s.bar_m, px, py)
+    elif s.surface == "woven":
+        tris = geo.woven_mesh(L, W, s.aperture_m, s.bar_m, s.weave_sides, s.weave_segments, px, py)
     elif s.box_layout == "grid":
         rows, cross = geo.plate_grid_rects(L, W, s.aperture_m, s.bar_m, px, py, cap, cap)
         tris = np.concatenate([rect_triangles(rows), rect_triangles(cross, -s.grid_step_m)])

@@ -1,6 +1,8 @@
 """Single-contact measurements on LIGGGHTS with the scene's own material and contact lines
 (session.material_lines): restitution sphere-sphere and sphere-plate (on a bar, on a crossing
-of the grid plate, on a cross bar), and a rolling bead's stopping distance on a flat plate.
+of the grid plate, on a cross bar), a rolling bead's stopping distance on a flat plate, and on
+the woven wire mesh (screen.surface = "woven") a 5 mm bead's restitution on a wire's crest and
+top face with its contact count, and its seat in an aperture (`--only woven`).
 The YADE counterparts are tests/yade_drivers/restitution.py and rolling.py.
 
     /usr/bin/python3 -m screenlib.liggghts.probes [--set key=value ...]  -> one JSON line
@@ -129,6 +131,86 @@ def restitution_plate(cfg, where="bar", speed=0.2, radius=None):
     return e
 
 
+def _woven_instance(cfg, dt, gravity=False):
+    """A LIGGGHTS instance with the woven mesh over 4 x 4 pitches (as the YADE driver's patch) and
+    a wall/gran/local compute whose force rows count the bead's mesh contacts."""
+    s = cfg.screen
+    L = 4 * (s.aperture_m + s.bar_m)
+    tris = geo.woven_mesh(L, L, s.aperture_m, s.bar_m, s.weave_sides, s.weave_segments, True, True)
+    lm = _instance(cfg, dt, (-0.005, L + 0.005, -0.005, L + 0.005, -0.01, 0.02), plate=tris)
+    lm.commands(["compute wg all wall/gran/local pos id force", "compute wgs all reduce sum c_wg[9]",
+                 "compute wga all reduce ave c_wg[9]"] + (["fix grav all gravity 9.81 vector 0 0 -1"] if gravity else []))
+    return lm, tris
+
+
+def _wall_contacts(lm):
+    """The number of mesh contacts with a force now (rows of wall/gran/local)."""
+    tot, ave = lm.compute_scalar("wgs"), lm.compute_scalar("wga")
+    n = int(round(tot / ave)) if ave > 0 else 0
+    rows = lm.compute_local("wg", n, 12)
+    return int(np.sum(np.any(rows[:, 9:12] != 0, axis=1))) if n else 0
+
+
+def woven_points(cfg):
+    """Impact points (x, y) on the 4 x 4 pitch woven patch: the crest of warp 2 at its crossing
+    with weft 2 (the top of the weave, z = 0), and its top face a quarter segment along and
+    0.1 mm across from it; and the centre of an aperture (the seat)."""
+    s = cfg.screen
+    p = s.aperture_m + s.bar_m
+    xs = geo.weave_wire_positions(4 * p, s.aperture_m, s.bar_m, True)
+    h = p / s.weave_segments
+    return {"crest": (xs[2], xs[2]), "side": (xs[2] + 0.25 * h, xs[2] + 1e-4),
+            "aperture": (xs[1] + 0.5 * p, xs[1] + 0.5 * p)}
+
+
+def restitution_woven(cfg, where="crest", speed=0.2):
+    """A 5 mm bead dropped at `speed` onto the woven mesh at woven_points()[where] (no gravity):
+    (e of the vertical velocity, the largest number of simultaneous mesh contacts)."""
+    R = cfg.feed.d_large_m / 2
+    dt = ts.choose_dt(cfg)[0]
+    lm, tris = _woven_instance(cfg, dt)
+    x, y = woven_points(cfg)[where]
+    lm.command("create_atoms 1 single %r %r %r units box" % (x, y, R + 1e-5 + float(tris[:, :, 2].max())))
+    lm.command("set atom 1 diameter %r density %r" % (2 * R, cfg.material.particle_density_kg_m3))
+    lm.command("set atom 1 vz %r" % (-speed))
+    lm.command("run 0 post no")
+    nmax, started, vz = 0, False, -speed
+    for _ in range(200000):
+        lm.command("run 2 pre no post no")
+        n = _wall_contacts(lm)
+        nmax = max(nmax, n)
+        vz = lm.atom_array("v")[0, 2]
+        if n:
+            started = True
+        elif started:
+            break
+    lm.close()
+    return {"e": float(vz / speed), "contacts": nmax}
+
+
+def woven_seat(cfg, t_settle=0.3):
+    """A 5 mm bead released 0.05 mm above its seat in an aperture (geometry.weave_seat on the
+    patch's triangles) under gravity along -z, left t_settle s: its centre's height against the
+    computed seats (on the triangles and on round wires) and the contacts it rests on."""
+    s = cfg.screen
+    R = cfg.feed.d_large_m / 2
+    dt = ts.choose_dt(cfg)[0]
+    lm, tris = _woven_instance(cfg, dt, gravity=True)
+    x, y = woven_points(cfg)["aperture"]
+    seat = geo.weave_seat(R, s.aperture_m, s.bar_m, tris, tol=1e-8)
+    lm.command("create_atoms 1 single %r %r %r units box" % (x, y, seat + 5e-5))
+    lm.command("set atom 1 diameter %r density %r" % (2 * R, cfg.material.particle_density_kg_m3))
+    lm.command("run 0 post no")
+    lm.command("run %d pre no post no" % int(t_settle / dt))
+    pos, vel = lm.atom_array("x")[0], lm.atom_array("v")[0]
+    n = _wall_contacts(lm)
+    lm.close()
+    return {"z": float(pos[2]), "x": float(pos[0]), "y": float(pos[1]), "speed": float(np.linalg.norm(vel)),
+            "contacts": n, "mesh_seat": float(seat),
+            "round_wire_seat": geo.weave_seat(R, s.aperture_m, s.bar_m, tol=1e-8),
+            "plate_seat": geo.plate_seat(R, s.aperture_m)}
+
+
 def rolling_distance(cfg, v0=0.05, t_max=1.5):
     """A large bead rolling without slip on a flat plate: the distance it rolls before it stops
     (or in t_max), and the theory for a resisting torque mu_r R m g: v0^2 / (2 (5/7) mu_r g)."""
@@ -164,7 +246,8 @@ def main(argv=None):
     import argparse
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--set", action="append", default=[])
-    ap.add_argument("--only", default="", help="comma list of: pp, bar, crossing, cross, rolling")
+    ap.add_argument("--only", default="", help="comma list of: pp, bar, crossing, cross, rolling, woven "
+                    "(woven only when asked)")
     a = ap.parse_args(argv)
     base = C.from_flat(dict(kv.split("=", 1) for kv in a.set)) if a.set else C.RunConfig()
     only = set(filter(None, a.only.split(","))) or {"pp", "bar", "crossing", "cross", "rolling"}
@@ -176,6 +259,13 @@ def main(argv=None):
             cfg = C.from_flat({"box_layout": "grid", **dict(kv.split("=", 1) for kv in a.set)})
             out[where] = restitution_plate(cfg, where)
             out[where + "_1m_s"] = restitution_plate(cfg, where, speed=1.0)
+    if "woven" in only:
+        cfg = C.from_flat({**dict(kv.split("=", 1) for kv in a.set), "surface": "woven"})
+        out["woven"] = {"weave_sides": cfg.screen.weave_sides, "weave_segments": cfg.screen.weave_segments}
+        for where in ("crest", "side"):
+            out["woven"][where] = restitution_woven(cfg, where, 0.2)
+            out["woven"][where + "_1m_s"] = restitution_woven(cfg, where, 1.0)
+        out["woven"]["seat"] = woven_seat(cfg)
     if "rolling" in only:
         out["rolling"] = {}
         for model in ("cdt", "mindlin"):

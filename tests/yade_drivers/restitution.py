@@ -1,6 +1,6 @@
 """Measured restitution with the project's materials and contact engines (real YADE).
 
-Usage: restitution.py [DT_SAFETY (default 0.5)] -> prints one line "RESULT <json>" (screenlib.result):
+Usage: restitution.py [DT_SAFETY (default 0.5)] [woven] -> prints one line "RESULT <json>" (screenlib.result):
   {"wall_bar": e, "wall_bar_contacts": n, "wall_diagonal": e, "wall_diagonal_contacts": n,
    "wall_offset_mm": {...}, "pp": e, "dt_safety": ...,                    (facets, as before)
    "surfaces": {"facets" | "boxes": {"bar" | "diagonal" | "seam": {"e": e, "contacts": n}},
@@ -12,7 +12,16 @@ pitch cell: on a bar away from every internal edge ("bar"), on the diagonal shar
 triangles of the bar-row rectangle ("diagonal", inside one row box for boxes), and on the
 seam where the piece between two holes meets the bar row ("seam": a shared edge for both
 surfaces).  "contacts" is the largest number of simultaneous contacts with a force.  Two 3 mm
-spheres also collide head-on at 1 m/s relative speed ("pp")."""
+spheres also collide head-on at 1 m/s relative speed ("pp").
+
+With the argument `woven` only the woven wire mesh is measured (screen.surface = "woven",
+geometry.woven_mesh over 4 x 4 pitches, the config's weave_sides / weave_segments, further
+`key=value` arguments override the config): {"woven": {"crest" | "crest_1m_s" | "side" |
+"side_1m_s": {"e": e, "contacts": n}, "seat": {...}}}, a 5 mm bead dropped at 0.2 and 1 m/s on
+the crest of a wire at a crossing ("crest": the top of the upper wire) and on the upper wire's top
+face 1/4 segment from the crossing and 0.1 mm across ("side"); "seat": a 5 mm bead settled under
+gravity along -z in an aperture (the centre's height above the top of the weave, against
+geometry.weave_seat on these triangles and on round wires, and the contacts it rests on)."""
 import sys
 
 import numpy as np
@@ -27,7 +36,9 @@ yade = import_yade(threads=1)
 from yade import utils  # noqa: E402
 W = yade.wrapper
 O = W.Omega()
-cfg = C.from_flat({"dt_safety": float(sys.argv[1]) if len(sys.argv) > 1 else 0.5})
+WOVEN = "woven" in sys.argv[2:]
+cfg = C.from_flat({"dt_safety": float(sys.argv[1]) if len(sys.argv) > 1 else 0.5,
+                   **dict(a.split("=", 1) for a in sys.argv[2:] if "=" in a)})
 R = cfg.feed.d_small_m / 2
 
 
@@ -86,6 +97,64 @@ def pp(v=1.0):
     vin, vout, nmax = run_contact(lambda: O.bodies[s2].state.vel[0] - O.bodies[s1].state.vel[0])
     return abs(vout / vin)
 
+
+def woven_patch():
+    """The woven mesh over 4 x 4 pitches (2 x 2 weave periods), as facets; returns the triangles."""
+    s = cfg.screen
+    L = 4 * (s.aperture_m + s.bar_m)
+    tris = geo.woven_mesh(L, L, s.aperture_m, s.bar_m, s.weave_sides, s.weave_segments, True, True)
+    return tris
+
+
+def woven_drop(xy, v, radius, gravity=None, t_settle=0.0):
+    """A bead of `radius` at xy, its bottom 10 um above the top of the weave (or, with gravity,
+    released at its seat + 0.05 mm and left t_settle s): (e of v_z, max contacts) or the final
+    state."""
+    mp, ms = setup()
+    tris = woven_patch()
+    O.bodies.append([utils.facet([tuple(map(float, q)) for q in t], fixed=True, material=ms,
+                                 mask=scene.SCREEN_MASK) for t in tris])
+    if gravity is None:
+        z0 = radius + 1e-5 + float(np.max(tris[:, :, 2]))
+    else:
+        z0 = geo.weave_seat(radius, cfg.screen.aperture_m, cfg.screen.bar_m, tris, tol=1e-8) + 5e-5
+    s = O.bodies.append(utils.sphere((xy[0], xy[1], z0), radius, material=mp, mask=scene.SPHERE_MASK))
+    O.bodies[s].state.vel = (0, 0, -v)
+    O.dt = cfg.time.dt_safety * utils.PWaveTimeStep()
+    if gravity is None:
+        vin, vout, nmax = run_contact(lambda: O.bodies[s].state.vel[2])
+        return abs(vout / vin), nmax
+    O.engines[-1].gravity = gravity
+    O.run(int(t_settle / O.dt), True)
+    b = O.bodies[s]
+    contacts = [i for i in O.interactions.all(True) if i.phys.normalForce.norm() > 0]
+    return {"z": float(b.state.pos[2]), "x": float(b.state.pos[0]), "y": float(b.state.pos[1]),
+            "speed": float(b.state.vel.norm()), "contacts": len(contacts),
+            "mesh_seat": float(z0 - 5e-5),
+            "round_wire_seat": geo.weave_seat(radius, cfg.screen.aperture_m, cfg.screen.bar_m, tol=1e-8),
+            "plate_seat": geo.plate_seat(radius, cfg.screen.aperture_m),
+            "weight_n": float(b.state.mass * 9.81),
+            "force_z_sum": float(sum(abs(i.phys.normalForce[2]) for i in contacts))}
+
+
+if WOVEN:
+    s = cfg.screen
+    p = s.aperture_m + s.bar_m
+    xs = geo.weave_wire_positions(4 * p, s.aperture_m, s.bar_m, True)
+    Rw = cfg.feed.d_large_m / 2
+    h = p / s.weave_segments
+    pts = {"crest": (xs[2], xs[2]),                         # warp 2 over weft 2: its top at z = 0
+           "side": (xs[2] + 0.25 * h, xs[2] + 1e-4)}
+    res = {"dt_safety": cfg.time.dt_safety, "weave_sides": s.weave_sides,
+           "weave_segments": s.weave_segments, "woven": {}}
+    for name, xy in pts.items():
+        for v, suffix in ((0.2, ""), (1.0, "_1m_s")):
+            e, n = woven_drop(xy, v, Rw)
+            res["woven"][name + suffix] = {"e": e, "contacts": n}
+    res["woven"]["seat"] = woven_drop((xs[1] + 0.5 * p, xs[1] + 0.5 * p), 0.0, Rw,
+                                      gravity=(0.0, 0.0, -9.81), t_settle=0.3)
+    result.emit(res)
+    sys.exit(0)
 
 a, b = cfg.screen.aperture_m, cfg.screen.bar_m
 p = a + b
