@@ -825,3 +825,24 @@ def plate_seat(radius, aperture):
     """Height of the centre of a bead of `radius` resting in a square hole of side `aperture` of
     a flat plate (top at z = 0), on the four edges' midpoints: sqrt(R^2 - (a/2)^2)."""
     return math.sqrt(radius ** 2 - (0.5 * aperture) ** 2)
+
+
+def first_touch(tris, xy, radius, overlap=0.0, z_hi=None, tol=1e-9):
+    """A bead of `radius` lowered vertically at xy (2,) onto triangles (n, 3, 3) until it overlaps
+    the nearest by `overlap`: its centre height and the number of triangles it then overlaps.
+    That number is the contact count of an engine that gives every touched triangle its own
+    contact (YADE's Ig2_Facet_Sphere_ScGeom: a sphere over an edge or a vertex shared by k
+    facets has k contacts at one point); bisection on the height."""
+    t = np.asarray(tris, float)
+    hi = float(t[:, :, 2].max()) + radius + 1e-3 if z_hi is None else z_hi
+    lo = float(t[:, :, 2].min()) - radius
+    q = np.asarray(xy, float)
+    t = t[np.all(t[:, :, :2].min(axis=1) <= q + radius, axis=1) & np.all(t[:, :, :2].max(axis=1) >= q - radius, axis=1)]
+
+    def dmin(z):
+        return float(np.min(point_triangle_distance((q[0], q[1], z), t)))
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if dmin(mid) >= radius - overlap else (mid, hi)
+    d = point_triangle_distance((xy[0], xy[1], hi), t)
+    return hi, int(np.sum(d < radius))

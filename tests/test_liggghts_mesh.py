@@ -87,3 +87,40 @@ def test_beads_liggghts_drops_on_its_own_are_logged_as_discharged():
     # the box leaves room past the discharge cut for 5 m/s over one tick
     lo, hi = s._box()
     assert hi[0] - s.lay.discharge_x >= 5.0 * cfg.guard.check_every_steps * s.dt - 1e-12
+
+
+def test_the_woven_mesh_is_the_yade_woven_deck_and_faces_outward(tmp_path):
+    """screen.surface = "woven": LIGGGHTS's plate mesh is the same weave YADE builds of facets
+    (scene_spec.screen_triangles), its apertures the plate's holes, its STL normals outward."""
+    from screenlib.scene_spec import screen_triangles
+    cfg, lay, t = _tris(surface="woven", strip_length_m=0.045)
+    s = cfg.screen
+    yade_tris, n_deck = screen_triangles(cfg, lay)
+    assert np.allclose(t + np.array([lay.ox, 0.0, lay.oz]), yade_tris[:n_deck])
+    holes = geo.hole_rectangles(lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m, lay.periodic_x, lay.periodic_y)
+    assert geo.check_weave(t, holes, lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m,
+                           lay.periodic_x, lay.periodic_y, samples=8) == pytest.approx((3.5 / 4.5) ** 2)
+    n = mesh.write_stl(str(tmp_path / "w.stl"), t)
+    rows = [ln.split() for ln in open(tmp_path / "w.stl") if "facet normal" in ln]
+    nrm = np.array([[float(v) for v in r[2:5]] for r in rows])
+    assert n == len(t) == len(nrm)
+    # outward: the normal points away from the nearest wire centre line (at the triangle's
+    # centroid's position along that wire; periodic across the strip)
+    c = t.mean(axis=1)
+    p = s.aperture_m + s.bar_m
+    W = lay.plate_width
+    best, vec = np.full(len(t), np.inf), np.zeros((len(t), 3))
+    for axis, pos, sign, s0 in geo.weave_wires(lay.plate_length, W, s.aperture_m, s.bar_m,
+                                               lay.periodic_x, lay.periodic_y):
+        lat = 1 if axis == 0 else 0
+        z, _ = geo.crimp_centre(c[:, axis], s0, p, s.bar_m, sign)
+        d = np.zeros((len(t), 3))
+        d[:, lat] = c[:, lat] - pos
+        if lat == 1:
+            d[:, 1] -= W * np.round(d[:, 1] / W)
+        d[:, 2] = c[:, 2] - z
+        r = np.linalg.norm(d, axis=1)
+        m = r < best
+        best[m], vec[m] = r[m], d[m]
+    frac = np.mean(np.einsum("ij,ij->i", nrm, vec) > 0)
+    assert frac > 0.999
