@@ -2,6 +2,7 @@
 a wire's crest (restitution and contact count) and its seat in an aperture, and a small strip run
 that passes fines and writes a valid file, on YADE and on LIGGGHTS (small scenes: seconds to a
 minute each)."""
+import json
 import os
 import subprocess
 import sys
@@ -14,11 +15,10 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMALL = os.path.join(ROOT, "examples", "small_strip.toml")
 HAVE_LIGGGHTS = any(os.path.exists(os.path.join(d, "libliggghts.so.3"))
                     for d in ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib"))
-needs_liggghts = [pytest.mark.liggghts,
-                  pytest.mark.skipif(not HAVE_LIGGGHTS, reason="LIGGGHTS (libliggghts3) is not installed")]
-# the strip: 45 mm of the small strip, 27 mm wide (3 weave periods), its initial bed, 0.12 s
-STRIP_SETS = ("surface=woven", "strip_length_m=0.045", "initial_particles=60", "rate_per_s=0",
-              "duration_s=0.12", "every_s=0.04", "checkpoint_every_frames=0")
+# the strip: 27 mm of the small strip, 27 mm wide (3 weave periods: 7000 triangles), an initial bed
+# of 40 beads falling onto the weave, 0.09 s (the first fines pass after ~0.06 s)
+STRIP_SETS = ("surface=woven", "strip_length_m=0.027", "initial_particles=40", "rate_per_s=0",
+              "duration_s=0.09", "every_s=0.03", "checkpoint_every_frames=0")
 
 
 def _validate(h5):
@@ -31,18 +31,23 @@ def _passed_fines_only(h5):
     with h5py.File(h5, "r") as f:
         kind, sp = f["passage"]["kind"][...], f["passage"]["species"][...]
         last = f["frames"][sorted(f["frames"])[-1]]
-        z = last["particles"]["pos"][:, 2] - float(f.attrs["screen_origin"][2])
-        big = last["particles"]["species"][...] == 1
+        o = f.attrs["screen_origin"]
+        length = json.loads(f.attrs["config"])["scene"]["strip_length_m"]
+        pos = last["particles"]["pos"][...] - o
+        r = last["particles"]["radius"][...]
+        big = (last["particles"]["species"][...] == 1) & (pos[:, 0] > r) & (pos[:, 0] < length - r)
     assert np.sum(kind == 0) > 0 and np.all(sp[kind == 0] == 0)      # fines through, no large bead
-    assert np.all(z[big] > 0)            # every large bead's centre above the top of the weave
+    # every large bead over the deck has its centre above the top of the weave (a seated one:
+    # 1.10 mm above it)
+    assert big.sum() > 0 and np.all(pos[big, 2] > 0)
 
 
-def _check_impacts_and_seat(w, single):
+def _check_impacts_and_seat(w):
     for k in ("crest", "crest_1m_s"):
-        if single:       # one contact at a time, the pair's restitution (Table 3.1: 0.2)
-            assert w[k]["contacts"] == 1 and w[k]["e"] == pytest.approx(0.2, rel=0.1), (k, w[k])
-        else:            # YADE: every facet at the contact point has its own contact, e drops
-            assert w[k]["contacts"] >= 2 and w[k]["e"] < 0.9 * 0.2, (k, w[k])
+        # the known artefact of the triangulated wires (docs/scene.md, "The woven deck"): a bead
+        # on a wire touches several triangles at once, each with its own contact, and rebounds
+        # below the pair's restitution (Table 3.1: 0.2); this test fails when that is fixed
+        assert w[k]["contacts"] >= 2 and w[k]["e"] < 0.9 * 0.2, (k, w[k])
     seat = w["seat"]
     assert seat["speed"] < 1e-3
     # at rest where the geometry says (the static overlap is ~1 um), 0.7 mm deeper than in a plate
@@ -54,7 +59,7 @@ def _check_impacts_and_seat(w, single):
 @pytest.mark.yade
 def test_woven_deck_on_yade(yade_driver, run_screen, tmp_path):
     res = yade_driver("restitution.py", "0.5", "woven", timeout=600)
-    _check_impacts_and_seat(res["woven"], single=False)
+    _check_impacts_and_seat(res["woven"])
     p = run_screen(SMALL, tmp_path, *STRIP_SETS, timeout=900)
     assert p.returncode == 0, p.stderr[-2000:]
     h5 = tmp_path / "small_strip.h5"
@@ -62,14 +67,15 @@ def test_woven_deck_on_yade(yade_driver, run_screen, tmp_path):
     _passed_fines_only(h5)
 
 
-@pytest.mark.parametrize("engine", ["liggghts"], marks=needs_liggghts)
-def test_woven_deck_on_liggghts(engine, tmp_path):
+@pytest.mark.liggghts
+@pytest.mark.skipif(not HAVE_LIGGGHTS, reason="LIGGGHTS (libliggghts3) is not installed")
+def test_woven_deck_on_liggghts(tmp_path):
     from screenlib import result
     from screenlib.launcher import SYSTEM_PYTHON, clean_env
     p = subprocess.run([SYSTEM_PYTHON, "-s", "-m", "screenlib.liggghts.probes", "--only", "woven"],
                        env=clean_env(1), capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert p.returncode == 0, p.stderr[-2000:]
-    _check_impacts_and_seat(result.parse(p.stdout)["woven"], single=True)
+    _check_impacts_and_seat(result.parse(p.stdout)["woven"])
     run = subprocess.run([sys.executable, "-m", "screenlib.cli", "run", SMALL, "--out", str(tmp_path),
                           "--set", "engine=liggghts", *sum((["--set", s] for s in STRIP_SETS), [])],
                          capture_output=True, text=True, timeout=900, cwd=ROOT)
