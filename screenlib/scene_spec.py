@@ -416,6 +416,10 @@ def config_difference(old, new):
     # runs made before screen.surface existed were built of facets
     if isinstance(old.get("screen"), dict):
         old["screen"].setdefault("surface", "facets")
+        # runs made before the woven deck existed: its settings at their defaults (unused there)
+        from .config import ScreenConfig
+        for k in ("weave_sides", "weave_segments"):
+            old["screen"].setdefault(k, getattr(ScreenConfig, k))
     for d in (old, new):       # what happens after the run finishes is no part of its physics
         if isinstance(d.get("export"), dict):
             d["export"].pop("keep_checkpoints", None)

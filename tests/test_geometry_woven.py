@@ -137,3 +137,14 @@ def test_woven_scene_layout_and_the_full_screen_refusal():
     for bad in ({"weave_sides": 6}, {"weave_segments": 1}, {"bar_m": 5e-3, "aperture_m": 3.5e-3}):
         with pytest.raises(C.ConfigError):
             C.from_flat({"surface": "woven", **bad})
+
+
+def test_a_run_from_before_the_woven_deck_still_resumes():
+    """A checkpoint's configuration without the weave's keys (runs before them) matches today's."""
+    import json
+    new = json.loads(C.RunConfig().to_json())
+    old = json.loads(C.RunConfig().to_json())
+    del old["screen"]["weave_sides"], old["screen"]["weave_segments"]
+    assert scene_spec.config_difference(old, new) is None
+    old["screen"]["weave_sides"] = 16
+    assert scene_spec.config_difference(old, new) == "screen.weave_sides"

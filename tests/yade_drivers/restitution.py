@@ -133,8 +133,7 @@ def woven_drop(xy, v, radius, gravity=None, t_settle=0.0):
             "mesh_seat": float(z0 - 5e-5),
             "round_wire_seat": geo.weave_seat(radius, cfg.screen.aperture_m, cfg.screen.bar_m, tol=1e-8),
             "plate_seat": geo.plate_seat(radius, cfg.screen.aperture_m),
-            "weight_n": float(b.state.mass * 9.81),
-            "force_z_sum": float(sum(abs(i.phys.normalForce[2]) for i in contacts))}
+            "weight_n": float(b.state.mass * 9.81)}
 
 
 if WOVEN:
