@@ -15,10 +15,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMALL = os.path.join(ROOT, "examples", "small_strip.toml")
 HAVE_LIGGGHTS = any(os.path.exists(os.path.join(d, "libliggghts.so.3"))
                     for d in ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib"))
-# the strip: 27 mm of the small strip, 27 mm wide (3 weave periods: 7000 triangles), an initial bed
-# of 40 beads falling onto the weave, 0.09 s (the first fines pass after ~0.06 s)
+# the strip: 27 mm of the small strip, 27 mm wide (3 weave periods: 7008 triangles), an initial bed
+# of 40 beads falling onto the vibrating weave (the frame method: 3.4-3.8x cheaper than moving the
+# triangles, docs/scene.md), 0.09 s (the first fines pass after ~0.06 s)
 STRIP_SETS = ("surface=woven", "strip_length_m=0.027", "initial_particles=40", "rate_per_s=0",
-              "duration_s=0.09", "every_s=0.03", "checkpoint_every_frames=0")
+              "duration_s=0.09", "every_s=0.03", "checkpoint_every_frames=0", "method=frame")
 
 
 def _validate(h5):
