@@ -422,7 +422,10 @@ def layout(run, config=DEFAULTS):
     from . import probes
     from .study_config import PositionsConfig, ProbeConfig
     c = config
-    probe = ProbeConfig(t_start_s=c.t_start_s, t_end_s=c.t_end_s, stride=c.stride)
+    idx = run.window(c.t_start_s, c.t_end_s, c.stride)
+    # the probes' start: --t0, else Run.window's (not the positions layout's t_steady_s)
+    t0 = c.t_start_s if c.t_start_s is not None or not len(idx) else float(run.times[idx[0]])
+    probe = ProbeConfig(t_start_s=t0, t_end_s=c.t_end_s, stride=c.stride)
     L, W = run.plate[0], run.plate[1]
     notes = []
     out = []
@@ -437,10 +440,9 @@ def layout(run, config=DEFAULTS):
                 notes.append("%s: the default positions %s m off the %.0f mm deck left out" % (
                     run.path, ", ".join("%g" % x for x in xs if x not in on), 1e3 * L))
             kw["positions_m"] = on or (0.5 * L,)
-        pc = PositionsConfig(probe=probe, **kw)
-        found, more = probes.positions(run, pc)
+        pc = PositionsConfig(**kw)
+        found, more = probes.positions(pc).probes(run, probe)
         found = [p for p in found if p.when == "steady"]
-        idx = found[0].frames if found else ()
         for p in found:
             out.append(dict(label=p.label, kind=p.kind, x_window=tuple(p.x_window),
                             y_window=tuple(p.y_window), x_m=p.x_m))
@@ -449,14 +451,17 @@ def layout(run, config=DEFAULTS):
         n = c.n_x_windows or 1
         if c.n_x_windows is None:
             notes.append("%s: periodic along x: one window over the whole plate" % run.path)
-        found = probes.x_windows(run, probe, n)
+        found, more = probes.x_windows(n).probes(run, probe)
         if not found:
-            found = probes.whole(run, probe)
-        idx = found[0].frames
+            found, more = probes.whole().probes(run, probe)
+        notes += list(more)
         for p in found:
             xw = p.x_window if p.x_window is not None else (0.0, L)
             out.append(dict(label=p.label or "whole", kind=p.kind, x_window=tuple(xw),
                             y_window=(0.0, W), x_m=0.5 * (xw[0] + xw[1])))
+    # the time window is Run.window's for every layout (the positions layout's own steady start,
+    # PositionsConfig.t_steady_s, is the study's; here --t0 or the run's second half)
+    idx = idx if out else ()
     return out, tuple(int(i) for i in idx), notes
 
 
