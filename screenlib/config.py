@@ -413,9 +413,6 @@ def validate(cfg: RunConfig):
     _need(1 <= t.ranks <= 4096, "time.ranks", t.ranks, "1..4096")
     _need(t.ranks == 1 or cfg.engine == "liggghts", "time.ranks", t.ranks,
           "1 with engine = \"yade\" (MPI ranks are LIGGGHTS's; YADE uses time.threads)")
-    _need(t.ranks == 1 or not e.contacts, "time.ranks", t.ranks,
-          "1 with export.contacts = true (the contact export of LIGGGHTS on several ranks is not "
-          "built yet: set export.contacts = false for a multi-rank run without stresses)")
     lg = cfg.liggghts
     _need(1 <= lg.mesh_max_pitches <= 10000, "liggghts.mesh_max_pitches", lg.mesh_max_pitches, "1..10000")
     _need(0 < lg.skin_fraction <= 2, "liggghts.skin_fraction", lg.skin_fraction, "0 < x <= 2")

@@ -81,18 +81,51 @@ def _run_child(code, timeout=300):
     return json.loads(line[7:])
 
 
-def test_contact_forces_carry_the_weight_of_a_bed_at_rest(tmp_path):
-    """A bed settled on a flat, still plate: the contact forces on the beads sum to minus their
-    weight (sphere-sphere pairs cancel, the screen carries it all), every branch vector reaches
-    from the centre to the surface, and the screen pushes (force along the branch's reverse)."""
-    out = tmp_path / "bed"
-    p = screenflow("run", "examples/small_strip.toml", "--out", out, "--set", "engine=liggghts",
-                   "--set", "inclination_deg=0", "--set", "amplitude_m=0", "--set", "rate_per_s=0",
-                   "--set", "initial_particles=80", "--set", "duration_s=0.4",
-                   "--set", "back_wall=false", "--set", "every_s=0.1")
-    assert p.returncode == 0, p.stderr[-1500:]
+HAVE_MPIRUN = os.path.exists("/usr/bin/mpirun")
+RANKS = [1, pytest.param(2, marks=pytest.mark.skipif(not HAVE_MPIRUN, reason="mpirun (openmpi-bin) is not installed"))]
+
+
+_BEDS = {}
+BED = ["--set", "engine=liggghts", "--set", "inclination_deg=0", "--set", "amplitude_m=0",
+       "--set", "rate_per_s=0", "--set", "initial_particles=150", "--set", "small_volume_fraction=0",
+       "--set", "periodic_flow=true", "--set", "duration_s=0.4", "--set", "back_wall=false",
+       "--set", "every_s=0.1", "--set", "checkpoint_every_frames=4", "--set", "keep_checkpoints=true"]   # the 4th frame: 0.3 s
+
+
+def _bed(ranks, tmp_path_factory):
+    """A bed settling on a flat, still plate (no feed), run once per module: 150 large beads
+    (none passes the holes) on the strip periodic along x too (none leaves), ~3 layers deep
+    (~270 sphere-sphere contacts), 0.4 s on 1 rank.  ranks = 2: the same run resumed at its
+    checkpoint of 0.3 s on 2 ranks (restart files are independent of the rank count), so that
+    both end on the same bed (two runs from the start settle into different packings: LIGGGHTS's
+    parallel round-off grows)."""
+    if ranks not in _BEDS:
+        import shutil
+        out = tmp_path_factory.mktemp("bed%d" % ranks)
+        if ranks == 1:
+            p = screenflow("run", "examples/small_strip.toml", "--out", out, *BED)
+        else:
+            shutil.copytree(_bed(1, tmp_path_factory).parent, out, dirs_exist_ok=True)
+            p = screenflow("run", "examples/small_strip.toml", "--out", out, *BED, "--ranks", ranks, "--resume")
+            assert "resumed" in p.stdout and "2 rank(s)" in p.stdout, p.stdout[-1500:]
+        assert p.returncode == 0, p.stdout[-1500:] + p.stderr[-1500:]
+        _BEDS[ranks] = out / "small_strip.h5"
+    return _BEDS[ranks]
+
+
+@pytest.fixture(params=RANKS, ids=lambda r: "%d_rank" % r)
+def bed_at_rest(request, tmp_path_factory):
+    return request.param, _bed(request.param, tmp_path_factory)
+
+
+def test_contact_forces_carry_the_weight_of_a_bed_at_rest(bed_at_rest):
+    """The contact forces on the beads sum to minus their weight (sphere-sphere pairs cancel, the
+    screen carries it all), every branch vector reaches from the centre to the surface, and the
+    screen pushes (force along the branch's reverse); on 2 ranks as on 1 (every rank's rows
+    gathered, each pair once)."""
+    ranks, h5 = bed_at_rest
     import h5py
-    with h5py.File(out / "small_strip.h5", "r") as f:
+    with h5py.File(h5, "r") as f:
         fr = f["frames"][sorted(f["frames"])[-1]]
         P, C = fr["particles"], fr["contacts"]
         m, g = P["mass"][...], f.attrs["gravity"]
@@ -100,6 +133,7 @@ def test_contact_forces_carry_the_weight_of_a_bed_at_rest(tmp_path):
         force = C["force"][...]
         wall = C["id2"][...] < 0
         assert np.max(np.abs(P["vel"][...])) < 2e-3                    # at rest
+        assert wall.sum() > 10 and (~wall).sum() > 50
         total = force[wall].sum(axis=0)
         weight = m.sum() * g
         assert np.allclose(total, -weight, rtol=0, atol=0.02 * np.abs(weight).max())
@@ -107,13 +141,47 @@ def test_contact_forces_carry_the_weight_of_a_bed_at_rest(tmp_path):
         radius = np.array([r[int(i)] for i in C["id1"][...]])
         assert np.allclose(np.linalg.norm(b1, axis=1), radius, rtol=0.01)
         assert np.all(np.sum(force[wall] * b1[wall], axis=1) < 0)      # the screen pushes
-        # sphere-sphere: branch2 from the other centre, the two meet at the contact point
+        # sphere-sphere: branch2 from the other centre, the two meet at the contact point (the
+        # same point or its periodic image: the strip is periodic along x and y here)
         pos = dict(zip(P["id"][...].tolist(), P["pos"][...]))
         pp = ~wall
         c1 = np.array([pos[int(i)] for i in C["id1"][...][pp]]) + b1[pp]
         c2 = np.array([pos[int(i)] for i in C["id2"][...][pp]]) + C["branch2"][...][pp]
-        assert np.allclose(c1, c2, atol=1e-9)
+        cell = f.attrs["cell"]
+        gap = c1 - c2
+        per = cell > 0
+        gap[:, per] -= np.round(gap[:, per] / cell[per]) * cell[per]
+        assert np.allclose(gap, 0, atol=1e-9)
+        assert np.any(np.abs(c1 - c2)[:, per] > 0.5 * cell[per].min())   # pairs across the cell were seen
         assert np.all(np.sum(force[pp] * b1[pp], axis=1) < 0)           # at rest: all repulsive
+
+
+def _contact_counts(h5):
+    import h5py
+    with h5py.File(h5, "r") as f:
+        out = []
+        for k in sorted(f["frames"]):
+            wall = f["frames"][k]["contacts"]["id2"][...] < 0
+            out.append((int((~wall).sum()), int(wall.sum())))
+    return np.array(out)
+
+
+@pytest.mark.skipif(not HAVE_MPIRUN, reason="mpirun (openmpi-bin) is not installed")
+def test_two_ranks_count_the_contacts_of_one_rank_on_a_settled_bed(tmp_path_factory):
+    """The same settled bed on 1 and 2 ranks (0.3 -> 0.4 s on 2 ranks from the 1-rank run's
+    checkpoint): the sphere-sphere and the screen contacts of the last frame agree within a few %
+    (a pair lost or counted on both ranks at the sub-domain border would show)."""
+    runs = {r: _bed(r, tmp_path_factory) for r in (1, 2)}
+    one, two = _contact_counts(runs[1])[-1], _contact_counts(runs[2])[-1]
+    assert np.all(np.abs(two - one) <= 0.05 * one + 1), (one, two)
+    import h5py
+    pairs = []
+    for r in (1, 2):
+        with h5py.File(runs[r], "r") as f:
+            c = f["frames"][sorted(f["frames"])[-1]]["contacts"]
+            a, b = c["id1"][...], c["id2"][...]
+            pairs.append({(min(i, j), max(i, j)) for i, j in zip(a.tolist(), b.tolist()) if j >= 0})
+    assert len(pairs[0] & pairs[1]) >= 0.95 * len(pairs[0])          # the same pairs, mostly
 
 
 def test_restitution_and_rolling_resistance_on_liggghts():
@@ -204,21 +272,40 @@ def test_a_liggghts_run_listens_on_no_port(tmp_path):
     assert looks > 5 and seen == set()
 
 
-@pytest.mark.skipif(not os.path.exists("/usr/bin/mpirun"), reason="mpirun (openmpi-bin) is not installed")
-def test_two_ranks_give_a_valid_run_with_a_closed_mass_balance(tmp_path):
+@pytest.mark.skipif(not HAVE_MPIRUN, reason="mpirun (openmpi-bin) is not installed")
+def test_two_ranks_give_a_valid_run_with_a_closed_mass_balance_and_each_contact_once(tmp_path):
     """--ranks 2: the engine child on two MPI ranks (each gathers the same global arrays, rank 0
-    writes): a valid file, the mass balance closed, every bead once; contacts are refused there
-    (one line) until their export works on several ranks."""
+    writes): a valid file, the mass balance closed, every bead once, and the contacts of every
+    frame gathered from both ranks: each pair once, between particles of that frame."""
     p = screenflow("run", "examples/small_strip.toml", "--out", tmp_path / "r2", "--set", "engine=liggghts",
-                   "--ranks", "2", "--set", "contacts=false", "--set", "duration_s=0.1")
+                   "--ranks", "2", "--set", "duration_s=0.1")
     assert p.returncode == 0, p.stdout[-1500:] + p.stderr[-1500:]
     assert "mass balance ok" in p.stdout and "2 rank(s)" in p.stdout
     v = screenflow("validate", tmp_path / "r2" / "small_strip.h5")
-    assert v.returncode == 0 and ": ok (" in v.stdout
+    assert v.returncode == 0 and ": ok (" in v.stdout, v.stdout + v.stderr
     import h5py
     with h5py.File(tmp_path / "r2" / "small_strip.h5", "r") as f:
         ids = f["frames"][sorted(f["frames"])[-1]]["particles"]["id"][...]
         assert len(ids) > 100 and len(np.unique(ids)) == len(ids)
-    q = screenflow("run", "examples/small_strip.toml", "--out", tmp_path / "c", "--set", "engine=liggghts",
-                   "--ranks", "2")
-    assert q.returncode == 2 and "export.contacts" in q.stderr and len(q.stderr.strip().splitlines()) == 1
+        n_pairs = 0
+        for k in sorted(f["frames"]):
+            fr = f["frames"][k]
+            ids = fr["particles"]["id"][...]
+            a, b = fr["contacts"]["id1"][...], fr["contacts"]["id2"][...]
+            wall = b < 0
+            assert np.isin(a, ids).all() and np.isin(b[~wall], ids).all()
+            key = np.minimum(a[~wall], b[~wall]) * (1 << 31) + np.maximum(a[~wall], b[~wall])
+            assert len(np.unique(key)) == len(key)                      # no pair twice
+            n_pairs += len(key)
+        assert n_pairs > 30
+
+
+def test_rows_gathered_from_two_ranks_keep_each_pair_once():
+    """A pair listed by both ranks ((i, j) on one, (j, i) on the other) is kept once, the first
+    row; distinct pairs (one bead with two others, tags beyond 2^30) all stay, in order."""
+    from screenlib.liggghts.session import unique_pair_rows
+    P = np.array([[7, 3, 0, 1.0, 0, 0], [3, 7, 0, -1.0, 0, 0], [3, 8, 0, 2.0, 0, 0], [8, 3, 0, -2.0, 0, 0],
+                  [2**30, 5, 0, 1.0, 0, 0], [5, 2**30 + 1, 0, 1.0, 0, 0]])
+    p = unique_pair_rows(P)
+    assert p[:, :2].tolist() == [[7, 3], [3, 8], [2**30, 5], [5, 2**30 + 1]]
+    assert p[:, 3].tolist() == [1.0, 2.0, 1.0, 1.0]

@@ -178,10 +178,89 @@ class Liggghts:
         rp = ctypes.cast(p, ctypes.POINTER(ctypes.POINTER(ctypes.c_double)))
         return np.ctypeslib.as_array(rp[0], shape=(rows, cols)).copy()
 
+    def compute_local_own(self, cid, cols):
+        """The rows of local compute `cid` that this process holds (all of them on one rank, this
+        rank's share under MPI).  LIGGGHTS 3.8's library returns a local array without its row
+        count, and `compute reduce` gives only the count over all ranks; the count of this rank
+        is read from the Compute object itself (Compute::size_local_rows, _Layout), after
+        checking that the object found is the compute `cid` whose array the library returned."""
+        p = self.lib.lammps_extract_compute(self.h, cid.encode(), 2, 2)   # computes it if due
+        rows = self._layout().local_rows(cid, p, cols)
+        if rows <= 0:
+            return np.zeros((0, cols))
+        rp = ctypes.cast(p, ctypes.POINTER(ctypes.POINTER(ctypes.c_double)))
+        return np.ctypeslib.as_array(rp[0], shape=(rows, cols)).copy()
+
+    def _layout(self):
+        if getattr(self, "_lay", None) is None:
+            self._lay = _Layout(self.h.value)
+        return self._lay
+
     def close(self):
         if self.h:
             self.lib.lammps_close(self.h)
             self.h = ctypes.c_void_p()
+
+
+class _Layout:
+    """Where LIGGGHTS-PUBLIC 3.8.0 keeps a compute's local row count, from its headers (x86-64
+    and aarch64, GCC's C++ ABI: no vtable in LAMMPS; Pointers = vtable, lmp and 19 references,
+    168 bytes; LAMMPS::modify the 11th pointer; Modify::ncompute at 300 and Modify::compute at
+    312; Compute::id at 168, array_local at 240, local_flag / size_local_rows / size_local_cols
+    at 280 / 284 / 288).  Every step of the walk is checked against what the library returns
+    (each object's lmp pointer is the instance, the compute's id, its array pointer, its column
+    count): a build with another layout gives a LiggghtsError, never a wrong count."""
+    LMP_MODIFY = 80
+    PTRS_LMP = 8
+    MOD_NCOMPUTE, MOD_COMPUTE = 300, 312
+    C_ID, C_ARRAY_LOCAL, C_LOCAL_FLAG, C_LOCAL_ROWS, C_LOCAL_COLS = 168, 240, 280, 284, 288
+
+    def __init__(self, handle):
+        self.h = int(handle)
+        self.found = {}
+
+    @staticmethod
+    def _ptr(addr):
+        return ctypes.c_void_p.from_address(addr).value or 0
+
+    @staticmethod
+    def _int(addr):
+        return ctypes.c_int.from_address(addr).value
+
+    def _fail(self, what):
+        raise LiggghtsError("this LIGGGHTS build does not have 3.8.0's object layout (%s): the contact "
+                            "export on several ranks needs it; run on 1 rank or without contacts" % what)
+
+    def _compute(self, cid):
+        if cid in self.found:
+            return self.found[cid]
+        mod = self._ptr(self.h + self.LMP_MODIFY)
+        if not mod or self._ptr(mod + self.PTRS_LMP) != self.h:
+            self._fail("LAMMPS::modify")
+        n = self._int(mod + self.MOD_NCOMPUTE)
+        arr = self._ptr(mod + self.MOD_COMPUTE)
+        if not 0 < n < 100000 or not arr:
+            self._fail("Modify::compute")
+        for k in range(n):
+            c = self._ptr(arr + 8 * k)
+            if not c or self._ptr(c + self.PTRS_LMP) != self.h:
+                self._fail("Modify::compute[%d]" % k)
+            name = self._ptr(c + self.C_ID)
+            if name and ctypes.string_at(name) == cid.encode():
+                self.found[cid] = c
+                return c
+        raise LiggghtsError("no compute %r" % cid)
+
+    def local_rows(self, cid, array_ptr, cols):
+        c = self._compute(cid)
+        if self._int(c + self.C_LOCAL_FLAG) != 1 or self._int(c + self.C_LOCAL_COLS) != cols:
+            self._fail("Compute::local_flag / size_local_cols of %r" % cid)
+        if (self._ptr(c + self.C_ARRAY_LOCAL) or None) != (array_ptr or None):
+            self._fail("Compute::array_local of %r" % cid)
+        rows = self._int(c + self.C_LOCAL_ROWS)
+        if rows < 0 or (rows and not array_ptr):
+            self._fail("Compute::size_local_rows of %r" % cid)
+        return rows
 
 
 def version(library=DEFAULT_LIBRARY):

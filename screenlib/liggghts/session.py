@@ -25,7 +25,9 @@ Mapping (docs/engines.md):
   segment from Python; a removed bead is moved out of the box and LIGGGHTS drops it (_bury).
 * contacts: compute pair/gran/local (ids, force) and wall/gran/local (contact point, ids,
   force); LIGGGHTS's library does not return a local compute's row count, so two
-  `compute reduce` (sum and mean of the id column) give it.  Branch vectors and sphere-sphere
+  `compute reduce` (sum and mean of the id column) give it (on several ranks: the count over
+  all ranks; each rank's own count is read from the compute, lib.Liggghts.compute_local_own,
+  and every rank gathers every row, Session._contact_rows).  Branch vectors and sphere-sphere
   contact points are computed here from the positions (the middle of the overlap, as YADE's
   ScGeom), with the minimum image across periodic axes.
 * checkpoints: LIGGGHTS restart files (write_restart: atoms, contact histories, the mesh
@@ -511,12 +513,29 @@ class Session:
         tot, ave = lm.compute_scalar(s), lm.compute_scalar(a)
         return int(round(tot / ave)) if ave > 0 else 0
 
-    def _contacts(self, tag, rad, x, shift, disp):
-        lm, lay = self.lmp, self.lay
-        n_pair = self._rows("pgs", "pga")
+    def _contact_rows(self):
+        """The rows of compute pair/gran/local and wall/gran/local (PAIR_COLS, WALL_COLS), of
+        every rank.  One rank: `compute reduce` gives the row count.  Several: each rank reads
+        its own rows (Liggghts.compute_local_own) and every rank gets all of them (allgather,
+        so that every rank makes the same decisions), checked against the reduce's count over
+        all ranks; a pair is listed once in all (compute pair/gran/local keeps a pair with a
+        ghost atom on the rank whose own atom has the larger tag), and a pair seen twice would
+        be kept once (unique_pair_rows)."""
+        lm = self.lmp
+        n_pair = self._rows("pgs", "pga")          # collective under MPI: every rank calls it
         n_wall = self._rows("wgs", "wga")
-        P = lm.compute_local("pg", n_pair, PAIR_COLS)
-        Wl = lm.compute_local("wg", n_wall, WALL_COLS)
+        if self.mpi is None:
+            return lm.compute_local("pg", n_pair, PAIR_COLS), lm.compute_local("wg", n_wall, WALL_COLS)
+        P = self.mpi.allgather_rows(lm.compute_local_own("pg", PAIR_COLS))
+        Wl = self.mpi.allgather_rows(lm.compute_local_own("wg", WALL_COLS))
+        if len(P) != n_pair or len(Wl) != n_wall:
+            raise L.LiggghtsError("contact rows of the ranks: %d pair and %d wall rows, the computes "
+                                  "count %d and %d" % (len(P), len(Wl), n_pair, n_wall))
+        return unique_pair_rows(P), Wl
+
+    def _contacts(self, tag, rad, x, shift, disp):
+        lay = self.lay
+        P, Wl = self._contact_rows()
         P = P[np.any(P[:, 3:6] != 0, axis=1)]
         Wl = Wl[np.any(Wl[:, 9:12] != 0, axis=1)]
         i1 = np.searchsorted(tag, P[:, 0].astype(np.int64))
@@ -764,6 +783,18 @@ class _NullWriter:
 
     def close(self):
         return None
+
+
+def unique_pair_rows(P):
+    """Each sphere-sphere pair once (whichever of (i, j) / (j, i) comes first), from rows of
+    compute pair/gran/local (tag i, tag j, ...) gathered from the ranks; the order of the first
+    occurrences is kept.  (Wall rows need no such step: fix wall/gran handles a bead on its own
+    rank only, and one bead may have two rows on one triangle: an edge contact, seen on a bed
+    at rest, that carries its share of the weight.)"""
+    a, b = P[:, 0].astype(np.int64), P[:, 1].astype(np.int64)
+    key = np.minimum(a, b) * (1 << 31) + np.maximum(a, b)
+    _, first = np.unique(key, return_index=True)
+    return P[np.sort(first)]
 
 
 def ctypes_int():
