@@ -203,13 +203,15 @@ class Liggghts:
 
 
 class _Layout:
-    """Where LIGGGHTS-PUBLIC 3.8.0 keeps a compute's local row count, from its headers (x86-64
-    and aarch64, GCC's C++ ABI: no vtable in LAMMPS; Pointers = vtable, lmp and 19 references,
-    168 bytes; LAMMPS::modify the 11th pointer; Modify::ncompute at 300 and Modify::compute at
-    312; Compute::id at 168, array_local at 240, local_flag / size_local_rows / size_local_cols
-    at 280 / 284 / 288).  Every step of the walk is checked against what the library returns
-    (each object's lmp pointer is the instance, the compute's id, its array pointer, its column
-    count): a build with another layout gives a LiggghtsError, never a wrong count."""
+    """Where LIGGGHTS-PUBLIC 3.8.0 keeps a compute's local row count, from its headers (an LP64
+    Itanium C++ ABI, as GCC's on x86-64, tested here): no vtable in LAMMPS; Pointers = vtable,
+    lmp and 19 references, 168 bytes; LAMMPS::modify the 11th pointer; Modify::ncompute at 300
+    and Modify::compute at 312; Compute::id at 168, array_local at 240, local_flag /
+    size_local_rows / size_local_cols at 280 / 284 / 288.  Every step of the walk is checked
+    against what the library returns (each object's lmp pointer is the instance, the compute's
+    id, its array pointer, its local flag and column count), and the session checks the ranks'
+    counts against compute reduce's total: a build with another layout gives a LiggghtsError,
+    not a wrong count."""
     LMP_MODIFY = 80
     PTRS_LMP = 8
     MOD_NCOMPUTE, MOD_COMPUTE = 300, 312
