@@ -23,7 +23,7 @@ STRIP_SETS = ("surface=woven", "strip_length_m=0.027", "initial_particles=40", "
 
 
 def _validate(h5):
-    p = subprocess.run([sys.executable, "-m", "screenlib.cli", "validate", str(h5)], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "screenflow.cli", "validate", str(h5)], capture_output=True,
                        text=True, timeout=120, cwd=ROOT)
     assert p.returncode == 0 and ": ok" in p.stdout, p.stdout + p.stderr
 
@@ -72,12 +72,12 @@ def test_woven_deck_on_yade(yade_driver, run_screen, tmp_path):
 @pytest.mark.skipif(not HAVE_LIGGGHTS, reason="LIGGGHTS (libliggghts3) is not installed")
 def test_woven_deck_on_liggghts(tmp_path):
     from screenlib import result
-    from screenlib.launcher import SYSTEM_PYTHON, clean_env
+    from screenflow.launcher import SYSTEM_PYTHON, clean_env
     p = subprocess.run([SYSTEM_PYTHON, "-s", "-m", "screenlib.liggghts.probes", "--only", "woven"],
                        env=clean_env(1), capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert p.returncode == 0, p.stderr[-2000:]
     _check_impacts_and_seat(result.parse(p.stdout)["woven"])
-    run = subprocess.run([sys.executable, "-m", "screenlib.cli", "run", SMALL, "--out", str(tmp_path),
+    run = subprocess.run([sys.executable, "-m", "screenflow.cli", "run", SMALL, "--out", str(tmp_path),
                           "--set", "engine=liggghts", *sum((["--set", s] for s in STRIP_SETS), [])],
                          capture_output=True, text=True, timeout=900, cwd=ROOT)
     assert run.returncode == 0, run.stderr[-2000:]
