@@ -525,7 +525,7 @@ def screen_geometry(config):
     except C.ConfigError as e:
         raise ValueError("the run's stored configuration cannot rebuild the screen: %s" % e) from None
     lay = scene.layout(cfg)
-    if cfg.screen.surface == "boxes":
+    if cfg.screen.surface in ("boxes", "flat"):
         c, h, n_plate = scene.screen_boxes(cfg, lay)
         pts, faces = _box_faces(c, h)
         body = np.repeat(np.arange(len(c)), 6)

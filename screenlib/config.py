@@ -18,7 +18,8 @@ from typing import Optional
 
 
 BOX_LAYOUTS = ("pieces", "grid")   # screen.box_layout: geometry.plate_boxes / plate_grid_boxes
-SURFACES = ("facets", "boxes")   # how the plate (and walls) are built, see screenlib/scene.py
+SURFACES = ("facets", "boxes", "flat")   # how the plate (and walls) are built, see screenlib/scene.py
+# "flat": a deck without holes (one box slab on YADE, two triangles on LIGGGHTS): a chute, nothing passes
 # rolling resistance: "mindlin" = YADE's Law2_ScGeom_MindlinPhys_Mindlin moment (elastic-plastic on
 # the pair's relative rotation, |M| <= eta R_mean |F_n|); "cdt" = EDEM's constant directional torque
 # on each particle's own spin, T_i = -mu_r R_i |F_n| w_i/|w_i| per contact (Ai et al. 2011, model A)
@@ -44,7 +45,7 @@ class ScreenConfig:
     back_wall: bool = True
     wall_height_m: float = 0.04
     expect_screening: bool = True  # then the small diameter must be below the aperture
-    surface: str = "boxes"         # boxes: Box bodies; facets: triangles (diagonal artefact), docs/scene.md
+    surface: str = "boxes"         # boxes: Box bodies; facets: triangles (diagonal artefact); flat: no holes, docs/scene.md
     box_layout: str = "pieces"     # boxes: "pieces" (disjoint) or "grid" (long bars, 40x fewer bodies), docs/scene.md
     grid_step_m: float = 2e-5      # grid: the cross bars' top this far below the rows' (hides the crossings)
 
@@ -378,10 +379,13 @@ def validate(cfg: RunConfig):
     _need(fd.d_small_m > 0, "feed.d_small_m", fd.d_small_m, "> 0")
     _need(fd.d_large_m > fd.d_small_m, "feed.d_large_m", fd.d_large_m,
           "> feed.d_small_m (%g)" % fd.d_small_m)
-    if s.expect_screening:
+    flat = s.surface == "flat"       # no holes: expect_screening is implied false
+    _need(not (flat and s.box_layout == "grid"), "screen.box_layout", s.box_layout,
+          "\"pieces\" with screen.surface = \"flat\" (a flat deck has no bars to lay out)")
+    if s.expect_screening and not flat:
         _need(fd.d_small_m < s.aperture_m, "feed.d_small_m", fd.d_small_m,
               "< screen.aperture_m (%g) when screen.expect_screening" % s.aperture_m)
-    _need(fd.d_large_m > s.aperture_m, "feed.d_large_m", fd.d_large_m,
+    _need(flat or fd.d_large_m > s.aperture_m, "feed.d_large_m", fd.d_large_m,
           "> screen.aperture_m (%g): large particles must not pass" % s.aperture_m)
     _need(0 <= fd.small_volume_fraction <= 1, "feed.small_volume_fraction",
           fd.small_volume_fraction, "0 <= x <= 1")

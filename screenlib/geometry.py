@@ -205,6 +205,21 @@ def plate_box_rects(length, width, aperture, bar, periodic_x=False, periodic_y=F
     return np.array(rects, float).reshape(-1, 4)
 
 
+def flat_deck_rects(length, width, max_x=math.inf, max_y=math.inf):
+    """A deck without holes (screen.surface = "flat") as rectangles (x0, y0, x1, y1): the whole
+    plate, cut into equal pieces only where max_x / max_y demand (a mesh's triangle cap)."""
+    nx = max(1, int(math.ceil(length / max_x - 1e-12))) if math.isfinite(max_x) else 1
+    ny = max(1, int(math.ceil(width / max_y - 1e-12))) if math.isfinite(max_y) else 1
+    xs, ys = np.linspace(0.0, length, nx + 1), np.linspace(0.0, width, ny + 1)
+    return np.array(_tiles(list(xs), list(ys)), float).reshape(-1, 4)
+
+
+def flat_deck_boxes(length, width, thickness, max_x=math.inf, max_y=math.inf):
+    """Boxes (centres (n, 3), half-extents (n, 3)) of the flat deck (flat_deck_rects): top face
+    at z = 0, `thickness` below it."""
+    return _slabs(flat_deck_rects(length, width, max_x, max_y), 0.0, -thickness)
+
+
 def plate_boxes(length, width, aperture, bar, thickness, periodic_x=False, periodic_y=False,
                 max_x=math.inf, max_y=math.inf):
     """Boxes (centres (n, 3), half-extents (n, 3)) of the solid plate with their top face at

@@ -2,7 +2,8 @@
 and guard rules) built in YADE from a RunConfig; the LIGGGHTS engine is screenlib.liggghts.
 
 Screen surface (screen.surface): "facets" (triangles, two per rectangle of the plate) or
-"boxes" (Box bodies: full-length bar rows plus the pieces between holes, walls as slabs), see
+"boxes" (Box bodies: full-length bar rows plus the pieces between holes, walls as slabs) or
+"flat" (a deck of Box bodies without holes, cut only where the periodic cell demands), see
 docs/scene.md and docs/facet-artefact.md.
 
 Engines: collider (masks: screen 6, spheres 3, avoidSelfInteractionMask 4; explicit
@@ -625,7 +626,7 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
         _quiet_redirection_warning(yade)
     mp, ms, ip2 = materials(cfg, yade)
     sess.mat_p, sess.mat_s = mp, ms
-    if cfg.screen.surface == "boxes":
+    if cfg.screen.surface in ("boxes", "flat"):
         centres, halves, n_plate = screen_boxes(cfg, lay)
         bodies = [utils.box(tuple(map(float, c)), tuple(map(float, h)), fixed=True, material=ms,
                             mask=SCREEN_MASK, color=(0.6, 0.6, 0.6)) for c, h in zip(centres, halves)]

@@ -154,7 +154,7 @@ def screen_triangles(cfg, lay: Layout):
 
 
 def screen_boxes(cfg, lay: Layout):
-    """All Box bodies of the screen (screen.surface = "boxes") in the global frame: centres
+    """All Box bodies of the screen (screen.surface = "boxes" or "flat") in the global frame: centres
     (n, 3), half-extents (n, 3), and the number of plate boxes (they come first).
 
     The plate: geometry.plate_box_rects (full-length bar rows plus the pieces between holes),
@@ -168,7 +168,9 @@ def screen_boxes(cfg, lay: Layout):
     # contact: YADE pkg/dem/Ig2_Box_Sphere_ScGeom.cpp (closest point of the box to the sphere
     # centre); size limit: InsertionSortCollider refuses bodies over half a periodic cell
     cap = tuple(0.4 * c for c in lay.cell) if lay.kind != "full" else (math.inf,) * 3
-    if s.box_layout == "grid":     # long rows + full-width cross bars a step lower
+    if s.surface == "flat":        # no holes: the whole deck, cut only where the cell demands
+        c, h = geo.flat_deck_boxes(lay.plate_length, lay.plate_width, t, cap[0], cap[1])
+    elif s.box_layout == "grid":   # long rows + full-width cross bars a step lower
         c, h = geo.plate_grid_boxes(lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m, t,
                                     s.grid_step_m, lay.periodic_x, lay.periodic_y, cap[0], cap[1])
     else:

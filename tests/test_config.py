@@ -119,7 +119,7 @@ def test_invalid_value_names_key_value_range(row, key):
 
 
 def test_screen_surface_field():
-    assert C.SURFACES == ("facets", "boxes")
+    assert {"facets", "boxes", "flat"} <= set(C.SURFACES)
     assert C.RunConfig().screen.surface in C.SURFACES
     assert C.LEAVES["surface"] == "screen"                      # a unique leaf name
     for v in C.SURFACES:

@@ -4,6 +4,7 @@ plate layouts of screenlib.geometry, in the global (= plate) frame of screenlib.
 The plate is the top face of the YADE plate in each layout:
 * screen.surface = "facets": geometry.perforated_plate, the YADE facet plate (two triangles per
   rectangle, rectangles at most one pitch long);
+* "flat": geometry.flat_deck_rects, the deck without holes (two triangles per cap length);
 * "boxes" + box_layout "pieces": geometry.plate_box_rects (full-length bar rows and the pieces
   between holes), two coplanar triangles per rectangle;
 * "boxes" + box_layout "grid": geometry.plate_grid_rects, the rows at z = 0 and the full-width
@@ -37,6 +38,8 @@ def plate_triangles(cfg, lay):
     cap = cfg.liggghts.mesh_max_pitches * (s.aperture_m + s.bar_m)
     if s.surface == "facets":
         tris = geo.perforated_plate(L, W, s.aperture_m, s.bar_m, px, py)
+    elif s.surface == "flat":      # no holes: two triangles (more only past the cap)
+        tris = rect_triangles(geo.flat_deck_rects(L, W, cap, cap))
     elif s.box_layout == "grid":
         rows, cross = geo.plate_grid_rects(L, W, s.aperture_m, s.bar_m, px, py, cap, cap)
         tris = np.concatenate([rect_triangles(rows), rect_triangles(cross, -s.grid_step_m)])
