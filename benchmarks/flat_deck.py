@@ -4,21 +4,25 @@ against the plate (the perforated deck), on both engines.
     .venv/bin/python benchmarks/flat_deck.py incline [--out runs/flat/incline]   # one bead, both engines
     .venv/bin/python benchmarks/flat_deck.py run --engine yade --surfaces flat,plate --seeds 1,2,3
     .venv/bin/python benchmarks/flat_deck.py run --engine liggghts --surfaces flat,plate --seeds 1,2,3
-    .venv/bin/python benchmarks/flat_deck.py compare [--t0 0.5]    # -> docs/flat-deck.json
+    .venv/bin/python benchmarks/flat_deck.py run --engine liggghts --surfaces flat --out runs/flat_damp \
+        --set restitution_pp=0.0693 --set restitution_ps=0.1635       # YADE's damping coefficients
+    .venv/bin/python benchmarks/flat_deck.py compare --variant runs/flat_damp:yade-damping   # -> docs/flat-deck.json
+
+(the runs of docs/engines.md: every `run` with `--set duration_s=0.45`, compared over 0.2-0.45 s)
 
 `incline`: one bead on the flat deck (screen.surface = "flat", examples/study_strip.toml's strip,
 no vibration) at 65 deg, steeper than atan(3.5 mu_ps) = 60.3 deg, where a sphere slides: its
 acceleration along the slope is g (sin a - mu cos a) (Coulomb on the sliding contact); and at
 20 deg, where it rolls without slip against the rolling torque mu_r R F_n: (5/7) g (sin a -
 mu_r cos a) (a solid sphere, I = 2/5 m R^2).  The acceleration is the least-squares slope of the
-bead's u_x(t) over the frames after it has settled (the last 60 % of the run).
+bead's u_x(t) over the frames after its last flight (the fall, the hops after landing).
 
 `run`: the study strip (examples/study_strip.toml: periodic in x and y, 700 beads, 4 Hz / 1 mm)
 with the frame method (a static deck, g(t)) on the flat deck (`flat`) or the perforated
 plate of Box pieces / its mesh (`plate`), one run at a time.  `compare`: per run the bed's
-mean velocity, h (solid volume / (area x 0.55)), the base slip velocity (the mean u_x of the
-beads touching the deck, centre within 1.05 radii of it), phi(z), u_x(z) (Gaussian CG, w = 3 mm,
-over the whole strip) over t >= t0; per engine and surface the seed mean and standard deviation;
+mean velocity, h (solid volume / (area x 0.55)), the base slip velocity (the mean u_x relative to
+the deck of the beads touching it, centre within 1.05 radii of the moving deck), phi(z), u_x(z) (Gaussian CG, w = 3 mm,
+over the whole strip) over t0 <= t <= t1; per engine and surface the seed mean and standard deviation;
 the engine difference against 2 sqrt(s_Y^2/n_Y + s_L^2/n_L).  Runs go to runs/flat/ENGINE/.
 """
 import argparse
@@ -61,23 +65,28 @@ def expected_acceleration(cfg, angle, regime):
     return 5.0 / 7.0 * G * (math.sin(a) - m["rolling_friction"] * math.cos(a))
 
 
-def bead_acceleration(path, tail=0.6):
-    """(acceleration along the slope [m/s^2], its standard error, the expected value) of the one
-    bead of a run file, from the least-squares slope of u_x(t) over the last `tail` of frames."""
+def bead_acceleration(path, gap=1e-5):
+    """(acceleration along the slope [m/s^2], its standard error, the run's configuration) of
+    the one bead of a run file: the least-squares slope of u_x(t) over the frames after its last
+    flight (its surface more than `gap` above the deck: the fall and the hops after landing)."""
     from postproc.io import open_run
     with open_run(path) as run:
-        t, u = [], []
+        t, u, off = [], [], []
         for fr in run.frames(screen=True):
             if fr.n_particles == 1:
+                P = fr.particles
                 t.append(fr.time)
-                u.append(float(fr.particles["vel"][0, 0]))
+                u.append(float(P["vel"][0, 0]))
+                off.append(float(P["pos"][0, 2] - P["radius"][0]) > gap)
         cfg = run.config
-    t, u = np.array(t), np.array(u)
-    k = t >= t[0] + (1 - tail) * (t[-1] - t[0])
+    t, u, off = np.array(t), np.array(u), np.array(off)
+    first = (np.flatnonzero(off)[-1] + 2) if off.any() else 0
+    if len(t) - first < 5:
+        raise ValueError("%s: the bead was on the deck for fewer than 5 frames" % path)
+    k = np.arange(len(t)) >= first
     A = np.c_[t[k], np.ones(k.sum())]
-    coef, res, _, _ = np.linalg.lstsq(A, u[k], rcond=None)
-    dof = max(k.sum() - 2, 1)
-    s2 = float(np.sum((u[k] - A @ coef) ** 2)) / dof
+    coef = np.linalg.lstsq(A, u[k], rcond=None)[0]
+    s2 = float(np.sum((u[k] - A @ coef) ** 2)) / max(k.sum() - 2, 1)
     se = math.sqrt(s2 / max(np.sum((t[k] - t[k].mean()) ** 2), 1e-300))
     return float(coef[0]), se, cfg
 
@@ -92,8 +101,11 @@ def cmd_incline(a):
     for engine in a.engines.split(","):
         for angle, regime in INCLINES:
             d = os.path.join(a.out, engine, "a%g" % angle)
-            p = subprocess.run(run_cmd(engine, d, incline_sets(angle)), cwd=ROOT, capture_output=True,
-                               text=True, env=dict(os.environ, PYTHONPATH=ROOT))
+            if a.reuse and os.path.exists(os.path.join(d, "run.h5")):
+                p = subprocess.CompletedProcess([], 0)
+            else:
+                p = subprocess.run(run_cmd(engine, d, incline_sets(angle)), cwd=ROOT, capture_output=True,
+                                   text=True, env=dict(os.environ, PYTHONPATH=ROOT))
             if p.returncode != 0:
                 raise SystemExit("flat_deck incline: %s at %g deg failed: %s" % (engine, angle, p.stderr[-500:]))
             acc, se, cfg = bead_acceleration(os.path.join(d, "run.h5"))
@@ -127,33 +139,36 @@ def cmd_run(a):
             print("flat_deck: rc %d, %.1f min" % (rc, (time.time() - t) / 60), flush=True)
 
 
-def measure(path, t0, width=3e-3):
-    """The bed's measures over t >= t0 (screen frame, the whole periodic strip)."""
+def measure(path, t0, t1=None, width=3e-3):
+    """The bed's measures over t0 <= t <= t1 (screen frame, the whole periodic strip)."""
     from postproc.cg.views import CGConfig, DepthProfile
     from postproc.io import open_run
     with open_run(path) as run:
         L, W, _, _ = run.plate
         rho = run.config["material"]["particle_density_kg_m3"]
         V, h, slip, n_base, ts = [], [], [], [], []
-        for fr in run.frames(t0=t0, screen=True):
+        for fr in run.frames(t0=t0, t1=t1, screen=True):
             P = fr.particles
-            r, z, u = P["radius"], P["pos"][:, 2], P["vel"][:, 0]
+            r, u = P["radius"], P["vel"][:, 0]
+            # lab frame (method = "frame" stores it too): the deck is at its displacement
+            z = P["pos"][:, 2] - float(np.asarray(fr.screen["displacement"])[2])
+            u_deck = float(np.asarray(fr.screen["velocity"])[0])
             m = rho * (4.0 / 3.0) * np.pi * r ** 3
             on = (z > -r) & (z < 0.2)          # on the deck (not passed, not flying off)
             V.append(float(np.sum(m[on] * u[on]) / np.sum(m[on])))
             h.append(float(np.sum(m[on]) / rho / (L * W * PHI_BULK)))
             base = on & (z < 1.05 * r)         # touching the deck (its mean surface z = 0)
-            slip.append(float(np.mean(u[base])) if base.any() else float("nan"))
+            slip.append(float(np.mean(u[base]) - u_deck) if base.any() else float("nan"))
             n_base.append(int(base.sum()))
             ts.append(fr.time)
         z = np.arange(0.0, 0.03 + 1e-9, 5e-4)
         prof = DepthProfile(z, x_window=(0.0, L), y_window=(0.0, W),
                             config=CGConfig(width=width, cutoff=3.0, gradients=False))
-        prof.compute_series(run.frames(t0=t0), keep_series=False)
+        prof.compute_series(run.frames(t0=t0, t1=t1), keep_series=False)
         f = prof.fields
         out = {"path": os.path.relpath(path, ROOT), "seed": run.config["feed"]["seed"],
                "surface": run.config["screen"]["surface"], "engine": run.engine,
-               "t0": t0, "t_last": float(run.times[-1]), "frames": len(ts),
+               "t0": t0, "t1": t1, "t_last": float(run.times[-1]), "frames": len(ts),
                "V_m_s": float(np.mean(V)), "h_over_d": float(np.mean(h)) / D_MEAN,
                "slip_m_s": float(np.nanmean(slip)), "base_beads": float(np.mean(n_base)),
                # the drift of <V> over the window (least squares, m/s per s): ~0 when steady
@@ -169,49 +184,49 @@ def _stats(vals):
 
 
 def cmd_compare(a):
+    groups = [(a.out, "")] + [tuple(v.split(":", 1)) for v in a.variant]
     rows = []
-    for path in sorted(glob.glob(os.path.join(a.out, "*", "*_s*", "run.h5"))):
-        rows.append(measure(path, a.t0))
-        r = rows[-1]
-        print("flat_deck: %-9s %-6s seed %d  <V> %.4f m/s  h/d %.3f  slip %.4f m/s  dV/dt %.3f m/s^2" % (
-            r["engine"], r["surface"], r["seed"], r["V_m_s"], r["h_over_d"], r["slip_m_s"], r["V_drift_m_s2"]),
-            flush=True)
+    for d, tag in groups:
+        for path in sorted(glob.glob(os.path.join(d, "*", "*_s*", "run.h5"))):
+            r = measure(path, a.t0, a.t1)
+            r["group"] = r["engine"] + ("-" + tag if tag else "")
+            rows.append(r)
+            print("flat_deck: %-24s %-6s seed %d  <V> %.4f m/s  h/d %.3f  slip %.4f m/s  dV/dt %.3f m/s^2" % (
+                r["group"], r["surface"], r["seed"], r["V_m_s"], r["h_over_d"], r["slip_m_s"],
+                r["V_drift_m_s2"]), flush=True)
+    keys = ("V_m_s", "h_over_d", "slip_m_s", "V_drift_m_s2")
     summary = {}
     for surface in sorted({r["surface"] for r in rows}):
         s = {}
-        for engine in ("yade", "liggghts"):
-            g = [r for r in rows if r["surface"] == surface and r["engine"] == engine]
-            if not g:
-                continue
-            s[engine] = {k: _stats([r[k] for r in g]) for k in ("V_m_s", "h_over_d", "slip_m_s", "V_drift_m_s2")}
-            phi = np.array([r["phi"] for r in g])
-            ux = np.array([r["u_x"] for r in g])
-            s[engine]["phi_mean"] = phi.mean(0).tolist()
-            s[engine]["u_x_mean"] = ux.mean(0).tolist()
-            s[engine]["phi_seed_rms"] = float(np.sqrt(np.mean(phi.std(0, ddof=1) ** 2))) if len(g) > 1 else None
-            s[engine]["u_x_seed_rms"] = float(np.sqrt(np.mean(ux.std(0, ddof=1) ** 2))) if len(g) > 1 else None
-        if "yade" in s and "liggghts" in s:
+        for group in sorted({r["group"] for r in rows if r["surface"] == surface}):
+            g = [r for r in rows if r["surface"] == surface and r["group"] == group]
+            s[group] = {k: _stats([r[k] for r in g]) for k in keys}
+            phi, ux = np.array([r["phi"] for r in g]), np.array([r["u_x"] for r in g])
+            s[group]["phi_mean"], s[group]["u_x_mean"] = phi.mean(0).tolist(), ux.mean(0).tolist()
+            s[group]["phi_seed_rms"] = float(np.sqrt(np.mean(phi.std(0, ddof=1) ** 2))) if len(g) > 1 else None
+            s[group]["u_x_seed_rms"] = float(np.sqrt(np.mean(ux.std(0, ddof=1) ** 2))) if len(g) > 1 else None
+        diffs = {}
+        for group in [k for k in s if k != "yade"] if "yade" in s else []:
             diff = {}
-            for k in ("V_m_s", "h_over_d", "slip_m_s"):
-                (my, sy, ny), (ml, sl, nl) = s["yade"][k], s["liggghts"][k]
-                bound = 2 * math.sqrt(sy ** 2 / ny + sl ** 2 / nl) if ny > 1 and nl > 1 else float("nan")
-                diff[k] = {"liggghts_minus_yade": ml - my, "relative": (ml - my) / my if my else None,
-                           "bound_2se": bound, "beyond": bool(abs(ml - my) > bound) if bound == bound else None}
-            dphi = np.array(s["liggghts"]["phi_mean"]) - np.array(s["yade"]["phi_mean"])
-            dux = np.array(s["liggghts"]["u_x_mean"]) - np.array(s["yade"]["u_x_mean"])
-            diff["phi_rms"] = float(np.sqrt(np.mean(dphi ** 2)))
-            diff["u_x_rms"] = float(np.sqrt(np.mean(dux ** 2)))
-            s["difference"] = diff
-        summary[surface] = s
+            for k in keys:
+                (my, sy, ny), (ml, sl, nl) = s["yade"][k], s[group][k]
+                bound = 2 * math.sqrt((sy if ny > 1 else 0) ** 2 / ny + (sl if nl > 1 else 0) ** 2 / nl)
+                diff[k] = {"minus_yade": ml - my, "relative": (ml - my) / my if my else None,
+                           "bound_2se": bound if (ny > 1 or nl > 1) else None,
+                           "beyond": bool(abs(ml - my) > bound) if (ny > 1 or nl > 1) else None}
+            diff["phi_rms"] = float(np.sqrt(np.mean((np.array(s[group]["phi_mean"]) - s["yade"]["phi_mean"]) ** 2)))
+            diff["u_x_rms"] = float(np.sqrt(np.mean((np.array(s[group]["u_x_mean"]) - s["yade"]["u_x_mean"]) ** 2)))
+            diffs[group] = diff
+        summary[surface] = {"groups": s, "against_yade": diffs}
     doc = {"what": "benchmarks/flat_deck.py compare: the study strip on the flat deck and the perforated plate, "
-                   "both engines, frame method, t >= t0", "t0": a.t0,
+                   "both engines, frame method, t0 <= t <= t1", "t0": a.t0, "t1": a.t1,
            "runs": [{k: v for k, v in r.items() if k not in ("z", "phi", "u_x")} for r in rows],
            "summary": summary, "z": rows[0]["z"] if rows else []}
     if a.incline:
         with open(a.incline) as fh:
             doc["incline"] = json.load(fh)
     with open(a.json, "w") as fh:
-        json.dump(doc, fh, indent=1, default=lambda o: None if isinstance(o, float) and o != o else o)
+        json.dump(doc, fh, indent=1)
     print("flat_deck: wrote %s" % os.path.relpath(a.json, ROOT))
     return doc
 
@@ -223,6 +238,7 @@ def main():
     p.add_argument("--out", default=os.path.join(ROOT, "runs", "flat", "incline"))
     p.add_argument("--engines", default="yade,liggghts")
     p.add_argument("--json", default=os.path.join(ROOT, "runs", "flat", "incline.json"))
+    p.add_argument("--reuse", action="store_true", help="measure the runs already in --out")
     p = sub.add_parser("run")
     p.add_argument("--engine", required=True, choices=("yade", "liggghts"))
     p.add_argument("--surfaces", default="flat,plate")
@@ -231,7 +247,10 @@ def main():
     p.add_argument("--out", default=os.path.join(ROOT, "runs", "flat"))
     p = sub.add_parser("compare")
     p.add_argument("--out", default=os.path.join(ROOT, "runs", "flat"))
-    p.add_argument("--t0", type=float, default=0.5)
+    p.add_argument("--t0", type=float, default=0.2)
+    p.add_argument("--t1", type=float, default=0.45)
+    p.add_argument("--variant", action="append", default=[],
+                   help="DIR:TAG, more runs (DIR/ENGINE/SURFACE_sN/run.h5) compared with YADE as ENGINE-TAG")
     p.add_argument("--incline", default=os.path.join(ROOT, "runs", "flat", "incline.json"))
     p.add_argument("--json", default=os.path.join(ROOT, "docs", "flat-deck.json"))
     a = ap.parse_args()

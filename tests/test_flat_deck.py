@@ -87,4 +87,4 @@ def test_a_bead_on_the_flat_incline_accelerates_as_coulomb_and_rolling_say(engin
     assert p.returncode == 0, p.stderr[-2000:]
     acc, se, cfg = fd.bead_acceleration(str(out / "run.h5"))
     exp = fd.expected_acceleration(cfg, angle, regime)
-    assert abs(acc - exp) < 0.03 * exp + 3 * se, (acc, se, exp)
+    assert abs(acc - exp) < 0.025 * exp + 3 * se, (acc, se, exp)
