@@ -8,6 +8,8 @@ against the plate (the perforated deck), on both engines.
         --set restitution_pp=0.0693 --set restitution_ps=0.1635       # YADE's damping coefficients
     .venv/bin/python benchmarks/flat_deck.py compare --variant runs/flat_damp:yade-damping   # -> docs/flat-deck.json
 
+    .venv/bin/python benchmarks/flat_deck.py seams --set duration_s=0.45   # YADE, 6 x 6 deck boxes
+
 (the runs of docs/engines.md: every `run` with `--set duration_s=0.45`, compared over 0.2-0.45 s)
 
 `incline`: one bead on the flat deck (screen.surface = "flat", examples/study_strip.toml's strip,
@@ -20,10 +22,14 @@ bead's u_x(t) over the frames after its last flight (the fall, the hops after la
 `run`: the study strip (examples/study_strip.toml: periodic in x and y, 700 beads, 4 Hz / 1 mm)
 with the frame method (a static deck, g(t)) on the flat deck (`flat`) or the perforated
 plate of Box pieces / its mesh (`plate`), one run at a time.  `compare`: per run the bed's
-mean velocity, h (solid volume / (area x 0.55)), the base slip velocity (the mean u_x relative to
+mean velocity relative to the deck, h (solid volume / (area x 0.55): fixed by the closed
+inventory) and the bed's centre-of-mass height z_c (its dilation: the thickness measure here), the base slip velocity (the mean u_x relative to
 the deck of the beads touching it, centre within 1.05 radii of the moving deck), phi(z), u_x(z) (Gaussian CG, w = 3 mm,
 over the whole strip) over t0 <= t <= t1; per engine and surface the seed mean and standard deviation;
-the engine difference against 2 sqrt(s_Y^2/n_Y + s_L^2/n_L).  Runs go to runs/flat/ENGINE/.
+the engine difference against 2 sqrt(s_Y^2/n_Y + s_L^2/n_L).  The drift of <V> (least squares over the
+window, one vibration period) gives the deck's effective friction on the bed from the momentum
+balance of the periodic cell, M d<V>/dt = M g sin a - F_base: mu_base = tan a - (d<V>/dt) / (g cos a)
+(on the flat deck, where nothing passes; on the plate the re-fed beads add a small term).  Runs go to runs/flat/ENGINE/.
 """
 import argparse
 import glob
@@ -117,6 +123,21 @@ def cmd_incline(a):
     return res
 
 
+def cmd_seams(a):
+    """A probe, not a configuration: YADE's flat deck with twice the seams along x and y (6 x 6
+    boxes instead of 3 x 3 on the study strip), to see what the coplanar seams cost the bed."""
+    from screenlib.launcher import SYSTEM_PYTHON, clean_env
+    for seed in (int(s) for s in a.seeds.split(",")):
+        d = run_dir(a.out, "yade", "flat", seed)
+        args = [SYSTEM_PYTHON, "-s", os.path.join(ROOT, "benchmarks", "drivers", "flat_seams.py"),
+                os.path.join(ROOT, TOML), "--out", d, "--quiet"]
+        for v in SURFACES["flat"] + ["seed=%d" % seed, "engine=yade"] + list(a.set):
+            args += ["--set", v]
+        print("flat_deck seams: seed %d -> %s" % (seed, os.path.relpath(d, ROOT)), flush=True)
+        rc = subprocess.call(args, cwd=ROOT, env=clean_env(1))
+        print("flat_deck seams: rc %d" % rc, flush=True)
+
+
 def run_dir(out, engine, surface, seed):
     return os.path.join(out, engine, "%s_s%d" % (surface, seed))
 
@@ -146,7 +167,7 @@ def measure(path, t0, t1=None, width=3e-3):
     with open_run(path) as run:
         L, W, _, _ = run.plate
         rho = run.config["material"]["particle_density_kg_m3"]
-        V, h, slip, n_base, ts = [], [], [], [], []
+        V, h, zc, slip, n_base, ts = [], [], [], [], [], []
         for fr in run.frames(t0=t0, t1=t1, screen=True):
             P = fr.particles
             r, u = P["radius"], P["vel"][:, 0]
@@ -155,8 +176,9 @@ def measure(path, t0, t1=None, width=3e-3):
             u_deck = float(np.asarray(fr.screen["velocity"])[0])
             m = rho * (4.0 / 3.0) * np.pi * r ** 3
             on = (z > -r) & (z < 0.2)          # on the deck (not passed, not flying off)
-            V.append(float(np.sum(m[on] * u[on]) / np.sum(m[on])))
+            V.append(float(np.sum(m[on] * u[on]) / np.sum(m[on])) - u_deck)   # relative to the deck
             h.append(float(np.sum(m[on]) / rho / (L * W * PHI_BULK)))
+            zc.append(float(np.sum(m[on] * z[on]) / np.sum(m[on])))   # the bed's centre of mass
             base = on & (z < 1.05 * r)         # touching the deck (its mean surface z = 0)
             slip.append(float(np.mean(u[base]) - u_deck) if base.any() else float("nan"))
             n_base.append(int(base.sum()))
@@ -167,12 +189,14 @@ def measure(path, t0, t1=None, width=3e-3):
         prof.compute_series(run.frames(t0=t0, t1=t1), keep_series=False)
         f = prof.fields
         out = {"path": os.path.relpath(path, ROOT), "seed": run.config["feed"]["seed"],
-               "surface": run.config["screen"]["surface"], "engine": run.engine,
+               "surface": run.config["screen"]["surface"], "engine": run.config.get("engine", "yade"),
                "t0": t0, "t1": t1, "t_last": float(run.times[-1]), "frames": len(ts),
                "V_m_s": float(np.mean(V)), "h_over_d": float(np.mean(h)) / D_MEAN,
+               "zc_over_d": float(np.mean(zc)) / D_MEAN,
                "slip_m_s": float(np.nanmean(slip)), "base_beads": float(np.mean(n_base)),
                # the drift of <V> over the window (least squares, m/s per s): ~0 when steady
                "V_drift_m_s2": float(np.polyfit(ts, V, 1)[0]) if len(ts) > 2 else float("nan"),
+               "inclination_deg": run.config["screen"]["inclination_deg"],
                "z": z.tolist(), "phi": np.asarray(f.volume_fraction).tolist(),
                "u_x": np.asarray(f.velocity)[:, 0].tolist()}
     return out
@@ -191,10 +215,13 @@ def cmd_compare(a):
             r = measure(path, a.t0, a.t1)
             r["group"] = r["engine"] + ("-" + tag if tag else "")
             rows.append(r)
-            print("flat_deck: %-24s %-6s seed %d  <V> %.4f m/s  h/d %.3f  slip %.4f m/s  dV/dt %.3f m/s^2" % (
-                r["group"], r["surface"], r["seed"], r["V_m_s"], r["h_over_d"], r["slip_m_s"],
+            print("flat_deck: %-24s %-6s seed %d  <V> %.4f m/s  z_c/d %.3f  slip %.4f m/s  dV/dt %.3f m/s^2" % (
+                r["group"], r["surface"], r["seed"], r["V_m_s"], r["zc_over_d"], r["slip_m_s"],
                 r["V_drift_m_s2"]), flush=True)
-    keys = ("V_m_s", "h_over_d", "slip_m_s", "V_drift_m_s2")
+    for r in rows:   # the bed's momentum balance in the periodic cell: M dV/dt = M g sin a - F_base
+        ia = math.radians(r["inclination_deg"])
+        r["mu_base"] = math.tan(ia) - r["V_drift_m_s2"] / (G * math.cos(ia))
+    keys = ("V_m_s", "zc_over_d", "slip_m_s", "V_drift_m_s2", "mu_base")
     summary = {}
     for surface in sorted({r["surface"] for r in rows}):
         s = {}
@@ -204,7 +231,7 @@ def cmd_compare(a):
             phi, ux = np.array([r["phi"] for r in g]), np.array([r["u_x"] for r in g])
             s[group]["phi_mean"], s[group]["u_x_mean"] = phi.mean(0).tolist(), ux.mean(0).tolist()
             s[group]["phi_seed_rms"] = float(np.sqrt(np.mean(phi.std(0, ddof=1) ** 2))) if len(g) > 1 else None
-            s[group]["u_x_seed_rms"] = float(np.sqrt(np.mean(ux.std(0, ddof=1) ** 2))) if len(g) > 1 else None
+            s[group]["u_x_seed_rms"] = float(np.sqrt(np.nanmean(ux.std(0, ddof=1) ** 2))) if len(g) > 1 else None
         diffs = {}
         for group in [k for k in s if k != "yade"] if "yade" in s else []:
             diff = {}
@@ -215,7 +242,7 @@ def cmd_compare(a):
                            "bound_2se": bound if (ny > 1 or nl > 1) else None,
                            "beyond": bool(abs(ml - my) > bound) if (ny > 1 or nl > 1) else None}
             diff["phi_rms"] = float(np.sqrt(np.mean((np.array(s[group]["phi_mean"]) - s["yade"]["phi_mean"]) ** 2)))
-            diff["u_x_rms"] = float(np.sqrt(np.mean((np.array(s[group]["u_x_mean"]) - s["yade"]["u_x_mean"]) ** 2)))
+            diff["u_x_rms"] = float(np.sqrt(np.nanmean((np.array(s[group]["u_x_mean"]) - s["yade"]["u_x_mean"]) ** 2)))
             diffs[group] = diff
         summary[surface] = {"groups": s, "against_yade": diffs}
     doc = {"what": "benchmarks/flat_deck.py compare: the study strip on the flat deck and the perforated plate, "
@@ -245,6 +272,10 @@ def main():
     p.add_argument("--seeds", default="1,2,3")
     p.add_argument("--set", action="append", default=[])
     p.add_argument("--out", default=os.path.join(ROOT, "runs", "flat"))
+    p = sub.add_parser("seams")
+    p.add_argument("--seeds", default="1")
+    p.add_argument("--set", action="append", default=[])
+    p.add_argument("--out", default=os.path.join(ROOT, "runs", "flat_seams"))
     p = sub.add_parser("compare")
     p.add_argument("--out", default=os.path.join(ROOT, "runs", "flat"))
     p.add_argument("--t0", type=float, default=0.2)
@@ -260,6 +291,8 @@ def main():
             json.dump(res, fh, indent=1)
     elif a.cmd == "run":
         cmd_run(a)
+    elif a.cmd == "seams":
+        cmd_seams(a)
     else:
         if not os.path.exists(a.incline):
             a.incline = None
