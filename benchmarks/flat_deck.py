@@ -233,17 +233,20 @@ def cmd_compare(a):
             s[group]["phi_seed_rms"] = float(np.sqrt(np.mean(phi.std(0, ddof=1) ** 2))) if len(g) > 1 else None
             s[group]["u_x_seed_rms"] = float(np.sqrt(np.nanmean(ux.std(0, ddof=1) ** 2))) if len(g) > 1 else None
         diffs = {}
-        for group in [k for k in s if k != "yade"] if "yade" in s else []:
-            diff = {}
+        # every group against YADE's defaults, and liggghts-TAG against yade-TAG (like for like)
+        pairs = [(k, "yade") for k in s if k != "yade" and "yade" in s] + [
+            (k, "yade" + k[len("liggghts"):]) for k in s if k.startswith("liggghts-") and "yade" + k[len("liggghts"):] in s]
+        for group, ref in pairs:
+            diff = {"reference": ref}
             for k in keys:
-                (my, sy, ny), (ml, sl, nl) = s["yade"][k], s[group][k]
+                (my, sy, ny), (ml, sl, nl) = s[ref][k], s[group][k]
                 bound = 2 * math.sqrt((sy if ny > 1 else 0) ** 2 / ny + (sl if nl > 1 else 0) ** 2 / nl)
                 diff[k] = {"minus_yade": ml - my, "relative": (ml - my) / my if my else None,
                            "bound_2se": bound if (ny > 1 or nl > 1) else None,
                            "beyond": bool(abs(ml - my) > bound) if (ny > 1 or nl > 1) else None}
-            diff["phi_rms"] = float(np.sqrt(np.mean((np.array(s[group]["phi_mean"]) - s["yade"]["phi_mean"]) ** 2)))
-            diff["u_x_rms"] = float(np.sqrt(np.nanmean((np.array(s[group]["u_x_mean"]) - s["yade"]["u_x_mean"]) ** 2)))
-            diffs[group] = diff
+            diff["phi_rms"] = float(np.sqrt(np.mean((np.array(s[group]["phi_mean"]) - s[ref]["phi_mean"]) ** 2)))
+            diff["u_x_rms"] = float(np.sqrt(np.nanmean((np.array(s[group]["u_x_mean"]) - s[ref]["u_x_mean"]) ** 2)))
+            diffs[group if ref == "yade" else "%s vs %s" % (group, ref)] = diff
         summary[surface] = {"groups": s, "against_yade": diffs}
     doc = {"what": "benchmarks/flat_deck.py compare: the study strip on the flat deck and the perforated plate, "
                    "both engines, frame method, t0 <= t <= t1", "t0": a.t0, "t1": a.t1,
@@ -255,7 +258,27 @@ def cmd_compare(a):
     with open(a.json, "w") as fh:
         json.dump(doc, fh, indent=1)
     print("flat_deck: wrote %s" % os.path.relpath(a.json, ROOT))
+    print(table(doc))
     return doc
+
+
+def table(doc):
+    """The markdown table of docs/engines.md: per surface and group, mean +- seed scatter (n)."""
+    out = ["| deck | run | <V> [m/s] | base slip [m/s] | d<V>/dt [m/s^2] | mu_base | z_c / d |",
+           "|---|---|---|---|---|---|---|"]
+    for surface, S in doc["summary"].items():
+        for group, g in S["groups"].items():
+            cell = lambda k, f: ("%s +- %s (%d)" % (f % g[k][0], f % g[k][1], g[k][2]) if g[k][2] > 1
+                                 else "%s (1)" % (f % g[k][0]))
+            out.append("| %s | %s | %s | %s | %s | %s | %s |" % (
+                surface, group, cell("V_m_s", "%.3f"), cell("slip_m_s", "%.3f"), cell("V_drift_m_s2", "%.2f"),
+                cell("mu_base", "%.3f"), cell("zc_over_d", "%.3f")))
+        for group, d in S["against_yade"].items():
+            f = lambda k: "%+.1f %%%s" % (100 * d[k]["relative"], " (beyond)" if d[k]["beyond"] else " (within)")
+            out.append("| %s | %s minus %s | %s | %s | | %+.3f%s | %s |" % (
+                surface, group.split(" vs ")[0], d["reference"], f("V_m_s"), f("slip_m_s"), d["mu_base"]["minus_yade"],
+                " (beyond)" if d["mu_base"]["beyond"] else " (within)", f("zc_over_d")))
+    return "\n".join(out)
 
 
 def main():

@@ -4,7 +4,6 @@
 arguments.  What YADE's coplanar seams cost the bed on the flat deck."""
 import math
 import os
-import runpy
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -25,5 +24,10 @@ def finer(length, width, thickness, max_x=math.inf, max_y=math.inf):
 
 
 geo.flat_deck_boxes = finer
-sys.argv = [os.path.join(ROOT, "yade_scripts", "run_screen.py")] + sys.argv[1:]
-runpy.run_path(sys.argv[0], run_name="__main__")
+# YADE sets its labels on __main__'s __builtins__ (a module here; in runpy's namespace a dict),
+# so run_screen is imported and its main() called, not run as __main__
+import importlib.util  # noqa: E402
+spec = importlib.util.spec_from_file_location("run_screen", os.path.join(ROOT, "yade_scripts", "run_screen.py"))
+run_screen = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(run_screen)
+sys.exit(run_screen.main(sys.argv[1:]))
