@@ -56,6 +56,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ._util import json_default
 from . import options
 from .compute import Compute, computed_property
 from .options import opt
@@ -491,15 +492,7 @@ class SlipResult:
     notes: list
 
     def to_dict(self):
-        return json.loads(json.dumps(asdict(self), default=_jsonable), parse_constant=lambda c: None)
-
-
-def _jsonable(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
+        return json.loads(json.dumps(asdict(self), default=json_default), parse_constant=lambda c: None)
 
 
 def _stat(t, y, T, omega):

@@ -32,6 +32,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
+from ._util import json_default
 from .compute import Compute, computed_property
 
 # Issue 11's depth measure (benchmarks/engine_parity.py, full_screen_accuracy.py, study.md):
@@ -363,15 +364,7 @@ class SteadyResult:
 
     def to_dict(self):
         d = asdict(self)
-        return json.loads(json.dumps(d, default=_jsonable), parse_constant=lambda c: None)
-
-
-def _jsonable(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
+        return json.loads(json.dumps(d, default=json_default), parse_constant=lambda c: None)
 
 
 def _clean(v):
