@@ -91,10 +91,11 @@ def build_parser(argv=None):
     r.add_argument("config")
     r.add_argument("--out", help="output folder (default runs/<config name>)")
     r.add_argument("--threads", type=int, default=None,
-                   help="OpenMP threads (default: time.threads of the configuration)")
+                   help="cores of the run: YADE's OpenMP threads, LIGGGHTS's MPI ranks unless time.ranks "
+                        "is set (default: time.threads of the configuration)")
     r.add_argument("--ranks", type=int, default=None,
                    help="MPI ranks of a LIGGGHTS run, started with mpirun (default: time.ranks "
-                        "of the configuration)")
+                        "of the configuration; 0 there: time.threads)")
     r.add_argument("--resume", action="store_true", help="continue a killed run")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a configuration value (leaf name or section.key)")

@@ -113,7 +113,7 @@ def jobs_from_table(path, base=None):
         if rbase is None:
             raise TableError("%s: no base configuration (give --base or a 'base' column)" % where)
         try:
-            cfg = cfgmod.load(rbase, overrides=params or None)
+            cfg = cfgmod.with_ranks(cfgmod.load(rbase, overrides=params or None))
         except cfgmod.ConfigError as e:
             raise TableError("%s: %s" % (where, e)) from None
         cfg.name = name

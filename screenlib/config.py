@@ -117,7 +117,7 @@ class TimeConfig:
     dt_safety: float = 0.5                  # 0.7 biases e_pp to 0.090 (target 0.1); see docs/stability.md
     force_dt: bool = False                  # accept a dt above the stability limit
     threads: int = 1                        # YADE: OpenMP threads
-    ranks: int = 1                          # LIGGGHTS: MPI ranks (screenflow run --ranks N)
+    ranks: int = 0                          # LIGGGHTS: MPI ranks (screenflow run --ranks N); 0: time.threads
     verlet_fraction: float = 0.25           # collider verletDist / d_small (docs/dem-performance.md)
 
 
@@ -307,6 +307,15 @@ def load(path, overrides=None) -> RunConfig:
     return cfg
 
 
+def with_ranks(cfg: RunConfig) -> RunConfig:
+    """time.ranks = 0 (the default) means "the run's cores, time.threads": MPI ranks on LIGGGHTS,
+    1 on YADE (which uses its threads).  Applied once, after every override, so that
+    `--set threads=1` gives one rank."""
+    if cfg.time.ranks == 0:
+        cfg.time.ranks = cfg.time.threads if cfg.engine == "liggghts" else 1
+    return cfg
+
+
 def parse_sets(items):
     """`--set KEY=VALUE` arguments -> {key: value}; ConfigError naming one without '='."""
     out = {}
@@ -328,7 +337,7 @@ def resolve(path, sets=(), threads=None, ranks=None) -> RunConfig:
         overrides["time.threads"] = threads
     if ranks is not None:
         overrides["time.ranks"] = ranks
-    return load(path, overrides or None)
+    return with_ranks(load(path, overrides or None))
 
 
 def from_json(text) -> RunConfig:
@@ -424,8 +433,8 @@ def validate(cfg: RunConfig):
     _need(t.dt_s >= 0, "time.dt_s", t.dt_s, ">= 0 (0 = automatic)")
     _need(0 < t.dt_safety <= 4, "time.dt_safety", t.dt_safety, "0 < x <= 4")
     _need(1 <= t.threads <= 256, "time.threads", t.threads, "1..256")
-    _need(1 <= t.ranks <= 4096, "time.ranks", t.ranks, "1..4096")
-    _need(t.ranks == 1 or cfg.engine == "liggghts", "time.ranks", t.ranks,
+    _need(0 <= t.ranks <= 4096, "time.ranks", t.ranks, "0..4096 (0: time.threads)")
+    _need(t.ranks <= 1 or cfg.engine == "liggghts", "time.ranks", t.ranks,
           "1 with engine = \"yade\" (MPI ranks are LIGGGHTS's; YADE uses time.threads)")
     lg = cfg.liggghts
     _need(1 <= lg.mesh_max_pitches <= 10000, "liggghts.mesh_max_pitches", lg.mesh_max_pitches, "1..10000")

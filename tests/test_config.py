@@ -200,3 +200,19 @@ def test_fuzz_from_dict(d):
     except C.ConfigError:
         return
     c.validate()
+
+
+@pytest.mark.parametrize("sets,ranks", [
+    ((), 1),                                              # YADE: its threads, one process
+    (("engine=liggghts",), 2),                            # LIGGGHTS: the example's 2 cores as ranks
+    (("engine=liggghts", "threads=1"), 1),                # one core, one rank (docs/engines.md)
+    (("engine=liggghts", "threads=1", "ranks=3"), 3),     # ranks set alone
+])
+def test_ranks_follow_the_cores_of_the_run_unless_set(project_root, sets, ranks):
+    c = C.resolve(project_root + "/examples/full_screen.toml", sets)
+    assert c.time.ranks == ranks and c.time.threads == (1 if "threads=1" in sets else 2)
+
+
+def test_yade_refuses_mpi_ranks(project_root):
+    with pytest.raises(C.ConfigError, match="time.ranks"):
+        C.resolve(project_root + "/examples/full_screen.toml", ("ranks=2",))
