@@ -2,7 +2,10 @@
 iteration and beads at every frame): wall time of the whole run, particle-steps per second along
 the run, and LIGGGHTS's own breakdown of where its time goes.
 
-    .venv/bin/python benchmarks/engine_speed.py LABEL=RUN.h5 [LABEL=RUN.h5 ...] [--out docs/engines-speed.md]
+    .venv/bin/python benchmarks/engine_speed.py LABEL=RUN.h5[@T] [LABEL=RUN.h5[@T] ...] [--out docs/engines-speed.md]
+
+`@T`: the run up to simulated time T only (a longer run, or one still going: its file is read
+from a copy).
 
 Runs compared here should have run in the same machine state (e.g. side by side, one per core,
 as benchmarks/engine_parity.py runs them, or one after another on an idle machine); the page says
@@ -30,13 +33,38 @@ def perf(path):
     return rows
 
 
-def summary(label, path):
+def _attrs(path):
+    """engine and config of a run file; a file still being written is read from a copy."""
+    import shutil
+    import tempfile
     import h5py
-    rows = perf(path)
-    with h5py.File(path, "r") as f:
+    try:
+        f = h5py.File(path, "r")
+    except OSError:
+        tmp = tempfile.mkdtemp()
+        cp = os.path.join(tmp, "copy.h5")
+        shutil.copy(path, cp)
+        f = h5py.File(cp, "r")
+    with f:
         eng = f.attrs.get("engine", "yade")
         eng = eng.decode() if isinstance(eng, bytes) else str(eng)
-        cfg = json.loads(f.attrs["config"])
+        return eng, json.loads(f.attrs["config"])
+
+
+def wall_at(rows, t):
+    """wall time [s] when the run reached simulated time t (nan if it did not)."""
+    ts = np.array([r["t"] for r in rows])
+    if not len(ts) or ts[-1] < t - 1e-3:
+        return float("nan")
+    return float(np.interp(t, ts, [r["wall_s"] for r in rows]))
+
+
+def summary(label, path, until=None):
+    rows = perf(path)
+    if until is not None:
+        k = next((i for i, r in enumerate(rows) if r["t"] >= until - 1e-3), len(rows) - 1)
+        rows = rows[:k + 1]                 # up to the first frame at T (within a step's rounding)
+    eng, cfg = _attrs(path)
     t = np.array([r["t"] for r in rows])
     it = np.array([r["iter"] for r in rows], float)
     w = np.array([r["wall_s"] for r in rows])
@@ -52,6 +80,7 @@ def summary(label, path):
             "engine": eng, "threads": cfg["time"].get("threads"), "ranks": cfg["time"].get("ranks", 1),
             "scene": cfg["scene"]["kind"], "rate_per_s": cfg["feed"]["rate_per_s"],
             "t_end": float(t[-1]), "wall_min": float(w[-1]) / 60, "beads_end": int(n[-1]),
+            "wall_to_s": {str(k): wall_at(rows, k) for k in (1, 2, 3)},
             "mean_rate": float(dps.sum() / max(w[-1] - w[0], 1e-9)),
             "t": t[1:].tolist(), "rate": rate.tolist(), "beads": n[1:].tolist(), "breakdown": brk}
 
@@ -62,16 +91,21 @@ def main():
     ap.add_argument("--out", default=os.path.join(ROOT, "docs", "engines-speed.md"))
     ap.add_argument("--note", default="", help="the machine state, said on the page")
     a = ap.parse_args()
-    res = [summary(*r.split("=", 1)) for r in a.runs]
+    res = []
+    for r in a.runs:
+        label, spec = r.split("=", 1)
+        path, _, until = spec.partition("@")
+        res.append(summary(label, path, float(until) if until else None))
     lines = ["# Engine speed", "",
              "Written by `benchmarks/engine_speed.py %s` on %s.  %s" % (
                  " ".join(a.runs).replace(ROOT + "/", ""), time.strftime("%Y-%m-%d %H:%M"), a.note), "",
-             "| run | engine | cores | scene, feed [1/s] | simulated [s] | wall [min] | beads at end | mean particle-steps/s |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| run | engine | cores | scene, feed [1/s] | simulated [s] | wall [min] | wall to 1 / 2 / 3 s [s] | beads at end | mean particle-steps/s |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in res:
         cores = r["ranks"] if r["engine"] == "liggghts" else r["threads"]
-        lines.append("| %s | %s | %s | %s, %.0f | %.2f | %.1f | %d | %.3g |" % (
+        lines.append("| %s | %s | %s | %s, %.0f | %.2f | %.1f | %s | %d | %.3g |" % (
             r["label"], r["engine"], cores, r["scene"], r["rate_per_s"], r["t_end"], r["wall_min"],
+            " / ".join("%.0f" % v for v in r["wall_to_s"].values()),
             r["beads_end"], r["mean_rate"]))
     for eng, what in (("liggghts", "LIGGGHTS's own timing breakdown (share of its loop time; `other` "
                        "holds the fixes: the mesh walls, the integration, gravity)"),
