@@ -95,7 +95,7 @@ class Results:
     scaling: object = None        # scaling.ScalingPoint
     partition_fit: object = None  # partition.PartitionFit (k_t, k fitted)
     screening: object = None      # screening.ScreeningSummary
-    passage_rate: float | None = None   # undersize through the deck over the whole plate [1/(s m^2)]
+    passage_rate: float | None = None   # undersize through the deck under the probe [1/(s m^2)]
     detail: dict = field(default_factory=dict)   # position probes: constituents, layers, h_part, ...
     blocks: list = field(default_factory=list)   # [(h, <V>, phi_bed_mean)] per time block
 
@@ -157,12 +157,15 @@ class ProfileAnalysis(Compute):
         passage = info.passage
         if passage is not None and fed is not None and len(fed) >= 2 and min(fed[:2]) > 0:
             R.screening = screening.screening_summary(passage, fed)
-        # passage rate of undersize through the apertures in the window's time span, per screen
-        # area: meaningful also for periodic strips, where passed particles are re-fed
+        # passage rate of undersize through the apertures under the probe (its x and y windows,
+        # screen coordinates) in the window's time span, per deck area under the probe: the
+        # screening rate of that part of the deck; meaningful also for periodic strips, where
+        # passed particles are re-fed
         t0, t1 = meta["t_window_s"]
         area = self.screen_area
         if passage is not None and len(passage["time"]) and t1 > t0 and area > 0:
-            R.passage_rate = float(along.passage_counts(passage, t0, t1)[0] / (t1 - t0) / area)
+            n = along.passage_counts(passage, t0, t1, probe.x_window, probe.y_window)[0]
+            R.passage_rate = float(n / (t1 - t0) / area)
         self.results = R
         if probe.detail:
             R.detail, R.blocks = self._detail(view, solid)
@@ -170,12 +173,19 @@ class ProfileAnalysis(Compute):
 
     @property
     def screen_area(self):
-        """The deck area under the probe [m^2]: the window's (position probes), else the plate's."""
-        if self.probe.detail:
-            xw, yw = self.probe.x_window, self.probe.y_window
-            return float(xw[1] - xw[0]) * float(yw[1] - yw[0])
-        plate_l, plate_w = self.info.plate[:2]          # the layout the scene built
-        return float(plate_l * plate_w)
+        """The deck area under the probe [m^2]: the plate's (run.plate) for a probe without
+        windows; else its x and y windows clipped to the deck (run.deck, the extent the windows
+        are laid on: no aperture beyond its ends), the deck's length or width along an axis
+        without a window."""
+        xw, yw = self.probe.x_window, self.probe.y_window
+        if xw is None and yw is None:
+            plate_l, plate_w = self.info.plate[:2]          # the layout the scene built
+            return float(plate_l * plate_w)
+
+        def span(w, length):
+            return float(length) if w is None else max(0.0, min(float(w[1]), length) - max(float(w[0]), 0.0))
+        deck_l, deck_w = self.info.deck[:2]
+        return span(xw, deck_l) * span(yw, deck_w)
 
     def _detail(self, view, solid):
         """A position probe's extra numbers: per-constituent phi and u_x, h_int, h_part, the mean

@@ -54,3 +54,30 @@ def test_duplicate_run_names_are_numbered_once_for_runs_and_profiles(strip, tmp_
     a, b = (r.name for r in st.runs)
     assert b == a + "_2" and [p.name for p in st.profiles] == [a + "_t0.2", b + "_t0.2"]
     assert st.probe.cg.width == 3e-3 and st.probe.dz_m == PROBE.dz_m      # cg replaces the probe's CG only
+
+
+def test_x_window_rows_report_the_passage_of_their_window(tmp_path):
+    # a deck 80 x 20 mm (lattice spacing 2 mm, first centre at x = 1 mm), stored with
+    # postproc.testing's non-zero screen origin (13.7 mm along x: a lab-frame count would move
+    # rows across the window edge at x = 41 mm); passage rows (t, x, y, n, species) in screen
+    # coordinates, frames at 1.5 ... 1.8 s
+    rows = [((1.55, 1.75), 0.010, 0.01, 30, 0), (1.60, 0.030, 0.005, 12, 0),   # window 0
+            (1.65, 0.060, 0.01, 9, 0),                                         # window 1
+            (1.70, 0.060, 0.01, 5, 1),            # large beads: not undersize
+            (1.62, 0.0005, 0.01, 4, 0),           # on the plate, upstream of the first window
+            (1.00, 0.010, 0.01, 40, 0)]           # before the time window
+    path = testing.make_run(tmp_path / "deck.h5", "full", bed=(40, 10, 3), passage=rows, slow_wall=None)
+    probe = ProbeConfig(cg=CGConfig.for_rheology(width=2e-3), dz_m=0.5e-3, fit_partition=False, t_start_s=1.5)
+    a = 2e-3
+    L, W, span = 40 * a, 10 * a, 1.8 - 1.5
+    edges = [0.5 * a, 0.5 * a + 0.5 * L, 0.5 * a + L]   # n windows of L / n from the upstream bead
+    st = Study(probes.x_windows(2), probe).compute([path], progress=False)
+    w0, w1 = st.profiles
+    assert w0.x_window == pytest.approx(tuple(edges[:2])) and w1.x_window == pytest.approx(tuple(edges[1:]))
+    # counts in [x0, x1) per deck area under the window (the last window's part beyond the
+    # plate's end at x = L holds no aperture) and per time
+    assert w0.row()["passage_rate_small_per_s_m2"] == pytest.approx(42 / span / ((edges[1] - edges[0]) * W))
+    assert w1.row()["passage_rate_small_per_s_m2"] == pytest.approx(9 / span / ((L - edges[1]) * W))
+    # the whole deck: every undersize row of the window, over the plate's area
+    [whole] = Study(probes.whole(), probe).compute([path], progress=False).profiles
+    assert whole.row()["passage_rate_small_per_s_m2"] == pytest.approx((42 + 9 + 4) / span / (L * W))
