@@ -91,7 +91,7 @@ class Session:
         self.gravity_period = gravity_period(self.omega, dt, v.frame_phase_step_rad)
         self.perf_last = {}
         self.wall_mark = time.time()
-        self.sphere_ids = None        # set of live sphere ids (see _live_spheres)
+        self.sphere_ids = None        # {id: (radius, State)} of the live spheres (see _live)
 
     # ---- helpers
     def log(self, msg):
@@ -113,36 +113,38 @@ class Session:
         d = np.array([p[0], p[1], p[2]]) - np.array(self.state.screen_ref_pos0)
         return d, np.array([vel[0], vel[1], vel[2]])
 
-    def _live_spheres(self):
-        """Ids of the spheres in the scene, tracked as they are added and erased (one scan of
-        O.bodies after a build or resume): the gathers below then skip the thousands of
-        screen bodies (measured on the full screen: 40 % of a gather's time)."""
+    def _live(self):
+        """{id: (radius, State)} of the spheres in the scene, in id order, tracked as they are
+        added and erased (one scan of O.bodies after a build or resume): the gathers below
+        then skip the thousands of screen bodies (measured on the full screen: 40 % of a
+        gather's time) and read each sphere's State directly (YADE integrates a body's State
+        in place), without a container, Body or Shape lookup per sphere and tick."""
         if self.sphere_ids is None:
             Sphere = self.yade.wrapper.Sphere
-            self.sphere_ids = {b.id for b in self.O.bodies if b.shape.__class__ is Sphere}
-        return sorted(self.sphere_ids)
+            self.sphere_ids = {b.id: (b.shape.radius, b.state) for b in self.O.bodies
+                               if b.shape.__class__ is Sphere}
+        return self.sphere_ids
+
+    def _live_spheres(self):
+        """Ids of the spheres in the scene, ascending."""
+        return list(self._live())
 
     def _spheres(self, full=False):
-        """Gather the spheres' data into numpy arrays (one Python loop over the live spheres)."""
-        B = self.O.bodies
-        rows = []
-        ap = rows.append
-        live = [b for b in (B[i] for i in self._live_spheres()) if b is not None]
+        """Gather the spheres' data into numpy arrays, rows in id order (one Python loop over
+        the live spheres into one flat list: numpy converts a flat list of floats several
+        times faster than a list of row tuples)."""
+        vals = []
+        ex = vals.extend
+        live = self._live().items()
         if full:
-            for b in live:
-                sh = b.shape
-                st = b.state
+            for i, (r, st) in live:
                 p, v, w = st.pos, st.vel, st.angVel
-                ap((b.id, sh.radius, st.mass, p[0], p[1], p[2], v[0], v[1], v[2], w[0], w[1], w[2]))
-            a = np.array(rows, float).reshape(-1, 12)
-        else:
-            for b in live:
-                sh = b.shape
-                st = b.state
-                p, v = st.pos, st.vel
-                ap((b.id, sh.radius, p[0], p[1], p[2], v[0], v[1], v[2]))
-            a = np.array(rows, float).reshape(-1, 8)
-        return a
+                ex((i, r, st.mass, p[0], p[1], p[2], v[0], v[1], v[2], w[0], w[1], w[2]))
+            return np.array(vals, float).reshape(-1, 12)
+        for i, (r, st) in live:
+            p, v = st.pos, st.vel
+            ex((i, r, p[0], p[1], p[2], v[0], v[1], v[2]))
+        return np.array(vals, float).reshape(-1, 8)
 
     def _wrap(self, pos):
         """Positions wrapped into the cell along the physically periodic axes; returns the shift."""
@@ -265,7 +267,7 @@ class Session:
                 kind = np.where(through[idx], schema.PASSAGE_THROUGH, schema.PASSAGE_DISCHARGE)
                 for k, i in enumerate(idx):
                     O.bodies.erase(int(ids[i]))
-                    self.sphere_ids.discard(int(ids[i]))
+                    self.sphere_ids.pop(int(ids[i]), None)
                     if kind[k] == schema.PASSAGE_THROUGH:
                         st.passed[sp[k]] += 1
                         if lay.periodic_x:
@@ -326,8 +328,13 @@ class Session:
         if not bodies:
             return []
         ids = O.bodies.append(bodies)
-        if self.sphere_ids is not None:
-            self.sphere_ids.update(int(i) for i in ids)
+        live = self.sphere_ids
+        if live is not None:
+            last = next(reversed(live), -1) if live else -1
+            for b, i in zip(bodies, ids):
+                live[int(i)] = (b.shape.radius, b.state)
+            if ids and int(min(ids)) <= last:       # kept in id order (YADE appends at the end)
+                self.sphere_ids = dict(sorted(live.items()))
         return ids
 
     # ---- export

@@ -531,3 +531,14 @@ def test_thrown_bed_runs_guard_clear_and_coarse_grains(tmp_path, run_screen):
             break
         else:
             pytest.fail("no airborne frame found to coarse-grain")
+
+
+def test_tick_gather_is_a_scan_of_the_bodies(tmp_path, yade_driver):
+    # the tick reads the tracked spheres' cached State objects; after beads were fed and
+    # erased (passed or discharged) the rows must be a fresh scan of O.bodies, in id order
+    r = yade_driver("gather.py", str(tmp_path), timeout=300)
+    checks = r["checks"]
+    assert all(c["same"] and c["same_full"] for c in checks), [c for c in checks if not c["same"]]
+    last = checks[-1]
+    assert last["fed"] > r["fed_initial"] and last["gone"] > 0      # both the feed and the removal ran
+    assert last["n"] == last["fed"] - last["gone"]                  # the tracked set is the live set
