@@ -45,6 +45,7 @@ TICK_CMD = "import screenlib.scene as _s; _s.HOOKS.tick()"
 EXPORT_CMD = "import screenlib.scene as _s; _s.HOOKS.export()"
 GRAVITY_CMD = "import screenlib.scene as _s; _s.HOOKS.gravity()"
 SPEED_CMD = "import screenlib.scene as _s; _s.HOOKS.speed_check()"
+SPECIES_COLORS = ((0.20, 0.45, 0.80), (0.85, 0.45, 0.15))   # small, large: YADE's viewer only
 ROLLING_CMD = "import screenlib.scene as _s; _s.HOOKS.rolling()"
 
 
@@ -315,13 +316,20 @@ class Session:
         return self._add_spheres(*plan)
 
     def _add_spheres(self, species, positions, v0):
+        """Add spheres of the given species at positions (k, 3) moving at v0; their ids.  Each
+        species has one display colour (SPECIES_COLORS): without one, yade.utils.sphere draws a
+        random colour and reseeds Python's random module from the OS for it, half the cost of
+        creating a sphere (measured 70 -> 32 us a sphere); the colour is not physics and no
+        output stores it."""
         O = self.O
         utils = self.yade.utils
         bodies = []
+        vel = tuple(map(float, v0))
         for s, p in zip(species, positions):
             r = self.species[s]["radius"]
-            b = utils.sphere(tuple(float(c) for c in p), r, material=self.mat_p, mask=SPHERE_MASK)
-            b.state.vel = tuple(map(float, v0))
+            b = utils.sphere(tuple(float(c) for c in p), r, material=self.mat_p, mask=SPHERE_MASK,
+                             color=SPECIES_COLORS[s % len(SPECIES_COLORS)])
+            b.state.vel = vel
             bodies.append(b)
             self.state.fed[s] += 1
             self.state.fed_volume[s] += r ** 3
