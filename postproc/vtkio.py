@@ -26,7 +26,6 @@ import functools
 import json
 import os
 import re
-import xml.sax.saxutils as su
 
 import numpy as np
 
@@ -385,6 +384,7 @@ def write_grid(path, x, y, z, fields, axes=(0, 1, 2), dtype=np.float64, to_globa
 def write_pvd(path, entries):
     """A ParaView .pvd collection of (time, file) or (time, file, part) entries (files relative
     to the .pvd; several parts at one time load together as blocks)."""
+    from xml.sax.saxutils import quoteattr   # here: it imports urllib.request (~50 ms of start-up)
     lines = ['<?xml version="1.0"?>',
              '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">', '  <Collection>']
     base = os.path.dirname(os.path.abspath(path))
@@ -392,7 +392,7 @@ def write_pvd(path, entries):
         t, f = e[0], e[1]
         part = int(e[2]) if len(e) > 2 else 0
         rel = os.path.relpath(os.path.abspath(f), base)
-        lines.append('    <DataSet timestep="%.17g" group="" part="%d" file=%s/>' % (float(t), part, su.quoteattr(rel)))
+        lines.append('    <DataSet timestep="%.17g" group="" part="%d" file=%s/>' % (float(t), part, quoteattr(rel)))
     lines += ["  </Collection>", "</VTKFile>", ""]
     text = "\n".join(lines)
 

@@ -67,7 +67,7 @@ def test_snapshot_without_a_display_prints_no_vtk_warning(tmp_path):
         assert out.stat().st_size > 10_000
 
 
-def test_a_profile_imports_no_pyvista_nor_matplotlib(tmp_path):
+def test_a_profile_imports_no_pyvista_matplotlib_scipy_nor_tqdm(tmp_path):
     # `screenflow post profile RUN.h5` writes its grid with bare VTK: pyvista (~0.3 s) stays out
     from postproc import testing
     path = testing.make_run(tmp_path / "run.h5", "strip")
@@ -76,5 +76,7 @@ def test_a_profile_imports_no_pyvista_nor_matplotlib(tmp_path):
             "    assert main(['post', 'profile', %r, '--out', %r]) == 0" % (str(path), str(tmp_path / "o")))
     loaded = _loaded_after(code)
     assert {"numpy", "h5py", "vtkmodules"} <= loaded
-    assert not loaded & {"pyvista", "matplotlib"}, sorted(loaded & {"pyvista", "matplotlib"})
+    # nor scipy (the CG's erfc is numpy's, its pair sums np.bincount) nor tqdm (a plain line)
+    heavy = {"pyvista", "matplotlib", "scipy", "tqdm"}
+    assert not loaded & heavy, sorted(loaded & heavy)
     assert (tmp_path / "o" / "profile.vti").stat().st_size > 1000

@@ -12,7 +12,6 @@ import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
-import scipy.sparse as sp
 
 
 def _expand(counts):
@@ -136,8 +135,9 @@ def kernel_sum(cells, blo, bhi, terms, nout, group=None, ngroups=1, chunk_pairs=
     terms(idx, s, p) is called per chunk of sources (idx: their indices) with the candidate
     pairs (s: position in idx, p: the point's coordinates (P, D)); it returns a list of
     (weights (P,), W (len(idx), F), columns) meaning out[point, group, columns] += weights *
-    W[s]: the per-pair scalar kernel weight contracted with per-source quantities by a sparse
-    product (pairs come out grouped by source, so the CSC matrix needs no sorting).
+    W[s]: the per-pair scalar kernel weight contracted with per-source quantities, accumulated
+    per output column by np.bincount over the pairs (in the pairs' order, as a CSC product
+    would: no scipy.sparse at import).
     Returns out (M, ngroups, nout).
     """
     M = cells.points.shape[0]
@@ -160,10 +160,10 @@ def kernel_sum(cells, blo, bhi, terms, nout, group=None, ngroups=1, chunk_pairs=
                 rows = j * G + group[a:b][s]
                 r0, r1 = int(rows.min()), int(rows.max()) + 1
                 rows -= r0
-                indptr = np.concatenate([[0], np.cumsum(np.bincount(s, minlength=b - a))])
                 for wts, W, cols in terms(perm[a:b], s, p):
-                    mat = sp.csc_matrix((wts, rows, indptr), shape=(r1 - r0, b - a))
-                    out[r0:r1, cols] += mat @ W
+                    blk = out[r0:r1, cols]
+                    for f in range(W.shape[1]):
+                        blk[:, f] += np.bincount(rows, weights=W[:, f][s] * wts, minlength=r1 - r0)
             if progress is not None:
                 progress.update(b - a)
         return out

@@ -668,8 +668,8 @@ class CoarseGrainer(Compute):
     def _sum(self, cells, blo, bhi, terms, nout, group, G, label):
         bar = None
         if self.progress and blo.shape[0] > 0:
-            from tqdm.auto import tqdm
-            bar = tqdm(total=blo.shape[0], desc=label, leave=False)
+            from ..progress import Progress
+            bar = Progress(label, total=blo.shape[0], unit="sources")
         try:
             return kernel_sum(cells, blo, bhi, terms, nout, group=group, ngroups=G,
                               chunk_pairs=self.chunk_pairs, workers=self.workers, progress=bar)

@@ -19,9 +19,60 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import erf, erfc
 
 SQRT2 = math.sqrt(2.0)
+
+# Cephes ndtr.c (S. L. Moshier, Cephes Math Library 2.9; the rational approximations SciPy's
+# erf/erfc use), highest power first; Q, S, U have an implicit leading 1:
+# erf(x) = x T(x^2)/U(x^2) for |x| < 1, erfc(x) = exp(-x^2) P(x)/Q(x) for 1 <= x < 8, R/S beyond
+_ERFC_P = (2.46196981473530512524E-10, 5.64189564831068821977E-1, 7.46321056442269912687E0,
+           4.86371970985681366614E1, 1.96520832956077098242E2, 5.26445194995477358631E2,
+           9.34528527171957607540E2, 1.02755188689515710272E3, 5.57535335369399327526E2)
+_ERFC_Q = (1.32281951154744992508E1, 8.67072140885989742329E1, 3.54937778887819891062E2,
+           9.75708501743205489753E2, 1.82390916687909736289E3, 2.24633760818710981792E3,
+           1.65666309194161350182E3, 5.57535340817727675546E2)
+_ERFC_R = (5.64189583547755073984E-1, 1.27536670759978104416E0, 5.01905042251180477414E0,
+           6.16021097993053585195E0, 7.40974269950448939160E0, 2.97886665372100240670E0)
+_ERFC_S = (2.26052863220117276590E0, 9.39603524938001434673E0, 1.20489539808096656605E1,
+           1.70814450747565897222E1, 9.60896809063285878198E0, 3.36907645100081516050E0)
+_ERF_T = (9.60497373987051638749E0, 9.00260197203842689217E1, 2.23200534594684319226E3,
+          7.00332514112805075473E3, 5.55923013010394962768E4)
+_ERF_U = (3.35617141647503099647E1, 5.21357949780152679795E2, 4.59432382970980127987E3,
+          2.26290000613890934246E4, 4.92673942608635921086E4)
+
+
+def _horner(x, coef, monic=False):
+    """sum coef_k x^(n-k) (highest power first; monic: a leading 1 before coef)."""
+    if monic:
+        p = x + coef[0]
+        rest = coef[1:]
+    else:
+        p = np.full_like(x, coef[0])
+        rest = coef[1:]
+    for c in rest:
+        p *= x
+        p += c
+    return p
+
+
+def erfc(x):
+    """Complementary error function of an array, in numpy (Cephes ndtr.c's rational
+    approximations, as SciPy's; 4e-16 relative against scipy.special.erfc on [-10, 30]), so that
+    the CG needs no scipy at import (`screenflow post profile` start-up, issue 20).  Both
+    branches are evaluated on the whole array and chosen by np.where: boolean gathers cost more
+    than the second rational here."""
+    x = np.asarray(x, float)
+    ax = np.abs(x)
+    with np.errstate(over="ignore", invalid="ignore"):
+        z = x * x
+        near = 1.0 - x * _horner(z, _ERF_T) / _horner(z, _ERF_U, monic=True)      # |x| < 1
+        a = np.minimum(ax, 40.0)                  # erfc(40) underflows: inf stays finite
+        tail = np.exp(-a * a) * (_horner(a, _ERFC_P) / _horner(a, _ERFC_Q, monic=True))
+        far = np.flatnonzero(a >= 8.0)
+        if far.size:
+            af = a.flat[far]
+            tail.flat[far] = np.exp(-af * af) * (_horner(af, _ERFC_R) / _horner(af, _ERFC_S, monic=True))
+        return np.where(ax < 1.0, near, np.where(x < 0, 2.0 - tail, tail))
 
 
 def _erf_diff(a0, a1):
@@ -85,9 +136,16 @@ class GaussianKernel:
         c, w = self.reach, self.width
         a = np.maximum(lo, x - c)
         b = np.minimum(hi, x + c)
-        frac = self.norm1d * math.sqrt(math.pi / 2) * w * _erf_diff((a - x) / (SQRT2 * w),
-                                                                    (np.maximum(a, b) - x) / (SQRT2 * w))
-        return np.where(b > a, frac, 0.0)
+        # the whole reach inside: the fraction is 1 (the kernel's normalisation); else the erf
+        # difference, only where the window clips the reach
+        x, a, b = np.broadcast_arrays(x, a, b)
+        frac = np.where(b > a, 1.0, 0.0)
+        cut = np.flatnonzero(((a > x - c) | (b < x + c)) & (b > a))
+        if cut.size:
+            xc, ac, bc = x.flat[cut], a.flat[cut], b.flat[cut]
+            frac.flat[cut] = self.norm1d * math.sqrt(math.pi / 2) * w * _erf_diff(
+                (ac - xc) / (SQRT2 * w), (bc - xc) / (SQRT2 * w))
+        return frac
 
     # -- segments (contact line integral) ------------------------------------------------
     def clip(self, d, B, which=False):

@@ -119,9 +119,9 @@ class _View(Compute):
     def compute_series(self, frames, keep_series=True):
         """Every frame of an iterable (e.g. run.frames(t0, t1)): the time-resolved series
         (self.series, self.times) and its uniform time average (self.fields).  Returns self."""
-        from tqdm.auto import tqdm
-        return self.average((self.compute_frame(fr) for fr in tqdm(
-            frames, desc=type(self).__name__, leave=False, disable=not self.config.progress)), keep_series)
+        from ..progress import progress
+        return self.average((self.compute_frame(fr) for fr in progress(
+            frames, type(self).__name__, enabled=self.config.progress, unit="frames")), keep_series)
 
     def average(self, per_frame, keep_series=True):
         """The uniform time average of per-frame results (compute_frame's, in frame order; e.g.
