@@ -85,6 +85,22 @@ class Frame:
                        screen_origin=np.zeros(3), screen_axes=np.eye(3))
 
 
+def _read_datasets(group, names):
+    """{name: array} of the whole datasets `names` of an h5py group, read through h5py's
+    low-level API (h5d.open + read into a fresh array): the same arrays as group[name][()], at
+    a fraction of the high-level wrappers' per-dataset cost (~15 datasets a frame)."""
+    import h5py
+    out = {}
+    gid = group.id
+    for k in names:
+        did = h5py.h5d.open(gid, k.encode())
+        a = np.empty(did.shape, did.dtype)
+        if a.size:
+            did.read(h5py.h5s.ALL, h5py.h5s.ALL, a)
+        out[k] = a
+    return out
+
+
 def _text(v):
     return v.decode() if isinstance(v, bytes) else str(v)
 
@@ -191,9 +207,9 @@ class Run:
         i = i % n
         try:
             g = self._f["frames"][self._names[i]]
-            part = {k: g["particles"][k][...] for k in schema.PARTICLE_FIELDS}
-            cont = {k: g["contacts"][k][...] for k in schema.CONTACT_FIELDS}
-            scr = {k: g["screen"][k][...] for k in schema.SCREEN_FIELDS}
+            part = _read_datasets(g["particles"], schema.PARTICLE_FIELDS)
+            cont = _read_datasets(g["contacts"], schema.CONTACT_FIELDS)
+            scr = _read_datasets(g["screen"], schema.SCREEN_FIELDS)
         except (OSError, KeyError, RuntimeError, ValueError) as e:   # damaged, or changed under us
             raise schema.SchemaError("%s: frames/%s: unreadable (%s)" % (
                 self.path, self._names[i], e)) from None

@@ -65,6 +65,26 @@ def test_periodic_profile_fast_equals_reference(frame):
         assert_same(fast.partial[s], ref.partial[s], 1e-10, contact_tol=1e-6)
 
 
+@pytest.mark.parametrize("kinetic_reference", ["view", "local3d", "point"])
+def test_whole_period_window_without_images_equals_reference(frame, kinetic_reference):
+    """A coordinate averaged over one whole period (a strip's width) takes no periodic images on
+    the fast path (their window fractions sum to 1): the same fields as the pair engine, which
+    keeps the images, for a profile and an x-z plane, open along x; the 3D velocity of
+    "local3d" still sees every image."""
+    P, C = frame
+    cell = (0.0, 0.02, 0.0)
+    kw = dict(width=2.5e-3, kinetic_reference=kinetic_reference)
+    z = np.linspace(0.0, 0.025, 31)
+    ref = DepthProfile(z, engine="pairs", **kw).compute((P, C, cell))
+    fast = DepthProfile(z, **kw).compute((P, C, cell))
+    assert_same(fast.fields, ref.fields, 1e-10, contact_tol=1e-6)
+    assert_same(fast.partial[1], ref.partial[1], 1e-10, contact_tol=1e-6)
+    x = np.linspace(0.002, 0.028, 9)
+    ref = PlaneXZ(x, z[::3], engine="pairs", line_rule="exact", **kw).compute((P, C, cell))
+    fast = PlaneXZ(x, z[::3], line_rule="split", **kw).compute((P, C, cell))
+    assert_same(fast.fields, ref.fields, 1e-10, contact_tol=1e-6)
+
+
 @pytest.mark.parametrize("rule,tol", [("exact", 1e-12), ("split", 1e-6), ("gauss4", 1e-3), ("gauss2", 2e-3)])
 def test_grid_fast_equals_reference(frame, rule, tol):
     """3D grid: particle fields, gradients, kinetic stress (the CG velocity at the particles

@@ -50,6 +50,12 @@ _G3_X, _G3_W = np.polynomial.legendre.leggauss(3)
 _G3_X, _G3_W = 0.5 * (_G3_X + 1), 0.5 * _G3_W
 
 
+# the 2-, 3- and 4-point rules as tables [n, q] (nodes on [0, 1], weights)
+_GL_NODES, _GL_WEIGHTS = np.zeros((5, 4)), np.zeros((5, 4))
+for _n, (_x, _w) in ((2, _G2), (3, (_G3_X, _G3_W)), (4, (_G4_X, _G4_W))):
+    _GL_NODES[_n, :_n], _GL_WEIGHTS[_n, :_n] = _x, _w
+
+
 def _node_counts(L):
     """Gauss-Legendre nodes per contact segment from its length L / w on the scale of the
     integrand: GL2 error ~7e-4 (L/w)^4, GL3 ~7.5e-6 (L/w)^6 of the kernel's peak, both <= 1e-7
@@ -655,13 +661,26 @@ class CoarseGrainer(Compute):
         self.line_rule = ("split" if len(self.axes) == 1 else "gauss2") if line_rule == "auto" else line_rule
         self._total = None
         self._partial = None
+        self._full = {}             # averaged axes whose window is one whole period (_frame)
+
+    def _wins(self):
+        """(axis, lo, hi) of the averaged coordinates whose window factor varies: all but the
+        periodic ones averaged over one whole period (self._full)."""
+        return [(a, *self.windows[a]) for a in self.avg if a not in self._full]
+
+    def _wconst(self):
+        """The constant window factor of the whole-period axes: prod 1 / L."""
+        f = 1.0
+        for L in self._full.values():
+            f /= L
+        return f
 
     # ---------------------------------------------------------------------------------
     def _avg_factor(self, x):
-        """Per-source factor prod_avg window fraction / window length (x: (K, 3))."""
-        f = np.ones(x.shape[0])
-        for a in self.avg:
-            lo, hi = self.windows[a]
+        """Per-source factor prod_avg window fraction / window length (x: (K, 3)); 1 / L along a
+        whole-period axis (the fractions of a source's images there sum to 1)."""
+        f = np.full(x.shape[0], self._wconst())
+        for a, lo, hi in self._wins():
             f *= self.kernel.window(lo, hi, x[:, a]) / (hi - lo)
         return f
 
@@ -718,8 +737,7 @@ class CoarseGrainer(Compute):
         # exact in the averaged coordinates when the whole support lies inside the window
         inside = np.ones(start.shape[0], bool)
         reach_ok = np.ones(start.shape[0], bool)
-        for a in self.avg:
-            lo, hi = self.windows[a]
+        for a, lo, hi in self._wins():
             smin = np.minimum(start[:, a], end[:, a])
             smax = np.maximum(start[:, a], end[:, a])
             inside &= (smin - c >= lo) & (smax + c <= hi)
@@ -732,9 +750,9 @@ class CoarseGrainer(Compute):
         Bk = np.ascontiguousarray(B[:, ax])
         blo = np.minimum(sk, sk + Bk) - c
         bhi = np.maximum(sk, sk + Bk) + c
-        cst = np.ones(start.shape[0])
-        for a in self.avg:
-            cst /= (self.windows[a][1] - self.windows[a][0])
+        cst = np.full(start.shape[0], self._wconst())
+        for a, lo, hi in self._wins():
+            cst /= (hi - lo)
         Wc = W * cst[:, None]
 
         def terms(idx, s, p):
@@ -776,8 +794,7 @@ class CoarseGrainer(Compute):
             s = s0 + ln * xq
             e = d - s[:, None] * Bk
             val = N * np.exp(-0.5 * np.einsum("ij,ij->i", e, e) / k.width ** 2)
-            for a in self.avg:
-                lo, hi = self.windows[a]
+            for a, lo, hi in self._wins():
                 val = val * k.window(lo, hi, start[:, a] + s * B[:, a])
             acc += wq * ln * val
         return acc
@@ -796,12 +813,10 @@ class CoarseGrainer(Compute):
         A = self._avg_factor(xp)
         keep = A > 0
         x, g, Wv = xp[keep], gp[keep], mv[keep] * A[keep, None]
-        if len(ax) == 1:
-            out = np.zeros((N, G, F))
-            for gi in range(G):
-                s = g == gi
-                out[:, gi] = gauss_sum_1d(k, pos[:, ax[0]], x[s, ax[0]], Wv[s])
-            return out
+        if len(ax) == 1:                 # every constituent in one pass: its own columns
+            Wg = np.zeros((Wv.shape[0], G * F))
+            Wg[np.arange(Wv.shape[0])[:, None], g[:, None] * F + np.arange(F)] = Wv
+            return gauss_sum_1d(k, pos[:, ax[0]], x[:, ax[0]], Wg).reshape(N, G, F)
         t3, x3 = pos.copy(), x.copy()
         for a in self.avg:
             t3[:, a] = 0.0
@@ -905,16 +920,17 @@ class CoarseGrainer(Compute):
         s0 = np.clip(np.minimum(t1, t2), 0.0, 1.0)
         ln = np.clip(np.maximum(t1, t2), 0.0, 1.0) - s0
         N1 = k.norm1d
-        corr = np.zeros(j.size)
-        for n, (gx, gw) in ((2, _G2), (3, (_G3_X, _G3_W)), (4, (_G4_X, _G4_W))):
-            sel = np.flatnonzero(nodes[p] == n)      # exact part: the sub-interval in reach,
-            if sel.size == 0:                        # with the segment's own node count
-                continue
-            ps, ds, ss, ls = p[sel], d[sel], s0[sel], ln[sel]
-            for xq, wq_ in zip(gx, gw):
-                t = ss + ls * xq
-                e = ds - t * Bz[ps]
-                corr[sel] += wq_ * ls * N1 * np.exp(-0.5 * e * e / w2) * factor(ps, t)
+        # exact part: the sub-interval in reach, with the segment's own node count (every node
+        # of every pair at once; summed per pair in node order)
+        nn = nodes[p]
+        pair = np.repeat(np.arange(j.size), nn)
+        q = np.arange(pair.size) - np.repeat(np.cumsum(nn) - nn, nn)
+        nq = nn[pair]
+        pp, lp = p[pair], ln[pair]
+        t = s0[pair] + lp * _GL_NODES[nq, q]
+        e = d[pair] - t * Bz[pp]
+        corr = np.bincount(pair, weights=_GL_WEIGHTS[nq, q] * lp * N1 * np.exp(-0.5 * e * e / w2) * factor(pp, t),
+                           minlength=j.size)
         # minus the main term's share: the nodes of segment p seen by u_j (main nodes are
         # grouped by segment: first node of p at first[p], nodes[p] of them)
         first = np.zeros(K + 1, np.int64)
@@ -1035,13 +1051,14 @@ class CoarseGrainer(Compute):
             smax = np.maximum(start[:, b], start[:, b] + B[:, b])
             ins_axis[b] = (smin - c >= lo) & (smax + c <= hi)
             inside &= ins_axis[b]
-        cst = 1.0
-        for b in self.avg:
-            cst /= (self.windows[b][1] - self.windows[b][0])
+        cst = self._wconst()
+        for b, lo, hi in self._wins():
+            cst /= (hi - lo)
+        # (inside / ins_axis keep the whole-period axes: they set the node counts, as with images)
 
         def factor(seg, t):
             A = np.full(seg.size, cst)
-            for b in self.avg:
+            for b in (a for a in self.avg if a not in self._full):
                 o = np.flatnonzero(~ins_axis[b][seg])
                 if o.size:
                     lo, hi = self.windows[b]
@@ -1093,6 +1110,19 @@ class CoarseGrainer(Compute):
         corg = np.zeros(3) if cell_origin is None else _as("cell_origin", cell_origin, (3,))
         pos = _wrap(pos, cell, corg)
         reach = k.reach * 1.000001
+        # an averaged periodic coordinate over one whole period (a strip's width): the window
+        # fractions of a source's images there sum to 1 at every position, so the images along
+        # it are left out and its factor is 1 / L (exact; the pair engine, the reference, keeps
+        # the images)
+        self._full = {}
+        if self.engine == "auto":
+            for a in self.avg:
+                lo, hi = self.windows[a]
+                if cell[a] > 0 and abs((hi - lo) - cell[a]) <= 1e-12 * cell[a]:
+                    self._full[a] = hi - lo
+        cell_img = cell.copy()
+        for a in self._full:
+            cell_img[a] = 0.0
         C = i1.size
         cont = i2 >= 0
         _cells = []
@@ -1108,10 +1138,10 @@ class CoarseGrainer(Compute):
         blen = np.linalg.norm(branch, axis=1)[:, None]
         normal = np.divide(branch, blen, out=np.zeros_like(branch), where=blen > 0)
         vol = 4.0 / 3.0 * math.pi * radius ** 3
-        pidx, pshift = _images(pos, pos, cell, reach, corg)
+        pidx, pshift = _images(pos, pos, cell_img, reach, corg)
         return SimpleNamespace(
             N=N, G=G, C=C, pos=pos, vel=vel, mass=mass, species=species, pts=pts, cell=cell,
-            corg=corg, reach=reach, cells=cells, rect=rectilinear(pts) if self.engine == "auto" else None,
+            cell_img=cell_img, corg=corg, reach=reach, cells=cells, rect=rectilinear(pts) if self.engine == "auto" else None,
             i1=i1, force=force, b1=b1, b2=b2, cont=cont,
             sp1=species[i1] if C else np.zeros(0, np.int64),
             sp2=np.where(cont, species[np.maximum(i2, 0)], -1) if C else np.zeros(0, np.int64),
@@ -1136,7 +1166,12 @@ class CoarseGrainer(Compute):
                                  chunk_pairs=self.chunk_pairs)
             at = full._point_sources(self_cells, fr.xp, mv, fr.gp, G, label="velocity at particles")
         else:
-            at = block_sum(k, fr.pos, fr.xp, mv, fr.gp, G, workers=self.workers, self_sources=N)
+            xp, gp = fr.xp, fr.gp
+            if self._full:                 # the 3D kernel needs every image (_frame left some out)
+                pidx, pshift = _images(fr.pos, fr.pos, fr.cell, fr.reach, fr.corg)
+                xp, gp = fr.pos[pidx] + pshift, fr.species[pidx]
+                mv = np.column_stack([fr.mass, fr.mass[:, None] * vel])[pidx]
+            at = block_sum(k, fr.pos, xp, mv, gp, G, workers=self.workers, self_sources=N)
         with np.errstate(invalid="ignore", divide="ignore"):
             u_part = at[:, :, 1:] / at[:, :, :1]            # (N, G, 3) constituent
             mix = at.sum(1)
@@ -1207,7 +1242,7 @@ class CoarseGrainer(Compute):
         F = np.concatenate([force[merge], force[~merge], -force[half2]])
         g = np.concatenate([sp1[merge], sp1[~merge], sp2[half2]]).astype(np.int64)
         W = lay.weights(Segments(F, B))
-        sidx, sshift = _images(start, start + B, fr.cell, fr.reach, fr.corg)
+        sidx, sshift = _images(start, start + B, fr.cell_img, fr.reach, fr.corg)
         args = (start[sidx] + sshift, B[sidx], W[sidx], g[sidx], fr.G)
         if fr.rect is not None and not self.want_div and self.line_rule != "exact":
             cs = self._grid_segments(fr.rect, fr.cells, *args)
@@ -1224,7 +1259,7 @@ class CoarseGrainer(Compute):
         lay = _Columns("wall")
         wall = ~fr.cont
         W = lay.weights(WallContacts(fr.force[wall]))
-        widx, wshift = _images(fr.cp[wall], fr.cp[wall], fr.cell, fr.reach, fr.corg)
+        widx, wshift = _images(fr.cp[wall], fr.cp[wall], fr.cell_img, fr.reach, fr.corg)
         args = (fr.cp[wall][widx] + wshift, W[widx], fr.sp1[wall][widx], fr.G)
         res = self._grid_point_sources(fr.rect, *args) if fr.rect is not None else \
             self._point_sources(fr.cells(), *args, label="walls")

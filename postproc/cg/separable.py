@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import math
 import re
 import threading
@@ -349,30 +350,61 @@ def _grid1_uniform(k, u0, h, n, x, Wt, group, G, gc, tol=1e-16, max_terms=24):
             V[P + len(bt) + i] = -d / w ** 2 * e
     Wo = Wt[order]
     H = np.zeros((G * nb, nrow, F))
-    for a0, a1, cl in zip(starts, ends, cs[starts]):
-        H[cl] = V[:, a0:a1] @ Wo[a0:a1]
+    cnt = ends - starts
+    maxc = int(cnt.max())
+    if starts.size * maxc <= 4 * cs.size + 4096:
+        # every cell's moments in one batched product, the cells padded to the fullest one
+        cid = np.repeat(np.arange(starts.size), cnt)
+        at = np.arange(cs.size) - starts[cid]
+        Vp = np.zeros((starts.size, nrow, maxc))
+        Vp[cid, :, at] = V.T
+        Wp = np.zeros((starts.size, maxc, F))
+        Wp[cid, at] = Wo
+        H[cs[starts]] = np.matmul(Vp, Wp)
+    else:                                  # a few crowded cells: one product per cell
+        for a0, a1, cl in zip(starts, ends, cs[starts]):
+            H[cl] = V[:, a0:a1] @ Wo[a0:a1]
     H = H.reshape(G, nb, nrow, F)
+    jb = min(n, 32)
+    Tb, Tg = _taps_matrix(N1, w, h, terms, P, n_in, n_out, tuple(bt), nrow, jb, bool(ng))
+    Hm = np.ascontiguousarray(H.transpose(1, 2, 0, 3)).reshape(nb * nrow, G * F)
+    if ng:
+        Hg = np.ascontiguousarray(H[..., gc].transpose(1, 2, 0, 3)).reshape(nb * nrow, G * ng)
+    for j0 in range(0, n, jb):
+        r = min(n, j0 + jb) - j0
+        mw = r + 2 * n_out
+        rows = slice(j0 * nrow, (j0 + mw) * nrow)
+        out[j0:j0 + r, :, :F] += (Tb[:r, :mw].reshape(r, mw * nrow) @ Hm[rows]).reshape(r, G, F)
+        if ng:
+            out[j0:j0 + r, :, F:] += (Tg[:r, :mw].reshape(r, mw * nrow) @ Hg[rows]).reshape(r, G, ng)
+    return out
+
+
+@functools.lru_cache(maxsize=32)
+def _taps_matrix(N1, w, h, terms, P, n_in, n_out, bt, nrow, jb, grad):
+    """The convolution of _grid1_uniform as a banded (Toeplitz) matrix over a block of jb grid
+    rows: out[j] = sum_(m, row) T[j, m, row] H[m, row] for m = j - tap + n_out, (jb, jb + 2 n_out,
+    nrow): the series taps K_p(n) on the moment rows, 1 on each boundary tap's own row; with grad
+    also the matrix of d/du.  Depends on the kernel and the grid only: cached."""
     taps = np.arange(-n_in, n_in + 1)
     t = taps * h / w
     Kp = N1 * np.exp(-0.5 * t * t)[None, :] * (t[None, :] ** np.arange(P)[:, None])   # (P, taps)
-    j = np.arange(n)
-    pw1 = np.arange(1, terms + 1)
-    for ti, nn in enumerate(taps):
-        bb = j - nn + n_out                            # cell of m = j - nn (always on the padded range)
-        Hs = H[:, bb]                                  # (G, n, nrow, F)
-        out[:, :, :F] += np.einsum("p,gjpf->jgf", Kp[:terms, ti], Hs[:, :, :terms])
-        if ng:
-            # d/du g = -(u - x)/w^2 g = -(n h - delta)/w^2 g:  n h K_p H_p - w (p+1) K_p H_{p+1}
-            Hg = Hs[..., gc]
-            a1 = np.einsum("p,gjpf->jgf", Kp[:terms, ti], Hg[:, :, :terms]) * (nn * h)
-            a2 = np.einsum("p,gjpf->jgf", Kp[:terms, ti] * pw1, Hg[:, :, 1:terms + 1]) * w
-            out[:, :, F:] -= (a1 - a2) / w ** 2
-    for i, nn in enumerate(bt):
-        bb = j - nn + n_out
-        out[:, :, :F] += np.transpose(H[:, bb, P + i], (1, 0, 2))
-        if ng:
-            out[:, :, F:] += np.transpose(H[:, bb, P + len(bt) + i][..., gc], (1, 0, 2))
-    return out
+    jl = np.arange(jb)[:, None]
+    Tb = np.zeros((jb, jb + 2 * n_out, nrow))
+    Tb[jl, jl - taps + n_out, :terms] = Kp[:terms].T[None]
+    bt = np.asarray(bt, np.int64)
+    Tb[jl, jl - bt + n_out, P + np.arange(bt.size)] = 1.0
+    Tg = None
+    if grad:
+        # d/du g = -(u - x)/w^2 g = -(n h - delta)/w^2 g:  -(n h K_p H_p - w (p+1) K_p H_(p+1)) / w^2
+        Tg = np.zeros((jb, jb + 2 * n_out, nrow))
+        Tg[jl, jl - taps + n_out, :terms] -= (Kp[:terms] * (taps * h / w ** 2)).T[None]
+        Tg[jl, jl - taps + n_out, 1:terms + 1] += (Kp[:terms] * np.arange(1, terms + 1)[:, None] * (w / w ** 2)).T[None]
+        Tg[jl, jl - bt + n_out, P + bt.size + np.arange(bt.size)] = 1.0
+    for a in (Tb, Tg):
+        if a is not None:
+            a.flags.writeable = False
+    return Tb, Tg
 
 
 def _kernel_block(t, xs, c2, sc):
@@ -506,7 +538,20 @@ def block_sum(k, targets, x, W, group, G, workers=1, block=0.4, self_sources=0):
     return res.reshape(M, G, F)
 
 
-def gauss_sum_1d(k, t, x, W, block_frac=0.5):
+def _direct_1d(t, xs, Ws, lo, hi, w):
+    """sum over the sources lo_i..hi_i - 1 (sorted xs, within reach of t_i) of W exp(-(t - x)^2
+    / 2w^2), (len(t), F): the pairs one by one (eq. 3.4, one kept coordinate)."""
+    own, off = _expand(hi - lo)
+    j = lo[own] + off
+    d = (t[own] - xs[j]) / w
+    val = np.exp(-0.5 * d * d)
+    out = np.zeros((t.size, Ws.shape[1]))
+    for f in range(Ws.shape[1]):
+        out[:, f] = np.bincount(own, weights=val * Ws[j, f], minlength=t.size)
+    return out
+
+
+def gauss_sum_1d(k, t, x, W, block_frac=0.5, direct_max=16):
     """out[i, :] = sum_j W_j g(t_i - x_j) over |t_i - x_j| <= c, the 1D cut Gaussian (eq. 3.4,
     one kept coordinate), exact to ~1e-14 at scattered targets t (M,) for sources x (K,) with
     weights W (K, F), in O((M + K) F) per block instead of O(M K).
@@ -516,7 +561,8 @@ def gauss_sum_1d(k, t, x, W, block_frac=0.5):
     (the Taylor series of a fast Gauss transform, Greengard & Strain 1991; |a s| <= 0.81 at
     c = 3w: ~17 terms leave 1e-17).  The cut-off, which depends on each target, is exact: the
     sources within reach of every target of a block are summed once (a BLAS product), those
-    near the edges of the reach by prefix sums over the sorted sources."""
+    near the edges of the reach by prefix sums over the sorted sources.  Blocks of at most
+    direct_max targets (a dilute layer above the bed) are summed pair by pair instead."""
     t = np.asarray(t, float)
     x = np.asarray(x, float)
     W = np.asarray(W, float)
@@ -543,7 +589,14 @@ def gauss_sum_1d(k, t, x, W, block_frac=0.5):
     edges = np.concatenate([[0], cuts, [M]])
     res = np.empty((M, F))
     TF = terms * F
-    for i0, i1 in zip(edges[:-1], edges[1:]):
+    # blocks of few targets (a dilute layer): their pairs summed directly, all such blocks in one
+    # pass (exact; a block's series costs ~40 numpy calls whatever its size)
+    nblk = np.diff(edges)
+    few = nblk <= direct_max
+    if np.any(few):
+        sel = np.concatenate([np.arange(a, b) for a, b in zip(edges[:-1][few], edges[1:][few])])
+        res[sel] = _direct_1d(ts[sel], xs, Ws, lo_all[sel], hi_all[sel], w)
+    for i0, i1 in zip(edges[:-1][~few], edges[1:][~few]):
         tb = 0.5 * (ts[i0] + ts[i1 - 1])
         lo, hi = lo_all[i0:i1], hi_all[i0:i1]
         j0, j1 = int(lo.min()), int(hi.max())
