@@ -4,21 +4,23 @@ Writes the generated section of docs/cg-mercury.md and docs/cg-mercury.json.
     .venv/bin/python benchmarks/cg_mercury.py RUN.h5 --mercury PATH/TO/MercuryCG \\
         [--frame -1] [--tile 1 3] [--width 2e-3] [--repeats 5] [--views profile plane grid]
 
-MercuryCG is built as /work/shared/anchors/mercurycg.md says (kuwt/MercuryDPM_fork, `make MercuryCG`,
-Release).  For each tiling (1: the frame; 3: the frame tiled 3 x 3 across its periodic x-y cell)
-the frame is written twice: as a one-frame run file (schema screenflow/1, screen coordinates, the
-periodic cell kept) and as MercuryCG's NAME.restart (domain, one species' density), NAME.data
-(particles) and NAME.fstat (contacts, each once, wall contacts with index -1).  A depth profile
-(MercuryCG `-coordinates Z`) needs no periodic images; for the plane (XZ) and the grid (XYZ) the
-.data file holds the explicit images within 3w of the cell (MercuryCG adds none), with their
-contacts to the nearest copy of the partner.
+MercuryCG is built as the project's MercuryCG anchor notes say (kuwt/MercuryDPM_fork, `make MercuryCG`,
+Release).  For each tiling (1: the frame; 3: the frame tiled 3 x 3 in x-y, by the periodic length
+along a periodic axis, by the particles' extent along an open one) the frame is written twice: as
+a one-frame run file (schema screenflow/1, screen coordinates, the periodic cell kept) and as
+MercuryCG's NAME.restart (domain, one species' density), NAME.data (particles) and NAME.fstat
+(contacts, each once between the nearest copies, wall contacts with index -1).  Both average over
+the same box: the periodic cell along a periodic axis, the particles' extent + 3w along an open
+one.  The depth profile (MercuryCG `-coordinates Z`) and the plane (`XZ`) average y out and need no
+periodic images; for the grid (`XYZ`) the .data file holds the explicit images within 3w of the
+cell (MercuryCG adds none), with their contacts.
 
 Timed per view, alternating, `--repeats` times after one warm-up of each:
   * MercuryCG: the whole process (`MercuryCG NAME -coordinates ... -function Gauss -w W ...`),
-    wall time from outside; its start-up is ~20 ms.
+    wall time from outside.
   * ours, in one process (imports done): open the run file, read the frame, coarse-grain it
-    (`DepthProfile` / `PlaneXZ` / `Grid3D` at MercuryCG's own evaluation points, read back from
-    its .stat file), with the defaults (kinetic_reference "view", which needs the CG velocity at
+    (`DepthProfile` / `PlaneXZ` / `Grid3D` at MercuryCG's own evaluation points: its cell centres,
+    checked against its .stat file), with the defaults (kinetic_reference "view", which needs the CG velocity at
     every particle) and with "point" (thesis eq. 5.7, MercuryCG's definition).
 The ratio is median(ours) / median(MercuryCG) (< 1: ours faster).  The fields are checked too:
 density and the contact stress of ours ("point") against MercuryCG's 6-digit output.
