@@ -86,19 +86,9 @@ class Frame:
 
 
 def _read_datasets(group, names):
-    """{name: array} of the whole datasets `names` of an h5py group, read through h5py's
-    low-level API (h5d.open + read into a fresh array): the same arrays as group[name][()], at
-    a fraction of the high-level wrappers' per-dataset cost (~15 datasets a frame)."""
-    import h5py
-    out = {}
-    gid = group.id
-    for k in names:
-        did = h5py.h5d.open(gid, k.encode())
-        a = np.empty(did.shape, did.dtype)
-        if a.size:
-            did.read(h5py.h5s.ALL, h5py.h5s.ALL, a)
-        out[k] = a
-    return out
+    """{name: array} of the whole datasets `names` of an h5py group (schema.read_whole: h5py's
+    low-level read, the same arrays as group[name][()] at a fraction of the cost)."""
+    return {k: schema.read_whole(group, k) for k in names}
 
 
 def _text(v):

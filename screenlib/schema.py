@@ -553,7 +553,8 @@ def _check_frame(f, name, ns, last_time, cut):
             for k in fields:
                 if k in sub and _storage_end(sub[k]) > cut[0]:
                     return "%s/%s lies in the lost part of the file" % (grp, k)
-        table = {k: sub[k][...] for k in fields if k in sub}
+        present = set(sub)
+        table = {k: read_whole(sub, k) for k in fields if k in present}
         if grp == "screen":
             for k in fields:
                 if k not in table:
@@ -568,6 +569,18 @@ def _check_frame(f, name, ns, last_time, cut):
             if sp.min() < 0 or sp.max() >= ns:
                 raise SchemaError("%s/particles/species: index out of range 0..%d" % (where, ns - 1))
     return None
+
+
+def read_whole(group, name):
+    """The whole dataset `name` of an h5py group as a new array, through h5py's low-level API
+    (h5d.open + read): the same array as group[name][...] at a fraction of the high-level
+    wrappers' cost per dataset (a reader and validate() touch ~15 per frame)."""
+    import h5py
+    did = h5py.h5d.open(group.id, name.encode())
+    a = np.empty(did.shape, did.dtype)
+    if a.size:
+        did.read(h5py.h5s.ALL, h5py.h5s.ALL, a)
+    return a
 
 
 def read_engine(f):
