@@ -16,7 +16,8 @@ deck's width (the central 200 mm on the full screen, as benchmarks/full_screen_a
 phi(z), u_x(z) at x = 67.5, 157.5, 247.5 mm (Gaussian CG, w = 3 mm, cut-off 3w), averaged over
 t >= t0.  For each measure: the engines' seed means, the difference of the means, and each
 engine's seed scatter (standard deviation over seeds); the test: |difference| against
-2 sqrt(s_Y^2/n_Y + s_L^2/n_L) (about a 95 % two-sample bound), window by window.
+2 sqrt(s_Y^2/n_Y + s_L^2/n_L) (about a 95 % two-sample bound; postproc.seeds.two_sample), window
+by window.
 """
 import argparse
 import json
@@ -40,6 +41,7 @@ SCENES = {
 # the deck bookkeeping (windows, band, h, <V>) is postproc.steady's: one definition for the
 # benchmark and `screenflow steady`
 from postproc.steady import BAND, D_MEAN, DX, PHI_BULK, deck_mask, window_sums, x_edges  # noqa: E402
+from postproc.seeds import group_stats, two_sample  # noqa: E402
 XS = (0.0675, 0.1575, 0.2475)
 
 
@@ -71,8 +73,9 @@ def cmd_run(a):
             print("engine_parity: rc %d, %.1f min" % (rc, (time.time() - t) / 60), flush=True)
 
 
-def along(run, t0):
-    """h/d, <V>, small-volume share and passage of fines in 45 mm windows (screen frame)."""
+def along(run, t0, t1=None):
+    """h/d, <V> and passage of fines in 45 mm windows (screen frame), frames and passage rows
+    with t0 <= t <= t1 (t1 None: the last frame)."""
     L, W, px, py = run.plate
     rho = run.config["material"]["particle_density_kg_m3"]
     band = min(BAND, W)
@@ -80,7 +83,7 @@ def along(run, t0):
     nx = len(edges) - 1
     vol, mom, mass = np.zeros(nx), np.zeros(nx), np.zeros(nx)
     n = 0
-    for fr in run.frames(t0=t0, screen=True):
+    for fr in run.frames(t0=t0, t1=t1, screen=True):
         P = fr.particles
         r = P["radius"]
         v = (4.0 / 3.0) * np.pi * r ** 3
@@ -91,7 +94,7 @@ def along(run, t0):
         mom += s[2]
         n += 1
     if n == 0:
-        raise SystemExit("%s: no frame at t >= %g s" % (run.path, t0))
+        raise SystemExit("%s: no frame at %g <= t <= %s s" % (run.path, t0, "the end" if t1 is None else "%g" % t1))
     h = vol / n / (DX * band * PHI_BULK)
     with np.errstate(invalid="ignore", divide="ignore"):
         V = mom / mass
@@ -99,15 +102,16 @@ def along(run, t0):
     R = np.asarray(run.screen_axes, float)
     o = np.asarray(run.screen_origin, float)
     pp = (np.asarray(pas["pos"], float) - o) @ R.T          # lab -> screen frame
-    t_last = float(run.times[-1])
-    m = (pas["kind"] == 0) & (pas["time"] >= t0) & (pas["species"] == 0)
+    t_end = float(run.times[-1]) if t1 is None else min(float(t1), float(run.times[-1]))
+    m = (pas["kind"] == 0) & (pas["time"] >= t0) & (pas["time"] <= t_end) & (pas["species"] == 0)
     kk = np.clip(np.searchsorted(edges, pp[m, 0], side="right") - 1, 0, nx - 1)
-    rate = np.bincount(kk, minlength=nx) / max(t_last - t0, 1e-9) / (DX * W)
+    rate = np.bincount(kk, minlength=nx) / max(t_end - t0, 1e-9) / (DX * W)
     return {"x": (0.5 * (edges[:-1] + edges[1:])).tolist(), "h_over_d": (h / D_MEAN).tolist(),
             "V": V.tolist(), "passage_small": rate.tolist(), "frames": n}
 
 
-def profiles(run, t0, width=3e-3):
+def profiles(run, t0, width=3e-3, t1=None):
+    """phi(z) and u_x(z) at XS (45 mm windows, the central band), frames t0 <= t <= t1."""
     from postproc.cg.views import CGConfig, DepthProfile
     L, W, _, _ = run.plate
     band = min(BAND, W)
@@ -117,19 +121,21 @@ def profiles(run, t0, width=3e-3):
     for x in XS:
         prof = DepthProfile(z, x_window=(x - 0.5 * DX, x + 0.5 * DX),
                             y_window=(0.5 * (W - band), 0.5 * (W + band)), config=cfg)
-        prof.compute_series(run.frames(t0=t0), keep_series=False)
+        prof.compute_series(run.frames(t0=t0, t1=t1), keep_series=False)
         f = prof.fields
         out["%.4f" % x] = {"z": z.tolist(), "phi": np.asarray(f.volume_fraction).tolist(),
                            "u_x": np.asarray(f.velocity)[:, 0].tolist()}
     return out
 
 
-def measure(path, t0):
+def measure(path, t0, t1=None):
+    """along() and profiles() of one run over t0 <= t <= t1, with its wall time (perf log),
+    last frame's time, seed and time steps."""
     from postproc.io import open_run
     run = open_run(path)
     try:
-        r = along(run, t0)
-        r["profiles"] = profiles(run, t0)
+        r = along(run, t0, t1)
+        r["profiles"] = profiles(run, t0, t1=t1)
         perf = os.path.splitext(path)[0] + ".perf.jsonl"
         if os.path.exists(perf):
             rows = [json.loads(ln) for ln in open(perf)]
@@ -164,8 +170,9 @@ def _from_accuracy_json(path, labels):
 
 
 def stats(values):
-    a = np.array(values, float)
-    return np.nanmean(a, axis=0), (np.nanstd(a, axis=0, ddof=1) if len(a) > 1 else np.full(a.shape[1:], np.nan))
+    """(seed mean, seed standard deviation) over the runs (postproc.seeds.group_stats)."""
+    g = group_stats(values)
+    return g.mean, g.sd
 
 
 def cmd_compare(a):
@@ -213,31 +220,31 @@ def cmd_compare(a):
         sc = {}
         flagged = {}
         for key in ("h_over_d", "V", "passage_small"):
-            my, sy = stats([r[key] for r in Y])
-            ml, sl = stats([r[key] for r in Lg])
-            bound = 2 * np.sqrt(sy ** 2 / len(Y) + sl ** 2 / len(Lg))
-            sc[key] = (my, sy, ml, sl, bound)
-            flagged[key] = int(np.sum(np.abs(my - ml) > bound))
+            gy, gl = group_stats([r[key] for r in Y]), group_stats([r[key] for r in Lg])
+            d = two_sample(gy, gl)
+            sc[key] = (gy.mean, gy.sd, gl.mean, gl.sd, d.flagged)
+            flagged[key] = d.n_flagged
         lines += ["", "| x [mm] | h/d YADE | h/d LIGGGHTS | <V> YADE [m/s] | <V> LIGGGHTS | fines through YADE [1/(s m^2)] | LIGGGHTS |",
                   "|---|---|---|---|---|---|---|"]
         for i in range(len(x)):
             cells = []
             for key, fmt in (("h_over_d", "%.2f"), ("V", "%.3f"), ("passage_small", "%.3g")):
-                my, sy, ml, sl, bound = sc[key]
-                flag = "**" if abs(my[i] - ml[i]) > bound[i] else ""
+                my, sy, ml, sl, beyond = sc[key]
+                flag = "**" if beyond[i] else ""
                 cells += [(fmt + " +- " + fmt) % (my[i], sy[i]), flag + (fmt + " +- " + fmt) % (ml[i], sl[i]) + flag]
             lines.append("| %.0f | " % (1e3 * x[i]) + " | ".join(cells) + " |")
         prof_rows = []
         for key in Y[0]["profiles"]:
             for q in ("phi", "u_x"):
-                my, sy = stats([r["profiles"][key][q] for r in Y])
-                ml, sl = stats([r["profiles"][key][q] for r in Lg])
+                gy = group_stats([r["profiles"][key][q] for r in Y])
+                gl = group_stats([r["profiles"][key][q] for r in Lg])
+                my, sy, ml, sl = gy.mean, gy.sd, gl.mean, gl.sd
                 m = my > 0.05 if q == "phi" else stats([r["profiles"][key]["phi"] for r in Y])[0] > 0.05
-                bound = 2 * np.sqrt(sy ** 2 / len(Y) + sl ** 2 / len(Lg))
+                beyond = two_sample(gy, gl).flagged
                 rms_d = float(np.sqrt(np.nanmean((my[m] - ml[m]) ** 2))) if m.any() else float("nan")
                 rms_sy = float(np.sqrt(np.nanmean(sy[m] ** 2))) if m.any() else float("nan")
                 rms_sl = float(np.sqrt(np.nanmean(sl[m] ** 2))) if m.any() else float("nan")
-                nflag = int(np.sum(np.abs(my[m] - ml[m]) > bound[m]))
+                nflag = int(np.sum(beyond[m]))
                 prof_rows.append((key, q, rms_d, rms_sy, rms_sl, nflag, int(m.sum())))
         lines += ["", "Profiles (z points where YADE's phi > 0.05):", "",
                   "| x [mm] | field | rms difference of the means | rms seed s YADE | rms seed s LIGGGHTS | points beyond the bound |",
