@@ -113,3 +113,54 @@ def test_stiffness_prints_no_undetermined_number():
     assert st.est_text(det) == "0.38 [0.35, 0.41]"
     assert "1.23" not in st.est_text(bound) and st.est_text(bound) == "at a bound"
     assert st.est_text({"error": "RuntimeError: no fit"}) == "no fit"
+
+
+def _synthetic_group(root, label, G, dt, u0, seeds_, n=(45, 10, 6)):
+    """Runs of one stiffness group: the same lattice bed, u_x = u0(seed) + shear z, dt, G."""
+    from postproc.testing import A, RHO, make_run
+    L, W = n[0] * A, n[1] * A
+    for s in seeds_:
+        cfg = {"name": "synth", "engine": "yade", "vibration": {"frequency_hz": 4.0, "amplitude_m": 1e-3},
+               "material": {"particle_density_kg_m3": RHO, "particle_shear_modulus_pa": G},
+               "feed": {"seed": s}, "time": {"dt_safety": 0.7, "duration_s": 1.8},
+               "guard": {"check_every_steps": 2000, "speed_check_steps": 50},
+               "scene": {"kind": "full", "strip_length_m": 0.0, "strip_width_m": W},
+               "screen": {"length_m": L, "width_m": W, "side_walls": True}}
+        d = root / label / "yade" / ("strip7k_s%d" % s)
+        d.mkdir(parents=True)
+        make_run(d / "run.h5", kind="full", bed=n, config=cfg, dt=dt, u0=u0(s), shear=5.0, split="alternate",
+                 slow_wall=None)
+
+
+def test_stiffness_end_to_end_on_synthetic_groups(tmp_path, monkeypatch):
+    """Two groups of two seeds: the same bed (h equal everywhere: nothing flagged), the softened
+    one 0.2 m/s faster than a 0.01 m/s seed scatter (<V> and u_x flagged wherever tested), its
+    dt sqrt(10) times larger (the step speed-up, exact); a window after the runs' end skipped."""
+    import json
+    st = _stiffness()
+    monkeypatch.setattr(st.ep, "XS", (0.015, 0.045, 0.075))     # positions on the 90 mm deck
+    monkeypatch.setattr(st.ep, "DX", 0.03)
+    _synthetic_group(tmp_path, "G", 2.3e7, 1e-6, lambda s: 0.1 + 0.01 * s, (1, 2))
+    _synthetic_group(tmp_path, "G10", 2.3e6, 1e-6 * math.sqrt(10), lambda s: 0.3 + 0.01 * s, (1, 2))
+    page = tmp_path / "stiffness.md"
+    assert st.main(["--root", str(tmp_path), "--windows", "1.5:1.8,2:3", "--add", "G=" + str(tmp_path / "none.h5"),
+                    "--page", str(page)]) == 0
+    res = json.load(open(tmp_path / "stiffness.json"))
+    e = res["engines"]["yade"]
+    assert e["speed"]["G10"]["speedup_steps"] == pytest.approx(math.sqrt(10), rel=1e-6)
+    w = e["windows"]["1.5:1.8"]
+    c = w["vs_reference"]["G10"]
+    assert c["h_over_d"]["flagged"] == 0 and c["h_over_d"]["tested"] == 3
+    assert c["V"]["flagged"] == c["V"]["tested"] == 3
+    assert c["V"]["diff"] == pytest.approx(0.2, abs=1e-6)
+    assert c["u_x@%.4f" % st.ep.XS[0]]["diff"] == pytest.approx(0.2, abs=1e-3)
+    assert all(c["u_x@%.4f" % x]["flagged"] == c["u_x@%.4f" % x]["tested"] > 0 for x in st.ep.XS)
+    assert [g for g in w["groups"]] == ["G", "G10"] and w["groups"]["G"]["seeds"] == [1, 2]
+    assert e["windows"]["2:3"]["skipped"] and "Not reached by" in page.read_text()
+    text = page.read_text()
+    assert "## Current answer" in text and "### YADE, t = 1.5-1.8 s" in text and str(tmp_path) not in text
+    # a second call keeps the hand-written answer
+    page.write_text(text.replace("(By hand, from the tables below.)", "G / 10 is fine."))
+    st.main(["--root", str(tmp_path), "--windows", "1.5:1.8", "--add", "G=" + str(tmp_path / "none.h5"),
+             "--page", str(page)])
+    assert "G / 10 is fine." in page.read_text()
