@@ -73,9 +73,9 @@ def cmd_run(a):
             print("engine_parity: rc %d, %.1f min" % (rc, (time.time() - t) / 60), flush=True)
 
 
-def along(run, t0, t1=None):
-    """h/d, <V> and passage of fines in 45 mm windows (screen frame), frames and passage rows
-    with t0 <= t <= t1 (t1 None: the last frame)."""
+def along(run, t0, t1=None, stride=1):
+    """h/d, <V> and passage of fines in 45 mm windows (screen frame), frames (every stride-th)
+    and passage rows with t0 <= t <= t1 (t1 None: the last frame)."""
     L, W, px, py = run.plate
     rho = run.config["material"]["particle_density_kg_m3"]
     band = min(BAND, W)
@@ -83,7 +83,7 @@ def along(run, t0, t1=None):
     nx = len(edges) - 1
     vol, mom, mass = np.zeros(nx), np.zeros(nx), np.zeros(nx)
     n = 0
-    for fr in run.frames(t0=t0, t1=t1, screen=True):
+    for fr in run.frames(t0=t0, t1=t1, stride=stride, screen=True):
         P = fr.particles
         r = P["radius"]
         v = (4.0 / 3.0) * np.pi * r ** 3
@@ -110,8 +110,9 @@ def along(run, t0, t1=None):
             "V": V.tolist(), "passage_small": rate.tolist(), "frames": n}
 
 
-def profiles(run, t0, width=3e-3, t1=None):
-    """phi(z) and u_x(z) at XS (45 mm windows, the central band), frames t0 <= t <= t1."""
+def profiles(run, t0, width=3e-3, t1=None, stride=1):
+    """phi(z) and u_x(z) at XS (45 mm windows, the central band), frames t0 <= t <= t1 (every
+    stride-th)."""
     from postproc.cg.views import CGConfig, DepthProfile
     L, W, _, _ = run.plate
     band = min(BAND, W)
@@ -121,21 +122,21 @@ def profiles(run, t0, width=3e-3, t1=None):
     for x in XS:
         prof = DepthProfile(z, x_window=(x - 0.5 * DX, x + 0.5 * DX),
                             y_window=(0.5 * (W - band), 0.5 * (W + band)), config=cfg)
-        prof.compute_series(run.frames(t0=t0, t1=t1), keep_series=False)
+        prof.compute_series(run.frames(t0=t0, t1=t1, stride=stride), keep_series=False)
         f = prof.fields
         out["%.4f" % x] = {"z": z.tolist(), "phi": np.asarray(f.volume_fraction).tolist(),
                            "u_x": np.asarray(f.velocity)[:, 0].tolist()}
     return out
 
 
-def measure(path, t0, t1=None):
-    """along() and profiles() of one run over t0 <= t <= t1, with its wall time (perf log),
-    last frame's time, seed and time steps."""
+def measure(path, t0, t1=None, stride=1):
+    """along() and profiles() of one run over t0 <= t <= t1 (every stride-th frame), with its
+    wall time (perf log), last frame's time, seed and time steps."""
     from postproc.io import open_run
     run = open_run(path)
     try:
-        r = along(run, t0, t1)
-        r["profiles"] = profiles(run, t0, t1=t1)
+        r = along(run, t0, t1, stride)
+        r["profiles"] = profiles(run, t0, t1=t1, stride=stride)
         perf = os.path.splitext(path)[0] + ".perf.jsonl"
         if os.path.exists(perf):
             rows = [json.loads(ln) for ln in open(perf)]

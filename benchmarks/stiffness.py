@@ -5,6 +5,7 @@ group of the same engine and that group's seed scatter.
 
     .venv/bin/python benchmarks/stiffness.py [--root runs/stiff] [--windows 1.5:3,5:10]
         [--add LABEL=RUN.h5 ...] [--cache DIR] [--page docs/stiffness.md]
+        (windows T0:T1[:STRIDE]: every STRIDE-th frame of the window)
 
 Runs: ROOT/LABEL/ENGINE/strip7k_sN/*.h5 as `engine_parity.py run --scenes strip7k --out
 ROOT/LABEL` writes them (LABEL: G, G10, G100; the group is (engine, LABEL)), plus the files of
@@ -48,7 +49,7 @@ from postproc.seeds import group_stats, intervals_overlap, largest, two_sample  
 
 SCENE = "strip7k"
 REFERENCE = "G"             # the group every other is compared with (Table 3.1's G)
-DEFAULT_WINDOWS = "1.5:3,5:10"
+DEFAULT_WINDOWS = "1.5:3,5:10:2"    # T0:T1[:STRIDE]; 5-10 s: every other frame (20 ms)
 DEFAULT_ADD = ("G=" + os.path.join(ROOT, "runs", "steady", "strip", "liggghts", "strip7k_s1", "base_case_strip.h5"),)
 ALONG = (("h_over_d", "h/d", "%.2f"), ("V", "<V> [m/s]", "%.3f"), ("passage_small", "fines through [1/(s m^2)]", "%.3g"))
 PROFILE_FIELDS = (("phi", "phi(z)"), ("u_x", "u_x(z) [m/s]"))
@@ -62,26 +63,31 @@ def fail(msg):
 
 
 def parse_windows(text):
-    """'1.5:3,5:10' -> [(1.5, 3.0), (5.0, 10.0)]; one-line error naming the bad window."""
+    """'1.5:3,5:10:2' -> [(1.5, 3.0, 1), (5.0, 10.0, 2)]: T0:T1[:STRIDE] (every STRIDE-th frame
+    of the window; 1 by default); one-line error naming the bad window."""
     out = []
     for item in str(text).split(","):
         item = item.strip()
         if not item:
             continue
+        parts = item.split(":")
         try:
-            a, b = (float(v) for v in item.split(":"))
+            if len(parts) not in (2, 3):
+                raise ValueError
+            a, b = float(parts[0]), float(parts[1])
+            k = int(parts[2]) if len(parts) == 3 else 1
         except ValueError:
-            fail("--windows: %r is not T0:T1 (seconds, e.g. 1.5:3)" % item)
-        if not (math.isfinite(a) and math.isfinite(b) and 0 <= a < b):
-            fail("--windows: %r needs 0 <= T0 < T1" % item)
-        out.append((a, b))
+            fail("--windows: %r is not T0:T1 or T0:T1:STRIDE (seconds, e.g. 1.5:3 or 5:10:2)" % item)
+        if not (math.isfinite(a) and math.isfinite(b) and 0 <= a < b and k >= 1):
+            fail("--windows: %r needs 0 <= T0 < T1 and STRIDE >= 1" % item)
+        out.append((a, b, k))
     if not out:
         fail("--windows: no window given")
     return out
 
 
 def wkey(w):
-    return "%g:%g" % w
+    return "%g:%g" % tuple(w[:2])
 
 
 def shown(path):
@@ -172,7 +178,7 @@ def study_layout():
 
 def study_probe(window):
     from postproc.study_config import ProbeConfig
-    return ProbeConfig(t_start_s=window[0], t_end_s=window[1], fit_partition=False)
+    return ProbeConfig(t_start_s=window[0], t_end_s=window[1], stride=window[2], fit_partition=False)
 
 
 def estimates(fits):
@@ -205,7 +211,8 @@ def measure_run(run, window, cache):
     """(measures, ProfileAnalysis list) of one run over one window, from the cache if it holds
     this file (size and mtime) and window."""
     st = os.stat(run["path"])
-    key = hashlib.sha1(json.dumps([CACHE_VERSION, run["path"], st.st_size, st.st_mtime_ns, window]).encode()).hexdigest()
+    win = list(window[:2]) if window[2] == 1 else list(window)
+    key = hashlib.sha1(json.dumps([CACHE_VERSION, run["path"], st.st_size, st.st_mtime_ns, win]).encode()).hexdigest()
     fn = os.path.join(cache, key + ".pkl") if cache else None
     if fn and os.path.exists(fn):
         try:
@@ -214,7 +221,7 @@ def measure_run(run, window, cache):
         except Exception as e:          # noqa: BLE001 - a damaged cache entry: measure again
             print("stiffness: cache %s unreadable (%s), measuring again" % (fn, e), file=sys.stderr)
     t = time.time()
-    m = ep.measure(run["path"], window[0], window[1])
+    m = ep.measure(run["path"], window[0], window[1], window[2])
     try:
         m["rheology"], profs = rheology(run["path"], window)
     except (ValueError, RuntimeError) as e:     # no profile could be analysed: say so, go on
@@ -537,6 +544,8 @@ def page_sections(res, windows, notes):
         for w in windows:
             ww = e["windows"][wkey(w)]
             L += ["### %s, t = %g-%g s" % (name, w[0], w[1]), ""]
+            if w[2] > 1:
+                L += ["Every %d-th frame of the window." % w[2], ""]
             if ww["skipped"]:
                 L += ["Not reached by: %s." % "; ".join(ww["skipped"]), ""]
             labs = ww["labels"]
@@ -602,7 +611,8 @@ def shown_argv(argv):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", default=os.path.join(ROOT, "runs", "stiff"), help="ROOT/LABEL/ENGINE/strip7k_sN/*.h5")
-    ap.add_argument("--windows", default=DEFAULT_WINDOWS, help="time windows T0:T1 [s], comma-separated")
+    ap.add_argument("--windows", default=DEFAULT_WINDOWS,
+                    help="time windows T0:T1[:STRIDE] [s], comma-separated (STRIDE: every n-th frame)")
     ap.add_argument("--add", action="append", default=None,
                     help="LABEL=RUN.h5, a finished run outside ROOT (repeatable; default: the 10 s LIGGGHTS G seed 1)")
     ap.add_argument("--cache", default="", help="folder of per-run measures (pickles) kept between calls ('' : none)")

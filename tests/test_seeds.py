@@ -98,8 +98,8 @@ def _stiffness():
 
 def test_stiffness_windows_and_one_line_errors():
     st = _stiffness()
-    assert st.parse_windows("1.5:3, 5:10") == [(1.5, 3.0), (5.0, 10.0)]
-    for bad in ("1.5-3", "3:1.5", "a:b", ""):
+    assert st.parse_windows("1.5:3, 5:10:2") == [(1.5, 3.0, 1), (5.0, 10.0, 2)]
+    for bad in ("1.5-3", "3:1.5", "a:b", "", "1:2:0", "1:2:3:4"):
         with pytest.raises(SystemExit, match="stiffness: error: --windows"):
             st.parse_windows(bad)
     run = {"t_last": 3.0, "frame_dt": 0.01}
