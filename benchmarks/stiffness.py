@@ -465,6 +465,39 @@ def comparison_table(cmp_, labels):
     return L
 
 
+def summary_table(res, windows):
+    """One line per engine, window and softened group: the speed-ups and, per measure, the
+    windows / depths / positions beyond the bound of the tested ones (profiles: the three
+    positions together), and how many fitted parameters' intervals overlap G's."""
+    head = ["engine", "t [s]", "group", "seeds (G)", "speed-up steps", "speed-up wall", "h/d", "<V>", "fines",
+            "phi(z)", "u_x(z)", "median I", "median mu", "fit intervals overlap G's"]
+    L = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for eng, e in res.items():
+        for w in windows:
+            ww = e["windows"][wkey(w)]
+            for lab, c in ww.get("vs_reference", {}).items():
+                sp = e["speed"][lab]
+
+                def cnt(keys):
+                    f = sum(c[k]["flagged"] for k in keys)
+                    t = sum(c[k]["tested"] for k in keys)
+                    return "%d / %d%s" % (f, t, "*" if any(c[k]["assumed"] for k in keys) else "")
+                prof = {q: [k for k in c if k.startswith(q + "@")] for q, _ in PROFILE_FIELDS}
+                fits = [v["overlap"] for v in c["fits"].values()]
+                L.append("| " + " | ".join([
+                    ENGINE_NAMES.get(eng, eng), "%g-%g" % tuple(w[:2]), lab,
+                    "%d (%d)" % (len(ww["groups"][lab]["runs"]), len(ww["groups"][REFERENCE]["runs"])),
+                    "%.2fx" % sp["speedup_steps"] if sp["speedup_steps"] else "-",
+                    "%.2fx" % sp["speedup_wall"] if sp["speedup_wall"] and np.isfinite(sp["speedup_wall"]) else "-",
+                    cnt(["h_over_d"]), cnt(["V"]), cnt(["passage_small"]), cnt(prof["phi"]), cnt(prof["u_x"]),
+                    cnt(["I_median"]), cnt(["mu_median"]),
+                    "%d of %d compared (%d not: undetermined)" % (sum(1 for v in fits if v), sum(1 for v in fits if v is not None),
+                                                           sum(1 for v in fits if v is None))]) + " |")
+    if len(L) == 2:
+        return ["No softened group shares a window with a G group of its engine yet."]
+    return L + ["", "Cells: beyond the bound / tested (* : a group of one run, its scatter taken from the other group)."]
+
+
 def label_order(labels):
     return sorted(labels, key=lambda s: (s != REFERENCE, len(s), s))
 
@@ -536,6 +569,7 @@ def page_sections(res, windows, notes):
          "s (\"s assumed\").  Only depths / windows where G's mean phi (h/d) > 0.05 are tested.  "
          "Wall times: the runs shared the 2 cores with other runs and helpers: indicative; "
          "steps are exact.", ""]
+    L += ["## Summary", ""] + summary_table(res, windows) + [""]
     if notes:
         L += ["Notes:", ""] + ["- %s" % n for n in notes] + [""]
     for eng, e in res.items():
