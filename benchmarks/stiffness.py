@@ -124,7 +124,7 @@ def find_runs(root, adds):
         if st != "finished":
             notes.append("%s: status %s, left out" % (shown(p), st or "unreadable (being written?)"))
             continue
-        runs.append(dict(run_facts(p), label=label))
+        runs.append(dict(run_facts(p), label=label, order=len(runs)))
     return runs, notes
 
 
@@ -139,7 +139,8 @@ def run_facts(path):
                      t_last=float(t[-1]) if t.size else float("nan"),
                      frame_dt=float(np.median(np.diff(t))) if t.size > 1 else float("nan"),
                      settings={k: v for sec in ("time", "guard") for k, v in cfg.get(sec, {}).items()
-                               if k in ("dt_safety", "duration_s", "check_every_steps", "speed_check_steps")})
+                               if k in ("dt_safety", "duration_s", "check_every_steps", "speed_check_steps")},
+                     cores=int(cfg.get("time", {}).get("ranks" if cfg.get("engine") == "liggghts" else "threads", 1) or 1))
     facts["steps"], facts["wall_s"] = perf_cost(path, facts["t_last"], facts["dt"])
     return facts
 
@@ -339,9 +340,10 @@ def ms_text(mean, sd, spec):
 
 def speed_table(groups, labels):
     ref = groups.get(REFERENCE)
-    L = ["| group | G [Pa] | dt [s] | seeds | steps per run (exact) | steps per simulated s | speed-up (steps) | "
-         "wall [min] per run | wall per simulated s [min/s] | speed-up (wall, indicative) |",
-         "|---|---|---|---|---|---|---|---|---|---|"]
+    L = ["| group | G [Pa] | dt [s] | seeds | simulated [s] | threads / ranks | steps per run (exact) | "
+         "steps per simulated s | speed-up (steps) | wall [min] per run | wall per simulated s [min/s] | "
+         "speed-up (wall, indicative) |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     rate = {}
     for lab in labels:
         rr = groups[lab]
@@ -352,8 +354,9 @@ def speed_table(groups, labels):
         rr = groups[lab]
         sps, wps = rate[lab]
         r0 = rate.get(REFERENCE)
-        L.append("| %s | %.3g | %.3g | %s | %s | %.0f | %s | %s | %.2f | %s |" % (
+        L.append("| %s | %.3g | %.3g | %s | %s | %s | %s | %.0f | %s | %s | %.2f | %s |" % (
             lab, rr[0]["G"], rr[0]["dt"], ",".join(str(r["seed"]) for r in rr),
+            ", ".join("%.2f" % r["t_last"] for r in rr), ", ".join(str(r.get("cores", 1)) for r in rr),
             ", ".join(str(r["steps"]) for r in rr), sps,
             "%.2fx" % (r0[0] / sps) if r0 else "-",
             ", ".join("%.1f" % (r["wall_s"] / 60) for r in rr), wps,
@@ -518,14 +521,20 @@ def build(runs, windows, cache, notes):
                 notes.append("%s %s: runs with different G (%s) in one group" % (eng, lab, ", ".join("%.3g" % g for g in sorted(Gs))))
             seeds = [r["seed"] for r in groups[lab]]
             if len(set(seeds)) < len(seeds):
-                notes.append("%s %s: a seed twice (%s)" % (eng, lab, seeds))
+                notes.append("%s %s: a seed twice (%s): in each window the first run that reaches it "
+                             "counts (those under --root before --add)" % (eng, lab, seeds))
         e = {"labels": labels, "runs": {lab: [{k: v for k, v in r.items()} for r in groups[lab]] for lab in labels},
              "windows": {}}
         e["speed_lines"], e["speed"] = speed_table(groups, labels)
         for w in windows:
             gw, skipped = {}, []
             for lab in labels:
-                rr = [r for r in groups[lab] if reaches(r, w)]
+                rr, got = [], set()
+                for r in sorted(groups[lab], key=lambda r: r["order"]):    # one run per seed
+                    if reaches(r, w) and r["seed"] not in got:
+                        rr.append(r)
+                        got.add(r["seed"])
+                rr.sort(key=lambda r: r["seed"])
                 if not rr:
                     skipped.append("%s (its runs end at %s s)" % (lab, ", ".join("%g" % r["t_last"] for r in groups[lab])))
                     continue

@@ -160,6 +160,7 @@ def test_stiffness_end_to_end_on_synthetic_groups(tmp_path, monkeypatch):
     text = page.read_text()
     assert "## Current answer" in text and "### YADE, t = 1.5-1.8 s" in text and str(tmp_path) not in text
     assert "| YADE | 1.5-1.8 | G10 | 2 (2) | 3.16x | - | 0 / 3 | 3 / 3 |" in text       # the summary line
+    assert "| G10 | 2.3e+06 | 3.16e-06 | 1,2 | 1.80, 1.80 | 1, 1 | 569210, 569210 |" in text     # 1.8 s / dt
     # a second call keeps the hand-written answer
     page.write_text(text.replace("(By hand, from the tables below.)", "G / 10 is fine."))
     st.main(["--root", str(tmp_path), "--windows", "1.5:1.8", "--add", "G=" + str(tmp_path / "none.h5"),
