@@ -279,7 +279,10 @@ def summarize(d, mask, where):
     the difference and bound there ('assumed': a one-run group's scatter taken from the other)."""
     i, diff, bound = largest(d, mask)
     m = np.ones(np.shape(d.tested), bool) if mask is None else np.asarray(mask, bool)
-    return {"flagged": int(np.sum(d.flagged & m)), "tested": int(np.sum(d.tested & m)),
+    t = d.tested & m
+    rms = (lambda v: float(np.sqrt(np.mean(np.asarray(v, float)[t] ** 2))) if t.any() else None)
+    return {"flagged": int(np.sum(d.flagged & m)), "tested": int(np.sum(t)),
+            "rms_diff": rms(d.diff), "rms_bound": rms(d.bound),
             "largest_ratio": (abs(diff) / bound) if i is not None and bound > 0 else None,
             "where": where(i) if i is not None else None, "diff": diff if i is not None else None,
             "bound": bound if i is not None else None, "assumed": bool(np.any(d.assumed & m))}
@@ -437,6 +440,7 @@ def measure_name(key):
 def comparison_table(cmp_, labels):
     soft = [lab for lab in labels if lab != REFERENCE]
     head = ["measure"] + ["%s vs %s: flagged / tested" % (lab, REFERENCE) for lab in soft] + \
+        ["%s: rms diff / rms bound" % lab for lab in soft] + \
         ["%s: largest abs(diff) / bound, where (diff, bound)" % lab for lab in soft]
     L = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     keys = [k for k in cmp_[soft[0]] if k != "fits"]
@@ -445,6 +449,9 @@ def comparison_table(cmp_, labels):
         for lab in soft:
             c = cmp_[lab][k]
             cells.append("%d / %d%s" % (c["flagged"], c["tested"], " (s assumed)" if c["assumed"] else ""))
+        for lab in soft:
+            c = cmp_[lab][k]
+            cells.append("%.3g / %.3g" % (c["rms_diff"], c["rms_bound"]) if c["rms_diff"] is not None else "-")
         for lab in soft:
             c = cmp_[lab][k]
             cells.append("-" if c["largest_ratio"] is None else "%.2f, %s (%.3g, %.3g)" % (
@@ -575,7 +582,9 @@ def page_sections(res, windows, notes):
          "softened group's value is in **bold** where it differs from G's beyond "
          "2 sqrt(s_a^2/n_a + s_G^2/n_G) (`postproc.seeds.two_sample`; with 3 seeds a side about "
          "12 % of the windows are flagged by chance alone); a group of one run takes the other's "
-         "s (\"s assumed\").  Only depths / windows where G's mean phi (h/d) > 0.05 are tested.  "
+         "s (\"s assumed\"; with 1 or 2 seeds a scatter is itself uncertain by a factor ~2 or more, so "
+         "a single very small s can flag a tiny difference: read the rms columns too).  Only depths / "
+         "windows where G's mean phi (h/d) > 0.05 are tested.  "
          "Wall times: the runs shared the 2 cores with other runs and helpers: indicative; "
          "steps are exact.", ""]
     L += ["## Summary", ""] + summary_table(res, windows) + [""]
@@ -588,7 +597,7 @@ def page_sections(res, windows, notes):
             ww = e["windows"][wkey(w)]
             L += ["### %s, t = %g-%g s" % (name, w[0], w[1]), ""]
             if w[2] > 1:
-                L += ["Every %d-th frame of the window." % w[2], ""]
+                L += ["Frame stride %d (every %d-th frame of the window)." % (w[2], w[2]), ""]
             if ww["skipped"]:
                 L += ["Not reached by: %s." % "; ".join(ww["skipped"]), ""]
             labs = ww["labels"]
