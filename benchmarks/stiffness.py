@@ -54,6 +54,7 @@ DEFAULT_ADD = ("G=" + os.path.join(ROOT, "runs", "steady", "strip", "liggghts", 
 ALONG = (("h_over_d", "h/d", "%.2f"), ("V", "<V> [m/s]", "%.3f"), ("passage_small", "fines through [1/(s m^2)]", "%.3g"))
 PROFILE_FIELDS = (("phi", "phi(z)"), ("u_x", "u_x(z) [m/s]"))
 RHEOLOGY = (("I_median", "median I"), ("mu_median", "median mu"))
+WALL_CORES = 1              # wall times are compared between runs on this many threads / ranks only
 MIN_PHI = 0.05              # a depth / window "has a bed" where G's mean phi (h/d) is above this
 CACHE_VERSION = 1           # bump when what a run's measure holds changes
 
@@ -351,8 +352,8 @@ def speed_table(groups, labels):
     for lab in labels:
         rr = groups[lab]
         sps = np.mean([r["steps"] / r["t_last"] for r in rr])
-        wps = np.nanmean([r["wall_s"] / 60 / r["t_last"] for r in rr]) if any(np.isfinite(r["wall_s"]) for r in rr) else float("nan")
-        rate[lab] = (sps, wps)
+        one = [r["wall_s"] / 60 / r["t_last"] for r in rr if r.get("cores", 1) == WALL_CORES and np.isfinite(r["wall_s"])]
+        rate[lab] = (sps, float(np.mean(one)) if one else float("nan"))
     for lab in labels:
         rr = groups[lab]
         sps, wps = rate[lab]
@@ -364,12 +365,14 @@ def speed_table(groups, labels):
             "%.2fx" % (r0[0] / sps) if r0 else "-",
             ", ".join("%.1f" % (r["wall_s"] / 60) for r in rr), wps,
             "%.2fx" % (r0[1] / wps) if r0 and np.isfinite(wps) and wps > 0 else "-"))
+    L += ["", "Wall per simulated second: the mean over the runs on %d thread / rank (the others are "
+          "listed, not averaged)." % WALL_CORES]
     if ref is None:
         L.append("")
         L.append("No finished %s run: no speed-up." % REFERENCE)
     return L, {lab: {"steps_per_sim_s": rate[lab][0], "wall_min_per_sim_s": rate[lab][1],
                      "speedup_steps": (rate[REFERENCE][0] / rate[lab][0]) if REFERENCE in rate else None,
-                     "speedup_wall": (rate[REFERENCE][1] / rate[lab][1]) if REFERENCE in rate else None}
+                     "speedup_wall": (rate[REFERENCE][1] / rate[lab][1]) if REFERENCE in rate and rate[lab][1] > 0 else None}
                 for lab in labels}
 
 
