@@ -364,7 +364,7 @@ def speed_table(groups, labels):
             ", ".join(str(r["steps"]) for r in rr), sps,
             "%.2fx" % (r0[0] / sps) if r0 else "-",
             ", ".join("%.1f" % (r["wall_s"] / 60) for r in rr), wps,
-            "%.2fx" % (r0[1] / wps) if r0 and np.isfinite(wps) and wps > 0 else "-"))
+            "%.2fx" % (r0[1] / wps) if r0 and np.isfinite(r0[1]) and np.isfinite(wps) and wps > 0 else "-"))
     L += ["", "Wall per simulated second: the mean over the runs on %d thread / rank (the others are "
           "listed, not averaged)." % WALL_CORES]
     if ref is None:
