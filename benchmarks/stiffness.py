@@ -162,6 +162,21 @@ def perf_cost(path, t_last, dt):
     return int(row["iter"]), float(row["wall_s"])
 
 
+def wall_at(path, t):
+    """The wall time [s] a run took to reach simulated time t (its perf log, interpolated); NaN
+    without a log or if the run ends before t."""
+    perf = os.path.splitext(path)[0] + ".perf.jsonl"
+    if not os.path.exists(perf):
+        return float("nan")
+    with open(perf) as fh:
+        rows = [json.loads(ln) for ln in fh if ln.strip()]
+    ts = np.array([r["t"] for r in rows], float)
+    ws = np.array([r["wall_s"] for r in rows], float)
+    if not ts.size or t > ts[-1] + 1e-9:
+        return float("nan")
+    return float(np.interp(t, ts, ws))
+
+
 def reaches(run, window):
     """Whether the run's frames cover the window (last frame within half an export period of t1)."""
     return run["t_last"] >= window[1] - 0.5 * (run["frame_dt"] if math.isfinite(run["frame_dt"]) else 0.0)
@@ -343,30 +358,37 @@ def ms_text(mean, sd, spec):
 
 
 def speed_table(groups, labels):
+    """The speed lines of one engine: steps (exact) and the wall time to the simulated time T
+    all its runs reach (a bed that fills the deck costs more per second later on, so runs of
+    different lengths are compared over the same first T seconds)."""
     ref = groups.get(REFERENCE)
+    T = min(r["t_last"] for lab in labels for r in groups[lab])
+    for lab in labels:
+        for r in groups[lab]:
+            r["wall_to_T"] = wall_at(r["path"], T)
     L = ["| group | G [Pa] | dt [s] | seeds | simulated [s] | threads / ranks | steps per run (exact) | "
-         "steps per simulated s | speed-up (steps) | wall [min] per run | wall per simulated s [min/s] | "
-         "speed-up (wall, indicative) |",
-         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+         "steps per simulated s | speed-up (steps) | wall [min] per run | wall to t = T [min] | "
+         "wall per simulated s to T [min/s] | speed-up (wall, indicative) |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     rate = {}
     for lab in labels:
         rr = groups[lab]
         sps = np.mean([r["steps"] / r["t_last"] for r in rr])
-        one = [r["wall_s"] / 60 / r["t_last"] for r in rr if r.get("cores", 1) == WALL_CORES and np.isfinite(r["wall_s"])]
+        one = [r["wall_to_T"] / 60 / T for r in rr if r.get("cores", 1) == WALL_CORES and np.isfinite(r["wall_to_T"])]
         rate[lab] = (sps, float(np.mean(one)) if one else float("nan"))
     for lab in labels:
         rr = groups[lab]
         sps, wps = rate[lab]
         r0 = rate.get(REFERENCE)
-        L.append("| %s | %.3g | %.3g | %s | %s | %s | %s | %.0f | %s | %s | %.2f | %s |" % (
+        L.append("| %s | %.3g | %.3g | %s | %s | %s | %s | %.0f | %s | %s | %s | %.2f | %s |" % (
             lab, rr[0]["G"], rr[0]["dt"], ",".join(str(r["seed"]) for r in rr),
             ", ".join("%.2f" % r["t_last"] for r in rr), ", ".join(str(r.get("cores", 1)) for r in rr),
             ", ".join(str(r["steps"]) for r in rr), sps,
             "%.2fx" % (r0[0] / sps) if r0 else "-",
-            ", ".join("%.1f" % (r["wall_s"] / 60) for r in rr), wps,
+            ", ".join("%.1f" % (r["wall_s"] / 60) for r in rr), ", ".join("%.1f" % (r["wall_to_T"] / 60) for r in rr), wps,
             "%.2fx" % (r0[1] / wps) if r0 and np.isfinite(r0[1]) and np.isfinite(wps) and wps > 0 else "-"))
-    L += ["", "Wall per simulated second: the mean over the runs on %d thread / rank (the others are "
-          "listed, not averaged)." % WALL_CORES]
+    L += ["", "T = %g s (the shortest run of the engine).  Wall per simulated second: the wall time to "
+          "t = T / T, the mean over the runs on %d thread / rank (the others are listed, not averaged)." % (T, WALL_CORES)]
     if ref is None:
         L.append("")
         L.append("No finished %s run: no speed-up." % REFERENCE)
