@@ -622,7 +622,7 @@ def page_sections(res, windows, notes):
             ww = e["windows"][wkey(w)]
             L += ["### %s, t = %g-%g s" % (name, w[0], w[1]), ""]
             if w[2] > 1:
-                L += ["Frame stride %d (every %d-th frame of the window)." % (w[2], w[2]), ""]
+                L += ["Frame stride %d (one frame in %d of the window)." % (w[2], w[2]), ""]
             if ww["skipped"]:
                 L += ["Not reached by: %s." % "; ".join(ww["skipped"]), ""]
             labs = ww["labels"]
