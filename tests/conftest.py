@@ -92,6 +92,19 @@ def _small_strip_run(path, n_frames=3, empty_first=False, contacts=True):
     return path, origin
 
 
+def load_benchmark(name):
+    """A script of benchmarks/ (a folder of scripts, not a package) as a module, loaded once."""
+    import importlib.util
+    import sys
+    if "bench_" + name not in sys.modules:
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        spec = importlib.util.spec_from_file_location("bench_" + name, os.path.join(root, "benchmarks", name + ".py"))
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        sys.modules["bench_" + name] = mod
+    return sys.modules["bench_" + name]
+
+
 @pytest.fixture(scope="session")
 def screenflow():
     return _screenflow

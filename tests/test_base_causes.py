@@ -1,11 +1,10 @@
 """benchmarks/base_causes.py: the single-run-against-replicas test (the statistics, on numbers
 whose answer is known)."""
 import math
-import os
-import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks"))
-import base_causes as B  # noqa: E402
+from conftest import load_benchmark
+
+B = load_benchmark("base_causes")
 
 
 def test_a_run_at_the_replicas_mean_is_not_flagged():

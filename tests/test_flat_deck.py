@@ -1,7 +1,6 @@
 """screen.surface = "flat": a deck without holes, the same plane on both engines (issue 18's
 tangential-law check).  The configuration and the geometry here; a bead on the incline on both
 real engines at the end (benchmarks/flat_deck.py measures the same)."""
-import importlib.util
 import math
 import os
 import subprocess
@@ -13,6 +12,7 @@ import pytest
 from screenlib import config as C
 from screenlib import geometry as geo
 from screenlib import scene_spec
+from conftest import load_benchmark  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STUDY = os.path.join(ROOT, "examples", "study_strip.toml")
@@ -59,10 +59,7 @@ def test_the_study_strip_deck_on_each_engine():
 
 
 def _flat_deck_bench():
-    spec = importlib.util.spec_from_file_location("flat_deck", os.path.join(ROOT, "benchmarks", "flat_deck.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("flat_deck")
 
 
 def _have_liggghts():

@@ -1,17 +1,14 @@
 """postproc.seeds (the seed-group statistics and the two-sample test of benchmarks/engine_parity.py
 compare and benchmarks/stiffness.py) on synthetic numbers whose answer is known, and the pure
 helpers of benchmarks/stiffness.py."""
-import importlib.util
 import math
-import os
 
 import numpy as np
 import pytest
 from scipy import stats as sps
 
 from postproc import seeds
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from conftest import load_benchmark  # noqa: E402
 
 
 def test_group_stats_by_hand_and_with_a_missing_value():
@@ -90,10 +87,7 @@ def test_intervals_overlap():
 
 # ------------------------------------------------------------------ benchmarks/stiffness.py
 def _stiffness():
-    spec = importlib.util.spec_from_file_location("stiffness", os.path.join(ROOT, "benchmarks", "stiffness.py"))
-    m = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(m)
-    return m
+    return load_benchmark("stiffness")
 
 
 def test_stiffness_windows_and_one_line_errors():

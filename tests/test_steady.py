@@ -9,6 +9,7 @@ import pytest
 
 from postproc import steady, testing
 from postproc.io import open_run
+from conftest import load_benchmark  # noqa: E402
 
 T = 0.5
 DT_F = 0.02                                     # export cadence of the synthetic runs [s]
@@ -216,12 +217,7 @@ def test_drift_of_a_line_and_of_noise():
 
 
 def test_engine_parity_reads_the_same_bookkeeping(tmp_path):
-    import importlib.util
-    import os
-    spec = importlib.util.spec_from_file_location(
-        "engine_parity", os.path.join(os.path.dirname(__file__), "..", "benchmarks", "engine_parity.py"))
-    ep = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ep)
+    ep = load_benchmark("engine_parity")
     p = _run(tmp_path, "ep", shear=3.0)
     with open_run(p) as run:
         a = ep.along(run, 0.0)
