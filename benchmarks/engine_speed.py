@@ -38,17 +38,17 @@ def _attrs(path):
     import shutil
     import tempfile
     import h5py
+    def read(p):
+        with h5py.File(p, "r") as f:
+            eng = f.attrs.get("engine", "yade")
+            return (eng.decode() if isinstance(eng, bytes) else str(eng)), json.loads(f.attrs["config"])
     try:
-        f = h5py.File(path, "r")
+        return read(path)
     except OSError:
-        tmp = tempfile.mkdtemp()
-        cp = os.path.join(tmp, "copy.h5")
-        shutil.copy(path, cp)
-        f = h5py.File(cp, "r")
-    with f:
-        eng = f.attrs.get("engine", "yade")
-        eng = eng.decode() if isinstance(eng, bytes) else str(eng)
-        return eng, json.loads(f.attrs["config"])
+        with tempfile.TemporaryDirectory() as tmp:
+            cp = os.path.join(tmp, "copy.h5")
+            shutil.copy(path, cp)
+            return read(cp)
 
 
 def wall_at(rows, t):
