@@ -1,15 +1,16 @@
 #!/usr/bin/env bash
 # One-command set-up on a fresh Debian machine (idempotent: a second run takes seconds).
 #  1. Debian packages: yade (on /usr/bin/python3), liggghts + libliggghts3 (the fast engine) + openmpi-bin (its --ranks N), python3-h5py, EGL/Mesa for off-screen pyvista
-#     (SCREENFLOW_PARAVIEW=1 ./setup.sh adds ParaView and Xvfb for the real-client test)
+#     and ParaView (pvbatch) + Xvfb, for the real-client test of the VTK/XDMF outputs (SCREENFLOW_PARAVIEW=0 skips them)
 #  2. .venv from the default python3 with the project (editable) + test extras, pinned by
 #     constraints.txt so a fresh machine gets what was tested.
 set -euo pipefail
 cd "$(dirname "$0")"
 
 APT_PKGS=(yade liggghts libliggghts3 openmpi-bin python3-h5py python3-numpy libegl1 libgl1 libgl1-mesa-dri libosmesa6 libxrender1)
-# SCREENFLOW_PARAVIEW=1: also ParaView (pvbatch) + Xvfb, for tests/test_paraview.py (~300 MB)
-if [ "${SCREENFLOW_PARAVIEW:-0}" = "1" ]; then APT_PKGS+=(paraview python3-paraview xvfb xauth); fi
+# ParaView (pvbatch) + Xvfb for tests/test_paraview.py (~300 MB, ~75 s here; its tests ~1 min):
+# the outputs meant for ParaView are opened by ParaView.  SCREENFLOW_PARAVIEW=0 leaves it out (those tests then skip, saying why).
+if [ "${SCREENFLOW_PARAVIEW:-1}" = "1" ]; then APT_PKGS+=(paraview python3-paraview xvfb xauth); fi
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 

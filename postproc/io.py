@@ -1,6 +1,6 @@
 """Reading run files (HDF5 contract of screenlib/schema.py) lazily, frame by frame.
 
-    run = open_run("run.h5")                   # validated; refuses a broken file, naming the problem
+    run = open_run("run.h5")                   # checked; refuses a broken file, naming the problem (a frame's tables: when it is read)
     run.config, run.species, run.gravity, run.screen_origin, run.screen_axes, run.cell
     for fr in run.frames(t0=1.0, t1=2.0):      # lazy: one frame in memory at a time
         s = fr.to_screen()                     # x down-slope, y across, z normal (depth)
@@ -105,7 +105,9 @@ class Run:
         except schema.SchemaError as e:
             raise schema.SchemaError("%s: %s" % (self.path, e)) from None
         try:   # one handle for checking and reading: a file being written changes between opens
-            info = schema.validate_open(self._f, self.cut, allow_incomplete_last=True)
+            # the header, the passage log and each frame's marks now; each frame's tables when
+            # it is read (frame()): a long run opens in a fraction of a full validate()
+            info = schema.validate_open(self._f, self.cut, allow_incomplete_last=True, tables=False)
             self._load(info)
         except Exception as e:                 # noqa: BLE001
             self._f.close()
@@ -155,7 +157,7 @@ class Run:
                               " (t = %.6g s)" % info["last_time"] if names else ""),
                           RuntimeWarning, stacklevel=4)
         self._names = names
-        self.times = np.array([self._f["frames"][n].attrs["time"] for n in names], float)
+        self.times = np.array(info["times"][:len(names)], float)
 
     @property
     def run_config(self):
@@ -195,14 +197,18 @@ class Run:
         if not -n <= i < n:
             raise IndexError("frame index %d out of range (%d complete frames)" % (i, n))
         i = i % n
+        where = "frames/%s" % self._names[i]
         try:
             g = self._f["frames"][self._names[i]]
-            part = _read_datasets(g["particles"], schema.PARTICLE_FIELDS)
-            cont = _read_datasets(g["contacts"], schema.CONTACT_FIELDS)
-            scr = _read_datasets(g["screen"], schema.SCREEN_FIELDS)
+            tables = {grp: _read_datasets(g[grp], [k for k in fields if k in g[grp]])
+                      for grp, fields in schema.FRAME_TABLES}
         except (OSError, KeyError, RuntimeError, ValueError) as e:   # damaged, or changed under us
-            raise schema.SchemaError("%s: frames/%s: unreadable (%s)" % (
-                self.path, self._names[i], e)) from None
+            raise schema.SchemaError("%s: %s: unreadable (%s)" % (self.path, where, e)) from None
+        try:   # the contract on what was read (open_run checked the frame's marks only)
+            schema.check_frame_tables(where, tables, len(self.species["radius"]))
+        except schema.SchemaError as e:
+            raise schema.SchemaError("%s: %s" % (self.path, e)) from None
+        part, cont, scr = tables["particles"], tables["contacts"], tables["screen"]
         return Frame(float(g.attrs["time"]), int(g.attrs["iteration"]), part, cont, scr, index=i,
                      screen_origin=self.screen_origin, screen_axes=self.screen_axes,
                      cell=self.cell, gravity=self.gravity)

@@ -386,15 +386,23 @@ def validate(path, allow_incomplete_last=False, details=False):
         f.close()
     if not details:
         info = {k: info[k] for k in ("n_frames", "n_passage", "status", "incomplete")}
+    else:
+        info.pop("times")
     return info
 
 
-def validate_open(f, cut=None, allow_incomplete_last=False):
+def validate_open(f, cut=None, allow_incomplete_last=False, tables=True):
     """validate() on a file already opened by open_readonly (f, cut): a reader that checks and
     then reads through the same handle sees one state of a file that is being written.
-    Returns the detailed summary."""
+    Returns the detailed summary (with "times": the complete frames' times).
+
+    tables=False checks everything but the frames' particle and contact tables (their
+    datasets' shapes, dtypes, finiteness, species range): the header, the passage log and each
+    frame's marks (complete, time increasing, groups present, not in the lost part of a cut
+    file).  A reader that checks each frame's tables when it reads them (check_frame_tables)
+    then opens a long run in a fraction of the time (1002 frames: ~0.3 s instead of ~5 s)."""
     try:
-        return _validate(f, cut, allow_incomplete_last)
+        return _validate(f, cut, allow_incomplete_last, tables)
     except SchemaError:
         raise
     except Exception as e:                     # noqa: BLE001 - damaged or foreign HDF5 content
@@ -417,7 +425,7 @@ def _root_status(f, cut):
     return st.decode() if isinstance(st, bytes) else str(st)
 
 
-def _validate(f, cut, allow_incomplete_last):
+def _validate(f, cut, allow_incomplete_last, tables=True):
     for k, shp in ROOT_ATTRS.items():
         if k == "status":
             status = _root_status(f, cut)
@@ -458,12 +466,13 @@ def _validate(f, cut, allow_incomplete_last):
     lost = []
     last_time = -np.inf
     last_name = None
+    times = []
     for i, name in enumerate(names):
         where = "frames/%s" % name
         if len(name) != FRAME_DIGITS or not name.isdigit():
             raise SchemaError("%s: frame names must be %d digits" % (where, FRAME_DIGITS))
         try:
-            problem = _check_frame(f, name, ns, last_time, cut)
+            problem = _check_frame(f, name, ns, last_time, cut, tables)
         except SchemaError:
             raise
         except Exception as e:             # noqa: BLE001 - damaged HDF5 objects
@@ -471,6 +480,7 @@ def _validate(f, cut, allow_incomplete_last):
         if problem is None:
             last_time = f["frames"][name].attrs["time"]
             last_name = name
+            times.append(float(last_time))
             continue
         # a damaged frame: acceptable only as the tail of a killed or cut run
         tail = cut is not None or i == len(names) - 1
@@ -502,7 +512,7 @@ def _validate(f, cut, allow_incomplete_last):
             "passage_lost": n_stored - npass,
             "status": status, "incomplete": incomplete, "lost_frames": lost,
             "last_complete": last_name, "last_time": float(last_time) if last_name else None,
-            "cut": cut}
+            "cut": cut, "times": times}
 
 
 def _intact_rows(d, real_size):
@@ -531,9 +541,13 @@ def _cut_words(cut):
     return "" if cut is None else " (the file is cut short: %d of %d bytes)" % cut
 
 
-def _check_frame(f, name, ns, last_time, cut):
+FRAME_TABLES = (("particles", PARTICLE_FIELDS), ("contacts", CONTACT_FIELDS), ("screen", SCREEN_FIELDS))
+
+
+def _check_frame(f, name, ns, last_time, cut, tables=True):
     """None if frame `name` is complete and conforms; a short reason if it is damaged (killed
-    or cut while written); raises SchemaError for a frame that violates the contract."""
+    or cut while written); raises SchemaError for a frame that violates the contract.
+    tables=False: the marks only (complete, time, groups, the lost part of a cut file)."""
     where = "frames/%s" % name
     g = f["frames"][name]
     if not g.attrs.get("complete", 0):
@@ -544,17 +558,30 @@ def _check_frame(f, name, ns, last_time, cut):
     if not g.attrs["time"] > last_time:
         raise SchemaError("%s: time %g does not increase (previous %g)" % (
             where, g.attrs["time"], last_time))
-    for grp, fields in (("particles", PARTICLE_FIELDS), ("contacts", CONTACT_FIELDS),
-                        ("screen", SCREEN_FIELDS)):
+    read = {}
+    for grp, fields in FRAME_TABLES:
         if grp not in g:
             raise SchemaError("%s/%s is missing" % (where, grp))
+        if cut is None and not tables:
+            continue                     # the marks only: the subgroup's own header is not read
         sub = g[grp]
         if cut is not None:
             for k in fields:
                 if k in sub and _storage_end(sub[k]) > cut[0]:
                     return "%s/%s lies in the lost part of the file" % (grp, k)
-        present = set(sub)
-        table = {k: read_whole(sub, k) for k in fields if k in present}
+        if tables:
+            present = set(sub)
+            read[grp] = {k: read_whole(sub, k) for k in fields if k in present}
+    if tables:
+        check_frame_tables(where, read, ns)
+    return None
+
+
+def check_frame_tables(where, tables, ns):
+    """Check one frame's tables {"particles": {...}, "contacts": {...}, "screen": {...}} (the
+    arrays as read) against the contract; raises SchemaError naming `where` and the dataset."""
+    for grp, fields in FRAME_TABLES:
+        table = tables[grp]
         if grp == "screen":
             for k in fields:
                 if k not in table:
@@ -568,7 +595,6 @@ def _check_frame(f, name, ns, last_time, cut):
             sp = table["species"]
             if sp.min() < 0 or sp.max() >= ns:
                 raise SchemaError("%s/particles/species: index out of range 0..%d" % (where, ns - 1))
-    return None
 
 
 def read_whole(group, name):

@@ -2,7 +2,7 @@
 own readers under pvbatch (tests/paraview_check.py), array names, component names and ranges
 checked, a Calculator on component names, one frame rendered.  Skipped (reason shown) where
 ParaView is absent: `apt-get install paraview python3-paraview xvfb xauth`, or
-SCREENFLOW_PARAVIEW=1 ./setup.sh."""
+./setup.sh (unless SCREENFLOW_PARAVIEW=0)."""
 import json
 import os
 import shutil
@@ -20,7 +20,7 @@ XVFB = shutil.which("xvfb-run")
 pytestmark = [pytest.mark.timeout(900), pytest.mark.skipif(
     PVBATCH is None or (XVFB is None and not os.environ.get("DISPLAY")),
     reason="ParaView's pvbatch (and xvfb-run, without a display) not installed: "
-           "apt-get install paraview python3-paraview xvfb xauth, or SCREENFLOW_PARAVIEW=1 ./setup.sh")]
+           "apt-get install paraview python3-paraview xvfb xauth, or ./setup.sh without SCREENFLOW_PARAVIEW=0")]
 
 
 @pytest.fixture(scope="module")

@@ -446,9 +446,38 @@ def test_hdf5_written_by_someone_else(tmp_path, damage, words, screenflow):
             elif damage == "dtype":
                 del f["frames/000001/particles/pos"]
                 f["frames/000001/particles/pos"] = np.array([[b"a", b"b", b"c"]] * 300)
-    with pytest.raises(schema.SchemaError, match=re.escape(words)):
-        pio.open_run(path)
+    if damage in ("dataset", "dtype"):
+        # a frame's tables are checked when the frame is read (open_run checks the header and
+        # each frame's marks: a long run opens in a fraction of a full validate)
+        with pio.open_run(path) as run, pytest.raises(schema.SchemaError, match=re.escape(words)):
+            for i in range(run.n_frames):
+                run.frame(i)
+        one_clean_error(screenflow("post", "profile", path, "--out", tmp_path / "cg", "--t0", "0",
+                                   "--width", "2e-3"), words)
+        assert not (tmp_path / "cg").exists() or not any((tmp_path / "cg").iterdir())
+    else:
+        with pytest.raises(schema.SchemaError, match=re.escape(words)):
+            pio.open_run(path)
     one_clean_error(screenflow("validate", path), "INVALID", words, code=1)
+
+
+def test_open_run_checks_marks_but_reads_tables_lazily(tmp_path):
+    """open_run refuses a frame whose marks break the contract (time not increasing) at once,
+    and a frame whose tables do only when that frame is read; the other frames stay readable."""
+    path = make_run(tmp_path / "r.h5")
+    with h5py.File(path, "a") as f:
+        f["frames/000002"].attrs["time"] = 0.0
+    with pytest.raises(schema.SchemaError, match="does not increase"):
+        pio.open_run(path)
+    path = make_run(tmp_path / "s.h5")
+    with h5py.File(path, "a") as f:
+        del f["frames/000001/contacts/force"]
+    with pio.open_run(path) as run:
+        n = run.n_frames
+        assert n >= 3 and len(run.times) == n and np.all(np.diff(run.times) > 0)
+        run.frame(0), run.frame(n - 1)
+        with pytest.raises(schema.SchemaError, match="s.h5: frames/000001/contacts: missing dataset 'force'"):
+            run.frame(1)
 
 
 # ================================================================ 3 (docs) / 4. start-up checks
