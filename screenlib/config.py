@@ -69,6 +69,7 @@ class MaterialConfig:
     friction_pp: float = 0.545
     friction_ps: float = 0.5
     rolling_friction: float = 0.01          # mindlin: YADE's eta; cdt: EDEM's mu_r (all pairs)
+    rolling_friction_ps: float = -1.0       # particle-screen pair alone; < 0: rolling_friction (LIGGGHTS only)
     rolling_stiffness: float = 1e-4         # YADE's krot (large values are unstable); mindlin only
     rolling_model: str = "mindlin"          # mindlin | cdt, see ROLLING_MODELS and docs/scene.md
     rolling_every_steps: int = 10           # cdt only: steps between torque updates
@@ -240,6 +241,12 @@ def _coerce(key, value, default):
     raise ConfigError("%s: unsupported type" % key)
 
 
+def rolling_pairs(m):
+    """(particle-particle, particle-screen) rolling friction of a MaterialConfig
+    (rolling_friction_ps < 0: the one rolling_friction for both)."""
+    return m.rolling_friction, (m.rolling_friction if m.rolling_friction_ps < 0 else m.rolling_friction_ps)
+
+
 def from_dict(d, base: Optional[RunConfig] = None, validate_now=True) -> RunConfig:
     """Build a RunConfig from a nested dict (TOML layout); unknown keys are refused."""
     cfg = base if base is not None else RunConfig()
@@ -389,6 +396,10 @@ def validate(cfg: RunConfig):
         _need(0 < getattr(m, k) <= 1, "material." + k, getattr(m, k), "0 < e <= 1")
     for k in ("friction_pp", "friction_ps", "rolling_friction", "rolling_stiffness"):
         _need(getattr(m, k) >= 0, "material." + k, getattr(m, k), ">= 0")
+    _need(m.rolling_friction_ps < 0 or m.rolling_friction_ps == m.rolling_friction or cfg.engine == "liggghts",
+          "material.rolling_friction_ps", m.rolling_friction_ps,
+          "< 0 (= material.rolling_friction) with engine = \"yade\" (YADE's rolling friction is one value "
+          "for all pairs; a per-pair value needs engine = \"liggghts\")")
     _need(m.rolling_model in ROLLING_MODELS, "material.rolling_model", m.rolling_model,
           "one of " + ", ".join(ROLLING_MODELS))
     _need(1 <= m.rolling_every_steps <= 1000, "material.rolling_every_steps",

@@ -216,3 +216,20 @@ def test_ranks_follow_the_cores_of_the_run_unless_set(project_root, sets, ranks)
 def test_yade_refuses_mpi_ranks(project_root):
     with pytest.raises(C.ConfigError, match="time.ranks"):
         C.resolve(project_root + "/examples/full_screen.toml", ("ranks=2",))
+
+
+def test_rolling_friction_per_pair_is_liggghts_only():
+    """The deck pair's own rolling friction (issue 19): the LIGGGHTS input carries it per type
+    pair (1-1 particle, 1-2 / 2-1 / 2-2 screen); YADE, whose eta is one value, refuses it."""
+    from screenlib.liggghts import session as S
+    cfg = C.from_flat({"engine": "liggghts", "rolling_friction": "0.01", "rolling_friction_ps": "0.1"})
+    assert C.rolling_pairs(cfg.material) == (0.01, 0.1)
+    line = [ln for ln in S.material_lines(cfg, 1e-5) if "coefficientRollingFriction" in ln][0]
+    assert line.split()[-4:] == ["0.01", "0.1", "0.1", "0.1"]
+    # no bulk rolling friction, the deck's alone: the model still carries the rolling keyword
+    cfg = C.from_flat({"engine": "liggghts", "rolling_friction": "0", "rolling_friction_ps": "0.1"})
+    assert "rolling_friction epsd2" in S.contact_model(cfg)
+    assert C.rolling_pairs(C.from_flat({}).material) == (0.01, 0.01)     # default: one value
+    with pytest.raises(C.ConfigError, match="material.rolling_friction_ps = 0.1.*liggghts"):
+        C.from_flat({"rolling_friction_ps": "0.1"})
+    C.from_flat({"rolling_friction_ps": "0.01"})          # the same value is no per-pair value

@@ -44,6 +44,7 @@ import time
 
 import numpy as np
 
+from .. import config as C
 from .. import geometry as geo
 from .. import schema
 from .. import timestep as ts
@@ -63,7 +64,7 @@ def contact_model(cfg):
     tangential history; rolling resistance: cdt = EDEM's, epsd2 for YADE's Mindlin moment)."""
     m = cfg.material
     roll = ""
-    if m.rolling_friction > 0:
+    if max(C.rolling_pairs(m)) > 0:
         roll = " rolling_friction " + ("cdt" if m.rolling_model == "cdt" else "epsd2")
     return "model hertz tangential history" + roll
 
@@ -90,9 +91,10 @@ def material_lines(cfg, dt):
                m.restitution_pp, m.restitution_ps, m.restitution_ps, m.restitution_ps),
            "fix m4 all property/global coefficientFriction peratomtypepair 2 %r %r %r %r" % (
                m.friction_pp, m.friction_ps, m.friction_ps, m.friction_ps)]
-    if m.rolling_friction > 0:
-        r = m.rolling_friction
-        out.append("fix m5 all property/global coefficientRollingFriction peratomtypepair 2 %r %r %r %r" % (r, r, r, r))
+    rpp, rps = C.rolling_pairs(m)
+    if max(rpp, rps) > 0:      # types 1-1, 1-2, 2-1, 2-2 (the screen never touches itself)
+        out.append("fix m5 all property/global coefficientRollingFriction peratomtypepair 2 %r %r %r %r" % (
+            rpp, rps, rps, rps))
     out += ["pair_style gran %s%s" % (contact_model(cfg), model_settings(cfg)), "pair_coeff * *",
             "timestep %r" % dt]
     return out
