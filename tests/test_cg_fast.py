@@ -187,3 +187,60 @@ def test_workers_from_environment_and_threads_agree(frame, monkeypatch):
     a = CoarseGrainer(3e-3, 3.0, workers=1).compute(P, C, pts).fields
     b = CoarseGrainer(3e-3, 3.0, workers=2).compute(P, C, pts).fields
     assert_same(b, a, 1e-12)
+
+
+@pytest.mark.parametrize("D", [2, 3])
+def test_tap_sums_equal_the_banded_contraction(D, monkeypatch):
+    """grid_sum's two paths give the same sums to rounding, forced each way (TAPS_LIMIT): sources
+    reaching few grid points summed tap by tap, and the banded BLAS contraction; with gradient
+    columns, two groups, shared weights (widx / wscale), sources acting on single grid lines
+    (support of zero width, the split rule's) and sources whose support misses the grid."""
+    from postproc.cg import GaussianKernel, separable
+    rng = np.random.default_rng(7 + D)
+    k = GaussianKernel(2e-3, 3.0)
+    L = np.array([0.05, 0.02, 0.03])[:D]
+    coords = [np.arange(0.0, l, 3.1e-3) + 1e-4 * (j + 1) for j, l in enumerate(L)]
+    K = 800
+    x = rng.uniform(-0.3, 1.3, (K, D)) * L
+    lo, hi = x - k.reach, x + k.reach
+    line = rng.random(K) < 0.2                       # on one grid line of axis 0
+    j0 = rng.integers(0, coords[0].size, K)
+    lo[line, 0] = hi[line, 0] = coords[0][j0[line]]
+    W = rng.normal(size=(50, 5))
+    widx, wscale = rng.integers(0, 50, K), rng.uniform(0.5, 2.0, K)
+    g = rng.integers(0, 2, K)
+    args = (k, coords, x, lo, hi, W, g, 2, [0, 3])
+    monkeypatch.setitem(separable.TAPS_LIMIT, D, float("inf"))
+    taps = separable.grid_sum(*args, widx=widx, wscale=wscale)
+    monkeypatch.setitem(separable.TAPS_LIMIT, D, -1.0)
+    blas = separable.grid_sum(*args, widx=widx, wscale=wscale)
+    assert taps.shape == blas.shape == (int(np.prod([u.size for u in coords])), 2, 5 + 2 * D)
+    assert np.abs(blas).max() > 0
+    assert rel(taps, blas) < 1e-12
+
+
+@pytest.mark.parametrize("D", [2, 3])
+def test_pair_by_pair_equals_dense_blocks(D):
+    """block_sum's two paths (pair by pair where the sources are sparse, dense kernel blocks
+    else; forced by pairs_max) give the same kernel sums at the particles, with the particles'
+    periodic images as extra sources (self_sources) and without them; both against a direct
+    sum of the cube-cut kernel."""
+    from postproc.cg import GaussianKernel
+    from postproc.cg.separable import block_sum
+    rng = np.random.default_rng(11 + D)
+    k = GaussianKernel(2e-3, 3.0)
+    M = 300
+    t = rng.uniform(0, 1, (M, D)) * np.array([0.04, 0.01, 0.02])[:D]
+    img = t[t[:, 1] < k.reach] + np.eye(D)[1] * 0.01       # images across a periodic y = 0.01
+    x = np.concatenate([t, img])
+    W = rng.normal(size=(x.shape[0], 4))
+    g = rng.integers(0, 2, x.shape[0])
+    d = t[:, None, :] - x[None, :, :]
+    psi = k.norm1d ** D * np.exp(-0.5 * (d * d).sum(-1) / k.width ** 2) * (np.abs(d) <= k.reach).all(-1)
+    direct = np.stack([psi @ (W * (g == s)[:, None]) for s in (0, 1)], 1)
+    for ns in (0, M):
+        pairs = block_sum(k, t, x, W, g, 2, self_sources=ns, pairs_max=float("inf"))
+        dense = block_sum(k, t, x, W, g, 2, self_sources=ns, pairs_max=-1)
+        assert rel(pairs, direct) < 1e-12 and rel(dense, direct) < 1e-12
+    with pytest.raises(ValueError, match="self_sources"):
+        block_sum(k, t, x, W, g, 2, self_sources=5)

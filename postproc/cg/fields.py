@@ -803,7 +803,8 @@ class CoarseGrainer(Compute):
         """sum_s mv_s A_s psi_D(kept coords) at every particle (N, G, F): the view's own kernel
         (kept coordinates, window factors A of the averaged ones; eq. 3.4 and 3.10) at the
         particles' positions.  pairs engine: the reference; one kept axis: separable.gauss_sum_1d
-        (exact, O(N)); two: dense blocks with the averaged coordinate set to zero."""
+        (exact, O(N)); two: separable.block_sum in the kept coordinates (pair by pair where the
+        particles are sparse on the kernel's scale, else dense blocks)."""
         k = self.kernel
         ax = list(self.axes)
         N, F = pos.shape[0], mv.shape[1]
@@ -811,18 +812,19 @@ class CoarseGrainer(Compute):
             cells = CellList(np.ascontiguousarray(pos[:, ax]), k.reach / 2)
             return self._point_sources(cells, xp, mv, gp, G, label="velocity at particles")
         A = self._avg_factor(xp)
-        keep = A > 0
-        x, g, Wv = xp[keep], gp[keep], mv[keep] * A[keep, None]
         if len(ax) == 1:                 # every constituent in one pass: its own columns
+            keep = A > 0
+            x, g, Wv = xp[keep], gp[keep], mv[keep] * A[keep, None]
             Wg = np.zeros((Wv.shape[0], G * F))
             Wg[np.arange(Wv.shape[0])[:, None], g[:, None] * F + np.arange(F)] = Wv
             return gauss_sum_1d(k, pos[:, ax[0]], x[:, ax[0]], Wg).reshape(N, G, F)
-        t3, x3 = pos.copy(), x.copy()
-        for a in self.avg:
-            t3[:, a] = 0.0
-            x3[:, a] = 0.0
-        # block_sum's 3D kernel has the factor norm1d along the zeroed axis: take it out
-        return block_sum(k, t3, x3, Wv, g, G, workers=self.workers) / k.norm1d ** len(self.avg)
+        # the particles themselves first (their weight 0 outside the window), then the images
+        # that reach the window: block_sum's self_sources
+        keep = A > 0
+        keep[:N] = True
+        x = np.ascontiguousarray(xp[keep][:, ax])
+        return block_sum(k, np.ascontiguousarray(pos[:, ax]), x, mv[keep] * A[keep, None], gp[keep], G,
+                         workers=self.workers, self_sources=N)
 
     # -- separable grid path (separable.py) ----------------------------------------------
     def _grid_point_sources(self, rect, x, W, group, G, grad_cols=None):

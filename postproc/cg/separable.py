@@ -26,9 +26,18 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from .engine import CellList, _expand
+from .engine import CellList, _chunks, _expand
 
 _BLAS_LOCK = threading.Lock()
+# grid_sum: tap by tap (_grid_taps) where n sqrt(P) <= TAPS_LIMIT[D], with P the grid points a
+# source reaches (its taps per axis multiplied) and n = K P / M the sources in reach of a grid
+# point on average; else the banded BLAS contraction.  The crossover measured on 2 vCPUs
+# (random sources, 24 weights + 4 gradients, h = 0.5..3 w; docs/cg-performance.md): the tap
+# sums win by 1.5-6x below it, lose by up to 3x far above it
+TAPS_LIMIT = {2: 1000.0, 3: 2000.0}
+# block_sum: sources with at most this many candidates per target (mean, cell list of side c/2)
+# are summed pair by pair, denser ones as BLAS kernel blocks (crossover: docs/cg-performance.md)
+PAIRS_MAX = 100
 
 
 def _openblas():
@@ -154,6 +163,9 @@ def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=
     if D == 1:
         return _grid1(k, coords[0], x[:, 0], lo[:, 0], hi[:, 0], jlo[:, 0], jhi[:, 0], weights, F,
                       group, G, gc)
+    P = float(np.prod([int((jhi[:, j] - jlo[:, j]).max()) for j in range(D)]))
+    if x.shape[0] * P / M * math.sqrt(P) <= TAPS_LIMIT.get(D, 0.0):
+        return _grid_taps(k, coords, x, jlo, jhi, weights(np.arange(x.shape[0])), group, G, gc)
     # roles: loop axis (most points), rows (fewest, or a dummy axis in 2D), columns
     order = sorted(range(D), key=lambda j: -n[j])
     if loop_axis is not None:            # e.g. sources acting on single planes of that axis
@@ -253,6 +265,76 @@ def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=
         perm = {L: 1, R: 2, C: 4}
         arr = np.transpose(out, (perm[0], perm[1], perm[2], 0, 3))
     return np.ascontiguousarray(arr).reshape(M, G, nout)
+
+
+def _grid_taps(k, coords, x, jlo, jhi, Wt, group, G, gc, max_entries=32_768):
+    """grid_sum for sources that each reach few grid points (a grid spacing comparable with the
+    kernel's reach): per source and axis its taps, the grid indices jlo..jhi-1 in its support
+    (at most T_j), the 1D factors g(u - x) on them (and g' for the gradients), their outer
+    product the source's weight at each of its prod T_j points (eq. 3.4, separable), summed
+    per output column by np.bincount.  The sources sorted by their first grid point, in chunks
+    of at most max_entries (source, point) entries, each chunk's sums into the compact range of
+    rows it touches (cache-sized: measured fastest).  The same sums as the banded BLAS
+    contraction, whose loops over grid lines cost more than they save here."""
+    D = len(coords)
+    n = [u.size for u in coords]
+    K, F = Wt.shape
+    ng = len(gc)
+    nout = F + D * ng
+    M = int(np.prod(n))
+    T = [int((jhi[:, j] - jlo[:, j]).max()) for j in range(D)]
+    P = int(np.prod(T))
+    N1, w2 = k.norm1d, k.width ** 2
+    order = np.argsort(np.ravel_multi_index(jlo.T, n), kind="stable")
+    x, jlo, jhi, group = x[order], jlo[order], jhi[order], group[order]
+    WT = np.ascontiguousarray(Wt[order].T)
+    out = np.zeros((nout, M * G))
+    step = max(1, max_entries // P)
+    for a in range(0, K, step):
+        b = min(K, a + step)
+        fac, dfac, lin = [], [], None
+        for j in range(D):
+            jj = jlo[a:b, j, None] + np.arange(T[j])
+            valid = jj < jhi[a:b, j, None]                   # lo <= u <= hi (searchsorted)
+            jj = np.minimum(jj, n[j] - 1)
+            d = coords[j][jj] - x[a:b, j, None]
+            E = np.exp(d * d * (-0.5 / w2))
+            E *= N1
+            E *= valid
+            fac.append(E)
+            if ng:
+                dfac.append(d * E * (-1.0 / w2))
+            lin = jj if lin is None else (lin[:, :, None] * n[j] + jj[:, None, :]).reshape(b - a, -1)
+
+        def outer(fs):
+            v = fs[0]
+            for f_ in fs[1:]:
+                v = (v[:, :, None] * f_[:, None, :]).reshape(b - a, -1)
+            return v
+        V = outer(fac)
+        rows = lin * G + group[a:b, None]
+        r0, r1 = int(rows.min()), int(rows.max()) + 1
+        rows -= r0
+        nz = V != 0
+        dense = nz.mean() > 0.75                 # few empty taps: all kept, else compressed
+        if dense:
+            src, rows, v = None, rows.ravel(), V.ravel()
+        else:
+            src = np.nonzero(nz)[0]
+            rows, v = rows[nz], V[nz]
+        blk = out[:, r0:r1]
+
+        def add(col, Vf, vf, f):
+            wf = (Vf * WT[f, a:b, None]).ravel() if src is None else vf * WT[f, a:b][src]
+            blk[col] += np.bincount(rows, weights=wf, minlength=r1 - r0)
+        for f in range(F):
+            add(f, V, v, f)
+        for j in range(D if ng else 0):                  # d/du_j: g' in axis j
+            Vj = outer(fac[:j] + [dfac[j]] + fac[j + 1:])
+            vj = None if src is None else Vj[nz]
+            for i, f in enumerate(gc):
+                add(F + j * ng + i, Vj, vj, f)
+    return np.ascontiguousarray(out.T).reshape(M, G, nout)
 
 
 def _grid1(k, u, x, lo, hi, jlo, jhi, weights, F, group, G, gc, chunk=2048):
@@ -483,28 +565,78 @@ def _sym_sum(k, p, WG, workers):
     return res
 
 
-def block_sum(k, targets, x, W, group, G, workers=1, block=0.4, self_sources=0):
-    """out[t, g, :] = sum over sources s of group g of W_s psi(targets_t - x_s), 3D, exact
-    (eq. 3.4): the first self_sources sources may be the targets themselves (same order; their
-    pairs are evaluated once, _sym_sum); the others by blocks of targets (side block * c)
-    against their candidate sources from a cell list, dense kernel (targets x candidates) @ W."""
-    M = targets.shape[0]
+def pair_sum(k, targets, src, W, group, G, counts, max_pairs=1_048_576):
+    """out[t, g, :] = sum over sources s of group g of W_s psi(targets_t - x_s) (eq. 3.4, the
+    cube cut, any number of coordinates D), pair by pair: src is a CellList over the sources
+    x (K, D) and counts (M,) its candidate counts of each target's box t -+ c; the candidates
+    in chunks of at most max_pairs, their kernel values summed per column by np.bincount."""
+    M, D = targets.shape
+    F = W.shape[1]
+    out = np.zeros((F, M * G))
+    c = k.reach
+    xs = src.sorted_points
+    WsT = np.ascontiguousarray(W[src.order].T)
+    gs = np.asarray(group, np.int64)[src.order]
+    blo, bhi = targets - c, targets + c
+    sc = -0.5 / k.width ** 2
+    N = k.norm1d ** D
+    for a, b in _chunks(counts, max_pairs):
+        ti, start, end = src._columns(blo[a:b], bhi[a:b])
+        own, off = _expand(end - start)
+        j = start[own] + off
+        ti = ti[own] + a
+        q = ok = None
+        for ax in range(D):
+            d = targets[ti, ax] - xs[j, ax]
+            m = np.abs(d) <= c
+            ok = m if ok is None else ok & m
+            d *= d
+            q = d if q is None else q + d
+        ti, j = ti[ok], j[ok]
+        E = np.exp(q[ok] * sc)
+        E *= N
+        rows = ti * G + gs[j]
+        for f in range(F):
+            out[f] += np.bincount(rows, weights=E * WsT[f][j], minlength=M * G)
+    return np.ascontiguousarray(out.T).reshape(M, G, F)
+
+
+def block_sum(k, targets, x, W, group, G, workers=1, block=0.4, self_sources=0, pairs_max=PAIRS_MAX):
+    """out[t, g, :] = sum over sources s of group g of W_s psi(targets_t - x_s), exact (eq. 3.4),
+    targets (M, D) and sources x (K, D) in D = 1..3 coordinates.  Where the sources are sparse
+    (at most pairs_max candidates per target on average in a cell list of side c/2; None:
+    never): pair by
+    pair (pair_sum).  Else as dense (targets x candidates) kernel blocks @ W, in 3D (a
+    coordinate not given is 0 for all, its factor norm1d taken out): self_sources = M says that
+    the first M sources are the targets themselves (same order) and the rest their periodic
+    images: then every pair of the sources is evaluated once (_sym_sum over all sources, the
+    images' own sums discarded); with self_sources = 0, blocks of targets (side block * c)
+    against their candidate sources from a cell list."""
+    M, D = targets.shape
     F = W.shape[1]
     out = np.zeros((M, G, F))
     if M == 0 or x.shape[0] == 0:
         return out
+    ns = int(self_sources)
+    if ns not in (0, M):
+        raise ValueError("self_sources: 0 or the number of targets (%d), got %d" % (M, ns))
+    c = k.reach
+    if pairs_max is not None:
+        cells = CellList(x, c / 2)
+        counts = cells.count(targets - c, targets + c)
+        if counts.mean() <= pairs_max:
+            return pair_sum(k, targets, cells, W, group, G, counts)
+    if D < 3:                            # dense blocks are 3D: the missing coordinates 0
+        pad = lambda a: np.column_stack([a, np.zeros((a.shape[0], 3 - D))])   # noqa: E731
+        return block_sum(k, pad(targets), pad(x), W, group, G, workers, block, ns,
+                         pairs_max=None) / k.norm1d ** (3 - D)
     WG = np.zeros((x.shape[0], G * F))
     for g in range(G):
         s = group == g
         WG[s, g * F:(g + 1) * F] = W[s]
-    res = np.zeros((M, G * F))
-    ns = int(self_sources)
     if ns:
-        res += _sym_sum(k, targets, WG[:ns], workers)
-        x, WG = x[ns:], WG[ns:]
-        if x.shape[0] == 0:
-            return res.reshape(M, G, F)
-    c = k.reach
+        return _sym_sum(k, x, WG, workers)[:M].reshape(M, G, F)
+    res = np.zeros((M, G * F))
     c2 = c * c
     sc = -0.5 / k.width ** 2
     N3 = k.norm1d ** 3
