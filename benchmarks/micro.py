@@ -8,6 +8,10 @@ and xarray's asv_bench: a setup that is not timed, a run that is).
 Cases (synthetic inputs from postproc.testing; one thread, BLAS single-threaded):
     gauss_sum_1d   separable.gauss_sum_1d: 20 000 sources, 4 weights, 2 000 scattered targets
     grid_sum       separable.grid_sum: 5 000 point sources, 4 weights, a 60 x 40 x-z grid
+    grid_taps      separable.grid_sum on a coarse grid (h = 2w: the tap sums): 2 500 sources in a
+                   0.48 x 0.0225 x 0.03 m strip, 24 weights + 4 gradients, two groups, 120 x 6 x 8
+    pair_sum       separable.block_sum at 2 500 particles of that strip with their periodic images
+                   in y (the CG velocity at the particles, pair by pair), 4 weights, two groups
     profile        DepthProfile of 100 depths over a 3 000-bead frame with contacts (every field)
 
 Each case is run `--repeats` times after one warm-up; the best time counts (the least disturbed
@@ -53,6 +57,33 @@ def case_grid_sum():
     return lambda: grid_sum(k, coords, x, lo, hi, W, group, 1)
 
 
+def _strip(n, seed):
+    """n random points in a 0.48 x 0.0225 x 0.03 m strip (the LIGGGHTS strip's size, periodic
+    in y), 2 mm kernel."""
+    from postproc.cg import GaussianKernel
+    rng = np.random.default_rng(seed)
+    return rng, GaussianKernel(2e-3, 3.0), np.array([0.48, 0.0225, 0.03]), rng.uniform(0, 1, (n, 3)) * [0.48, 0.0225, 0.03]
+
+
+def case_grid_taps():
+    from postproc.cg.separable import grid_sum
+    rng, k, L, x = _strip(2500, 4)
+    coords = [np.arange(0.0, l, 4e-3) + 2e-3 for l in L]
+    W = rng.normal(size=(x.shape[0], 24))
+    group = rng.integers(0, 2, x.shape[0])
+    return lambda: grid_sum(k, coords, x, x - k.reach, x + k.reach, W, group, 2, [0, 2, 3, 4])
+
+
+def case_pair_sum():
+    from postproc.cg.separable import block_sum
+    rng, k, L, t = _strip(2500, 5)
+    lo, hi = t[t[:, 1] < k.reach], t[t[:, 1] > L[1] - k.reach]
+    x = np.concatenate([t, lo + [0, L[1], 0], hi - [0, L[1], 0]])     # the periodic images in y
+    W = rng.normal(size=(x.shape[0], 4))
+    group = rng.integers(0, 2, x.shape[0])
+    return lambda: block_sum(k, t, x, W, group, 2, self_sources=t.shape[0])
+
+
 def case_profile():
     from postproc.cg import DepthProfile
     from postproc.testing import random_frame
@@ -62,7 +93,8 @@ def case_profile():
     return lambda: view.compute((P, C))
 
 
-CASES = {"gauss_sum_1d": case_gauss_sum_1d, "grid_sum": case_grid_sum, "profile": case_profile}
+CASES = {"gauss_sum_1d": case_gauss_sum_1d, "grid_sum": case_grid_sum, "grid_taps": case_grid_taps,
+         "pair_sum": case_pair_sum, "profile": case_profile}
 
 
 def time_case(setup, repeats):

@@ -52,7 +52,7 @@ def test_micro_benchmark_runs_and_writes_a_baseline(tmp_path):
     r = subprocess.run(cmd + ["--save"], capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
     cases = json.load(open(base))["cases"]
-    assert set(cases) == {"gauss_sum_1d", "grid_sum", "profile"} and all(v > 0 for v in cases.values())
+    assert set(cases) == {"gauss_sum_1d", "grid_sum", "grid_taps", "pair_sum", "profile"} and all(v > 0 for v in cases.values())
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0 and "ratio" in r.stdout
     # the stored baseline names the cases micro.py runs

@@ -565,39 +565,68 @@ def _sym_sum(k, p, WG, workers):
     return res
 
 
-def pair_sum(k, targets, src, W, group, G, counts, max_pairs=1_048_576):
-    """out[t, g, :] = sum over sources s of group g of W_s psi(targets_t - x_s) (eq. 3.4, the
-    cube cut, any number of coordinates D), pair by pair: src is a CellList over the sources
-    x (K, D) and counts (M,) its candidate counts of each target's box t -+ c; the candidates
-    in chunks of at most max_pairs, their kernel values summed per column by np.bincount."""
-    M, D = targets.shape
-    F = W.shape[1]
-    out = np.zeros((F, M * G))
-    c = k.reach
-    xs = src.sorted_points
-    WsT = np.ascontiguousarray(W[src.order].T)
-    gs = np.asarray(group, np.int64)[src.order]
-    blo, bhi = targets - c, targets + c
+def _pairs(k, cells, q, counts=None, first=None, max_pairs=1_048_576):
+    """The pairs (query index i, index j in the cell list's order, psi(q_i - x_j)) of the
+    points q (n, D) and the points of a CellList within the cube cut |q - x| <= c (eq. 3.4), in
+    chunks of at most max_pairs candidates (counts: cells.count of the boxes q -+ c, if known);
+    first (n,): only the candidates j >= first_i."""
+    c, D = k.reach, q.shape[1]
     sc = -0.5 / k.width ** 2
     N = k.norm1d ** D
-    for a, b in _chunks(counts, max_pairs):
-        ti, start, end = src._columns(blo[a:b], bhi[a:b])
+    xs = cells.sorted_points
+    blo, bhi = q - c, q + c
+    for a, b in _chunks(cells.count(blo, bhi) if counts is None else counts, max_pairs):
+        i, start, end = cells._columns(blo[a:b], bhi[a:b])
+        if first is not None:
+            start = np.maximum(start, first[a:b][i])
+            end = np.maximum(end, start)
         own, off = _expand(end - start)
         j = start[own] + off
-        ti = ti[own] + a
-        q = ok = None
+        i = i[own] + a
+        r2 = ok = None
         for ax in range(D):
-            d = targets[ti, ax] - xs[j, ax]
+            d = q[i, ax] - xs[j, ax]
             m = np.abs(d) <= c
             ok = m if ok is None else ok & m
             d *= d
-            q = d if q is None else q + d
-        ti, j = ti[ok], j[ok]
-        E = np.exp(q[ok] * sc)
+            r2 = d if r2 is None else r2 + d
+        E = np.exp(r2[ok] * sc)
         E *= N
-        rows = ti * G + gs[j]
+        yield i[ok], j[ok], E
+
+
+def pair_sum(k, targets, src, W, group, G, counts=None, self_sources=0):
+    """out[t, g, :] = sum over sources s of group g of W_s psi(targets_t - x_s) (eq. 3.4, the
+    cube cut, any number of coordinates D), pair by pair from src, a CellList over the sources
+    x (K, D) (counts: its candidate counts of the targets' boxes, if known); the kernel values
+    summed per column by np.bincount.  If the sources are the
+    targets themselves (self_sources = M = K, same order), each pair is evaluated once and
+    used both ways (psi is even; from its member first in the cell list's order: 1.3-1.6x
+    faster on the strip's x-z planes); with periodic images (K > M) one way (measured no
+    faster with the images apart)."""
+    M, D = targets.shape
+    F = W.shape[1]
+    out = np.zeros((F, M * G))
+    group = np.asarray(group, np.int64)
+    gs = group[src.order]                      # the sources in the cell list's order
+    WsT = np.ascontiguousarray(W[src.order].T)
+
+    def add(rows, E, WT, cols):
         for f in range(F):
-            out[f] += np.bincount(rows, weights=E * WsT[f][j], minlength=M * G)
+            out[f] += np.bincount(rows, weights=E * WT[f][cols], minlength=M * G)
+
+    if self_sources and src.points.shape[0] == M:
+        rank = np.empty(M, np.int64)
+        rank[src.order] = np.arange(M)
+        WT = np.ascontiguousarray(W.T)
+        own = np.arange(M)
+        add(own * G + group, np.full(M, k.norm1d ** D), WT, own)       # each target itself
+        for i, j, E in _pairs(k, src, targets, counts, first=rank + 1):
+            add(i * G + gs[j], E, WsT, j)
+            add(src.order[j] * G + group[i], E, WT, i)
+    else:
+        for i, j, E in _pairs(k, src, targets, counts):
+            add(i * G + gs[j], E, WsT, j)
     return np.ascontiguousarray(out.T).reshape(M, G, F)
 
 
@@ -625,7 +654,7 @@ def block_sum(k, targets, x, W, group, G, workers=1, block=0.4, self_sources=0, 
         cells = CellList(x, c / 2)
         counts = cells.count(targets - c, targets + c)
         if counts.mean() <= pairs_max:
-            return pair_sum(k, targets, cells, W, group, G, counts)
+            return pair_sum(k, targets, cells, W, group, G, counts, self_sources=ns)
     if D < 3:                            # dense blocks are 3D: the missing coordinates 0
         pad = lambda a: np.column_stack([a, np.zeros((a.shape[0], 3 - D))])   # noqa: E731
         return block_sum(k, pad(targets), pad(x), W, group, G, workers, block, ns,
