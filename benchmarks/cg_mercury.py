@@ -312,7 +312,8 @@ def main(argv=None):
     w = a.width
     h = a.h or 2 * w
     results = []
-    tmp = tempfile.mkdtemp(prefix="cgmercury_")
+    tmpdir = tempfile.TemporaryDirectory(prefix="cgmercury_")      # removed when the script ends
+    tmp = tmpdir.name
     for nt in a.tile:
         P, C, cell = tile(P0, C0, cell0, nt)
         lo, hi = domain(P, cell, w)
