@@ -165,7 +165,7 @@ def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=
                       group, G, gc)
     P = float(np.prod([int((jhi[:, j] - jlo[:, j]).max()) for j in range(D)]))
     if x.shape[0] * P / M * math.sqrt(P) <= TAPS_LIMIT.get(D, 0.0):
-        return _grid_taps(k, coords, x, jlo, jhi, weights(np.arange(x.shape[0])), group, G, gc)
+        return _grid_taps(k, coords, x, jlo, jhi, W.T[:, widx] * wscale, group, G, gc)
     # roles: loop axis (most points), rows (fewest, or a dummy axis in 2D), columns
     order = sorted(range(D), key=lambda j: -n[j])
     if loop_axis is not None:            # e.g. sources acting on single planes of that axis
@@ -267,27 +267,28 @@ def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=
     return np.ascontiguousarray(arr).reshape(M, G, nout)
 
 
-def _grid_taps(k, coords, x, jlo, jhi, Wt, group, G, gc, max_entries=32_768):
+def _grid_taps(k, coords, x, jlo, jhi, WT, group, G, gc, max_entries=32_768):
     """grid_sum for sources that each reach few grid points (a grid spacing comparable with the
-    kernel's reach): per source and axis its taps, the grid indices jlo..jhi-1 in its support
+    kernel's reach; WT (F, K): the sources' weights, transposed): per source and axis its taps, the grid indices jlo..jhi-1 in its support
     (at most T_j), the 1D factors g(u - x) on them (and g' for the gradients), their outer
     product the source's weight at each of its prod T_j points (eq. 3.4, separable), summed
-    per output column by np.bincount.  The sources sorted by their first grid point, in chunks
-    of at most max_entries (source, point) entries, each chunk's sums into the compact range of
-    rows it touches (cache-sized: measured fastest).  The same sums as the banded BLAS
+    per output column by np.bincount.  The sources in chunks of at most max_entries (source,
+    point) entries (cache-sized: measured fastest), each chunk's sums into the range of rows it
+    touches, compact on large grids where the sources are sorted by their first grid point.  The same sums as the banded BLAS
     contraction, whose loops over grid lines cost more than they save here."""
     D = len(coords)
     n = [u.size for u in coords]
-    K, F = Wt.shape
+    F, K = WT.shape
     ng = len(gc)
     nout = F + D * ng
     M = int(np.prod(n))
     T = [int((jhi[:, j] - jlo[:, j]).max()) for j in range(D)]
     P = int(np.prod(T))
     N1, w2 = k.norm1d, k.width ** 2
-    order = np.argsort(np.ravel_multi_index(jlo.T, n), kind="stable")
-    x, jlo, jhi, group = x[order], jlo[order], jhi[order], group[order]
-    WT = np.ascontiguousarray(Wt[order].T)
+    if M * G > 65_536:                   # an output row beyond the caches: sort the sources
+        order = np.argsort(np.ravel_multi_index(jlo.T, n), kind="stable")
+        x, jlo, jhi, group, WT = x[order], jlo[order], jhi[order], group[order], WT[:, order]
+    WT = np.ascontiguousarray(WT)
     out = np.zeros((nout, M * G))
     step = max(1, max_entries // P)
     for a in range(0, K, step):
