@@ -33,7 +33,7 @@ _BLAS_LOCK = threading.Lock()
 # source reaches (its taps per axis multiplied) and n = K P / M the sources in reach of a grid
 # point on average; else the banded BLAS contraction.  The crossover measured on 2 vCPUs
 # (random sources, 24 weights + 4 gradients, h = 0.5..3 w; docs/cg-performance.md): the tap
-# sums win by 1.5-6x below it, lose by up to 3x far above it
+# sums won by 1.35-7x below it and lost by 1.02-3.3x above it
 TAPS_LIMIT = {2: 1000.0, 3: 2000.0}
 # block_sum: sources with at most this many candidates per target (mean, cell list of side c/2)
 # are summed pair by pair, denser ones as BLAS kernel blocks (crossover: docs/cg-performance.md)
@@ -269,13 +269,14 @@ def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=
 
 def _grid_taps(k, coords, x, jlo, jhi, WT, group, G, gc, max_entries=32_768):
     """grid_sum for sources that each reach few grid points (a grid spacing comparable with the
-    kernel's reach; WT (F, K): the sources' weights, transposed): per source and axis its taps, the grid indices jlo..jhi-1 in its support
-    (at most T_j), the 1D factors g(u - x) on them (and g' for the gradients), their outer
-    product the source's weight at each of its prod T_j points (eq. 3.4, separable), summed
-    per output column by np.bincount.  The sources in chunks of at most max_entries (source,
-    point) entries (cache-sized: measured fastest), each chunk's sums into the range of rows it
-    touches, compact on large grids where the sources are sorted by their first grid point.  The same sums as the banded BLAS
-    contraction, whose loops over grid lines cost more than they save here."""
+    kernel's reach; WT (F, K): the sources' weights, transposed): per source and axis its taps,
+    the grid indices jlo..jhi-1 in its support (at most T_j), the 1D factors g(u - x) on them
+    (and g' for the gradients), their outer product the source's weight at each of its prod T_j
+    points (eq. 3.4, separable), summed per output column by np.bincount.  The sources in
+    chunks of at most max_entries (source, point) entries (cache-sized: measured fastest), each
+    chunk's sums into the range of rows it touches, compact on large grids where the sources
+    are sorted by their first grid point.  The same sums as the banded BLAS contraction, whose
+    loops over grid lines cost more than they save here."""
     D = len(coords)
     n = [u.size for u in coords]
     F, K = WT.shape
@@ -600,11 +601,10 @@ def pair_sum(k, targets, src, W, group, G, counts=None, self_sources=0):
     """out[t, g, :] = sum over sources s of group g of W_s psi(targets_t - x_s) (eq. 3.4, the
     cube cut, any number of coordinates D), pair by pair from src, a CellList over the sources
     x (K, D) (counts: its candidate counts of the targets' boxes, if known); the kernel values
-    summed per column by np.bincount.  If the sources are the
-    targets themselves (self_sources = M = K, same order), each pair is evaluated once and
-    used both ways (psi is even; from its member first in the cell list's order: 1.3-1.6x
-    faster on the strip's x-z planes); with periodic images (K > M) one way (measured no
-    faster with the images apart)."""
+    summed per column by np.bincount.  If the sources are the targets themselves
+    (self_sources = M = K, same order), each pair is evaluated once and used both ways (psi is
+    even; from its member first in the cell list's order: 1.3-1.6x faster on the strip's x-z
+    planes); with periodic images (K > M) one way (the images apart measured no faster)."""
     M, D = targets.shape
     F = W.shape[1]
     out = np.zeros((F, M * G))
@@ -635,8 +635,7 @@ def block_sum(k, targets, x, W, group, G, workers=1, block=0.4, self_sources=0, 
     """out[t, g, :] = sum over sources s of group g of W_s psi(targets_t - x_s), exact (eq. 3.4),
     targets (M, D) and sources x (K, D) in D = 1..3 coordinates.  Where the sources are sparse
     (at most pairs_max candidates per target on average in a cell list of side c/2; None:
-    never): pair by
-    pair (pair_sum).  Else as dense (targets x candidates) kernel blocks @ W, in 3D (a
+    never): pair by pair (pair_sum).  Else as dense (targets x candidates) kernel blocks @ W, in 3D (a
     coordinate not given is 0 for all, its factor norm1d taken out): self_sources = M says that
     the first M sources are the targets themselves (same order) and the rest their periodic
     images: then every pair of the sources is evaluated once (_sym_sum over all sources, the
