@@ -18,6 +18,7 @@ import sys
 import time
 import warnings
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))   # _harness, full_screen_accuracy
 from _harness import ROOT, machine, machine_header, shown, write_page
 
 
