@@ -30,8 +30,9 @@ def window_fraction(k, lo, hi, x):
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(1, 400), st.integers(1, 300), st.floats(0.3, 6.0), st.floats(0.05, 1.0),
-       st.integers(0, 2 ** 31))
-def test_gauss_sum_1d_equals_dense_sum(K, M, cutoff, block_frac, seed):
+       st.integers(0, 2 ** 31), st.sampled_from([0, 30_000, 10 ** 12]))
+def test_gauss_sum_1d_equals_dense_sum(K, M, cutoff, block_frac, seed, edge_pairs):
+    # edge_pairs 0: every block's edges by prefix sums; 10**12: all by masked products
     rng = np.random.default_rng(seed)
     k = GaussianKernel(2e-3, cutoff)
     x = rng.uniform(0, 0.03, K)
@@ -40,9 +41,25 @@ def test_gauss_sum_1d_equals_dense_sum(K, M, cutoff, block_frac, seed):
         t[: M // 2] = x[: M // 2] if M // 2 <= K else t[: M // 2]   # targets on sources
     W = rng.normal(size=(K, 3))
     ref = g1(k, t[:, None] - x[None]) @ W
-    out = gauss_sum_1d(k, t, x, W, block_frac=block_frac)
+    out = gauss_sum_1d(k, t, x, W, block_frac=block_frac, edge_pairs=edge_pairs)
     scale = max(np.abs(W).sum(0).max() * k.norm1d, 1e-300)
     assert np.abs(out - ref).max() <= 1e-12 * scale
+
+
+@pytest.mark.parametrize("edge_pairs", [0, 30_000, 10 ** 12])
+@pytest.mark.parametrize("cutoff, block_frac", [(3.0, 0.5), (0.2, 1.0)])
+def test_gauss_sum_1d_dense_blocks_both_edge_paths(edge_pairs, cutoff, block_frac):
+    """Blocks of hundreds of targets (the series path, not the dilute-layer pairs): the edges by
+    prefix sums (edge_pairs 0), by masked products (10**12) and the default switch all give the
+    dense sum; cutoff 0.2 w with blocks of w: reaches that do not overlap within a block."""
+    rng = np.random.default_rng(7)
+    k = GaussianKernel(2e-3, cutoff)
+    x = rng.uniform(0, 0.02, 3000)
+    t = np.concatenate([rng.uniform(0.002, 0.018, 1500), x[:500]])
+    W = rng.normal(size=(x.size, 4))
+    ref = g1(k, t[:, None] - x[None]) @ W
+    out = gauss_sum_1d(k, t, x, W, block_frac=block_frac, edge_pairs=edge_pairs)
+    assert np.abs(out - ref).max() <= 1e-12 * np.abs(W).sum(0).max() * k.norm1d
 
 
 def test_gauss_sum_1d_empty_inputs():

@@ -923,31 +923,35 @@ class CoarseGrainer(Compute):
         ln = np.clip(np.maximum(t1, t2), 0.0, 1.0) - s0
         N1 = k.norm1d
         # exact part: the sub-interval in reach, with the segment's own node count (every node
-        # of every pair at once; summed per pair in node order)
+        # of every pair at once, (pairs, 4) padded with zero weights; summed per pair in node
+        # order)
         nn = nodes[p]
-        pair = np.repeat(np.arange(j.size), nn)
-        q = np.arange(pair.size) - np.repeat(np.cumsum(nn) - nn, nn)
-        nq = nn[pair]
-        pp, lp = p[pair], ln[pair]
-        t = s0[pair] + lp * _GL_NODES[nq, q]
-        e = d[pair] - t * Bz[pp]
-        corr = np.bincount(pair, weights=_GL_WEIGHTS[nq, q] * lp * N1 * np.exp(-0.5 * e * e / w2) * factor(pp, t),
-                           minlength=j.size)
-        # minus the main term's share: the nodes of segment p seen by u_j (main nodes are
-        # grouped by segment: first node of p at first[p], nodes[p] of them)
+        t = s0[:, None] + ln[:, None] * _GL_NODES[nn]
+        e = d[:, None] - t * Bz[p, None]
+        val = np.exp(e * e * (-0.5 / w2))
+        val *= _GL_WEIGHTS[nn]
+        val *= (ln * N1)[:, None]
+        if self._wins():
+            val *= factor(np.repeat(p, 4), t.ravel()).reshape(t.shape)
+        else:
+            val *= factor(p[:1], t[:1, 0])[0]       # a constant: every window a whole period
+        corr = val.sum(1)
+        # minus the main term's share: the nodes of segment p seen by u_j, from (K, 4) tables of
+        # the main nodes' positions and weights (zero weight beyond a segment's node count)
         first = np.zeros(K + 1, np.int64)
         order = np.argsort(seg, kind="stable")
         first[1:] = np.cumsum(np.bincount(seg, minlength=K))
-        for q in range(4):
-            has = nodes[p] > q
-            pq, jq = p[has], np.flatnonzero(has)
-            nid = order[first[pq] + q]
-            e = u[j[jq]] - zq[nid]
-            corr[jq] -= wq[nid] * N1 * np.exp(-0.5 * e * e / w2) * (np.abs(e) <= c)
-        idx = j * G + group[p]
+        ZQ, WQ = np.zeros((K, 4)), np.zeros((K, 4))
+        qn = np.arange(seg.size) - first[seg[order]]
+        ZQ[seg[order], qn], WQ[seg[order], qn] = zq[order], wq[order]
+        e = u[j][:, None] - ZQ[p]
+        sub = np.exp(e * e * (-0.5 / w2))
+        sub *= WQ[p]
+        sub *= np.abs(e) <= c
+        corr -= N1 * sub.sum(1)
         F = W.shape[1]
-        cw = corr[:, None] * W[p]
-        add = np.stack([np.bincount(idx, weights=cw[:, f], minlength=nu * G) for f in range(F)], axis=1)
+        idx = (j * G + group[p])[:, None] * F + np.arange(F)
+        add = np.bincount(idx.ravel(), weights=(corr[:, None] * W[p]).ravel(), minlength=nu * G * F)
         return res + add.reshape(nu, G, F)
 
     def _split_segments(self, coords, start, B, W, group, G):

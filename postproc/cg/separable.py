@@ -38,6 +38,11 @@ TAPS_LIMIT = {2: 1000.0, 3: 2000.0}
 # block_sum: sources with at most this many candidates per target (mean, cell list of side c/2)
 # are summed pair by pair, denser ones as BLAS kernel blocks (crossover: docs/cg-performance.md)
 PAIRS_MAX = 100
+# gauss_sum_1d: a block's edges pair by pair (masked BLAS products) up to this many (target,
+# edge source) pairs, else by prefix sums (measured on the strip frame's velocity at its 2424
+# particles, ~90 targets and ~120 edge sources per block: 9.0 -> 4.8 ms; the 3 x 3 tiled
+# frame's blocks, ~800 x 2000, stay on the prefix sums, whose cost grows with m + edge)
+GAUSS_EDGE_PAIRS = 30_000
 
 
 def _openblas():
@@ -567,7 +572,7 @@ def _sym_sum(k, p, WG, workers):
     return res
 
 
-def _pairs(k, cells, q, counts=None, first=None, max_pairs=1_048_576):
+def _pairs(k, cells, q, counts=None, first=None, max_pairs=32768):
     """The pairs (query index i, index j in the cell list's order, psi(q_i - x_j)) of the
     points q (n, D) and the points of a CellList within the cube cut |q - x| <= c (eq. 3.4), in
     chunks of at most max_pairs candidates (counts: cells.count of the boxes q -+ c, if known);
@@ -712,7 +717,7 @@ def _direct_1d(t, xs, Ws, lo, hi, w):
     return out
 
 
-def gauss_sum_1d(k, t, x, W, block_frac=0.5, direct_max=16):
+def gauss_sum_1d(k, t, x, W, block_frac=0.5, direct_max=16, edge_pairs=GAUSS_EDGE_PAIRS):
     """out[i, :] = sum_j W_j g(t_i - x_j) over |t_i - x_j| <= c, the 1D cut Gaussian (eq. 3.4,
     one kept coordinate), exact to ~1e-14 at scattered targets t (M,) for sources x (K,) with
     weights W (K, F), in O((M + K) F) per block instead of O(M K).
@@ -721,9 +726,12 @@ def gauss_sum_1d(k, t, x, W, block_frac=0.5, direct_max=16):
     and s = (x - t_B)/w,  exp(-(a - s)^2 / 2) = exp(-a^2/2) exp(-s^2/2) sum_n a^n s^n / n!
     (the Taylor series of a fast Gauss transform, Greengard & Strain 1991; |a s| <= 0.81 at
     c = 3w: ~17 terms leave 1e-17).  The cut-off, which depends on each target, is exact: the
-    sources within reach of every target of a block are summed once (a BLAS product), those
-    near the edges of the reach by prefix sums over the sorted sources.  Blocks of at most
-    direct_max targets (a dilute layer above the bed) are summed pair by pair instead."""
+    sources within reach of every target of a block are summed once (the core, a BLAS product),
+    those near the edges of the reach by prefix sums over the sorted sources where a block has
+    more than edge_pairs (target, edge source) pairs, else pair by pair with the series' kernel
+    values (A V, masked by each target's reach: two more BLAS products, no prefix arrays).
+    Blocks of at most direct_max targets (a dilute layer above the bed) are summed pair by pair
+    instead."""
     t = np.asarray(t, float)
     x = np.asarray(x, float)
     W = np.asarray(W, float)
@@ -751,50 +759,77 @@ def gauss_sum_1d(k, t, x, W, block_frac=0.5, direct_max=16):
     res = np.empty((M, F))
     TF = terms * F
     # blocks of few targets (a dilute layer): their pairs summed directly, all such blocks in one
-    # pass (exact; a block's series costs ~40 numpy calls whatever its size)
+    # pass (exact; a block's series costs ~25 numpy calls whatever its size)
     nblk = np.diff(edges)
     few = nblk <= direct_max
     if np.any(few):
         sel = np.concatenate([np.arange(a, b) for a, b in zip(edges[:-1][few], edges[1:][few])])
         res[sel] = _direct_1d(ts[sel], xs, Ws, lo_all[sel], hi_all[sel], w)
-    for i0, i1 in zip(edges[:-1][~few], edges[1:][~few]):
-        tb = 0.5 * (ts[i0] + ts[i1 - 1])
-        lo, hi = lo_all[i0:i1], hi_all[i0:i1]
-        j0, j1 = int(lo.min()), int(hi.max())
+    if np.all(few):
+        out[to] = res * k.norm1d
+        return out
+    i0s, i1s = edges[:-1][~few], edges[1:][~few]
+    j0s = np.minimum.reduceat(lo_all, edges[:-1])[~few]
+    j1s = np.maximum.reduceat(hi_all, edges[:-1])[~few]
+    jAs = np.maximum.reduceat(lo_all, edges[:-1])[~few]   # the core: in reach of every target
+    hmin = np.minimum.reduceat(hi_all, edges[:-1])[~few]
+    jBs = np.maximum(hmin, jAs)          # reaches that do not overlap: no core, edges masked both ways
+    tbs = 0.5 * (ts[i0s] + ts[i1s - 1])
+    # exp(-a^2/2) a^n of every target of the series blocks at once
+    sel = np.concatenate([np.arange(a, b) for a, b in zip(i0s, i1s)])
+    a_ = (ts[sel] - np.repeat(tbs, i1s - i0s)) / w
+    A = np.empty((sel.size, terms))
+    A[:, 0] = np.exp(-0.5 * a_ * a_)
+    for p in range(1, terms):
+        np.multiply(A[:, p - 1], a_, out=A[:, p])
+    arow = 0
+    for i0, i1, j0, j1, jA, jB, hm, tb in zip(i0s, i1s, j0s, j1s, jAs, jBs, hmin, tbs):
+        m = i1 - i0
+        Ab = A[arow:arow + m]
+        arow += m
         if j1 <= j0:
             res[i0:i1] = 0.0
             continue
         s = (xs[j0:j1] - tb) / w
-        n = s.size
-        V = np.empty((terms, n))                     # exp(-s^2/2) s^n / n!
+        V = np.empty((terms, s.size))                # exp(-s^2/2) s^n / n!
         np.exp(-0.5 * s * s, out=V[0])
         for p in range(1, terms):
             np.multiply(V[p - 1], s, out=V[p])
             V[p] *= 1.0 / p
-        a = (ts[i0:i1] - tb) / w
-        A = np.empty((i1 - i0, terms))               # exp(-a^2/2) a^n
-        A[:, 0] = np.exp(-0.5 * a * a)
-        for p in range(1, terms):
-            np.multiply(A[:, p - 1], a, out=A[:, p])
+        cA, cB = jA - j0, jB - j0
         Wb = Ws[j0:j1]
-        jA, jB = int(lo.max()) - j0, int(hi.min()) - j0                   # common core
-
-        def prefix(a0, a1):
-            """cumulative sums over sources a0..a1 of V (x) W, (a1 - a0 + 1, terms * F)."""
-            P = np.zeros((a1 - a0 + 1, TF))
-            if a1 > a0:
-                np.cumsum((V[:, a0:a1].T[:, :, None] * Wb[a0:a1, None, :]).reshape(a1 - a0, TF),
-                          axis=0, out=P[1:])
-            return P
-        if jB >= jA:
-            core = (V[:, jA:jB] @ Wb[jA:jB]).reshape(TF)                  # (terms * F)
-            Pl = prefix(0, jA)
-            Pr = prefix(jB, n)
-            D = core[None] + (Pl[-1][None] - Pl[lo - j0]) + Pr[hi - j0 - jB]
-        else:                                        # reaches that do not overlap: all by prefix
-            P = prefix(0, n)
-            D = P[hi - j0] - P[lo - j0]
-        D = D.reshape(-1, terms, F)
-        res[i0:i1] = np.einsum("mn,mnf->mf", A, D)
+        core = (V[:, cA:cB] @ Wb[cA:cB]).reshape(TF) if cB > cA else np.zeros(TF)
+        if m * (j1 - j0 - (cB - cA)) > edge_pairs:
+            # many targets: the edges by prefix sums of the series' terms (O((edge + m) TF))
+            def prefix(a0, a1):
+                """cumulative sums over sources a0..a1 of V (x) W, (a1 - a0 + 1, terms * F)."""
+                P = np.zeros((a1 - a0 + 1, TF))
+                if a1 > a0:
+                    np.cumsum((V[:, a0:a1].T[:, :, None] * Wb[a0:a1, None, :]).reshape(a1 - a0, TF),
+                              axis=0, out=P[1:])
+                return P
+            lo, hi = lo_all[i0:i1] - j0, hi_all[i0:i1] - j0
+            if hm >= jA:
+                Pl, Pr = prefix(0, cA), prefix(cB, j1 - j0)
+                D = core[None] + (Pl[-1][None] - Pl[lo]) + Pr[hi - cB]
+            else:                                    # reaches that do not overlap: all by prefix
+                P = prefix(0, j1 - j0)
+                D = P[hi] - P[lo]
+            res[i0:i1] = np.einsum("mn,mnf->mf", Ab, D.reshape(-1, terms, F))
+            continue
+        # few targets: the edges pair by pair with the series' kernel values A V (O(m edge))
+        acc = Ab @ core.reshape(terms, F)
+        if cA > 0:                                   # lower edge: sources j >= lo_i
+            E = Ab @ V[:, :cA]
+            jj = np.arange(j0, jA)[None, :]
+            E *= jj >= lo_all[i0:i1, None]
+            if hm < jA:
+                E *= jj < hi_all[i0:i1, None]
+            acc += E @ Wb[:cA]
+        if j1 > jB:                                  # upper edge: sources j < hi_i
+            E = Ab @ V[:, cB:]
+            E *= np.arange(jB, j1)[None, :] < hi_all[i0:i1, None]
+            acc += E @ Wb[cB:]
+        res[i0:i1] = acc
     out[to] = res * k.norm1d
     return out
