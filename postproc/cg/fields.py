@@ -931,10 +931,10 @@ class CoarseGrainer(Compute):
         val = np.exp(e * e * (-0.5 / w2))
         val *= _GL_WEIGHTS[nn]
         val *= (ln * N1)[:, None]
-        if self._wins():
+        if factor.const is None:
             val *= factor(np.repeat(p, 4), t.ravel()).reshape(t.shape)
         else:
-            val *= factor(p[:1], t[:1, 0])[0]       # a constant: every window a whole period
+            val *= factor.const
         corr = val.sum(1)
         # minus the main term's share: the nodes of segment p seen by u_j, from (K, 4) tables of
         # the main nodes' positions and weights (zero weight beyond a segment's node count)
@@ -949,10 +949,12 @@ class CoarseGrainer(Compute):
         sub *= WQ[p]
         sub *= np.abs(e) <= c
         corr -= N1 * sub.sum(1)
-        F = W.shape[1]
-        idx = (j * G + group[p])[:, None] * F + np.arange(F)
-        add = np.bincount(idx.ravel(), weights=(corr[:, None] * W[p]).ravel(), minlength=nu * G * F)
-        return res + add.reshape(nu, G, F)
+        idx = j * G + group[p]
+        WT = W.T[:, p]                               # (F, pairs): one gather, rows contiguous
+        WT *= corr
+        for f in range(W.shape[1]):
+            res[:, :, f] += np.bincount(idx, weights=WT[f], minlength=nu * G).reshape(nu, G)
+        return res
 
     def _split_segments(self, coords, start, B, W, group, G):
         """The 'split' rule on rectilinear points (any number of kept axes): contact line
@@ -1045,7 +1047,8 @@ class CoarseGrainer(Compute):
     def _window_factor_fn(self, start, B):
         """(factor(seg, t), inside, ins_axis): the window factor A of the averaged coordinates at
         start[seg] + t B[seg] (constant along an axis whose window holds the segment's whole
-        reach), and which segments are so inside (all averaged axes / per axis)."""
+        reach; factor.const: that constant if it holds for every segment, else None), and which
+        segments are so inside (all averaged axes / per axis)."""
         k = self.kernel
         c = k.reach
         K = start.shape[0]
@@ -1062,14 +1065,17 @@ class CoarseGrainer(Compute):
             cst /= (hi - lo)
         # (inside / ins_axis keep the whole-period axes: they set the node counts, as with images)
 
+        vary = [b for b in self.avg if b not in self._full and not np.all(ins_axis[b])]
+
         def factor(seg, t):
             A = np.full(seg.size, cst)
-            for b in (a for a in self.avg if a not in self._full):
+            for b in vary:                   # the axes along which some segment leaves its window
                 o = np.flatnonzero(~ins_axis[b][seg])
                 if o.size:
                     lo, hi = self.windows[b]
                     A[o] *= k.window(lo, hi, start[seg[o], b] + t[o] * B[seg[o], b])
             return A
+        factor.const = None if vary else cst     # every segment inside its windows: a constant
         return factor, inside, ins_axis
 
     # ---------------------------------------------------------------------------------

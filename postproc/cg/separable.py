@@ -775,13 +775,14 @@ def gauss_sum_1d(k, t, x, W, block_frac=0.5, direct_max=16, edge_pairs=GAUSS_EDG
     hmin = np.minimum.reduceat(hi_all, edges[:-1])[~few]
     jBs = np.maximum(hmin, jAs)          # reaches that do not overlap: no core, edges masked both ways
     tbs = 0.5 * (ts[i0s] + ts[i1s - 1])
-    # exp(-a^2/2) a^n of every target of the series blocks at once
+    # exp(-a^2/2) a^n / n! of every target of the series blocks at once (the sources' factor
+    # below is exp(-s^2/2) s^n: one product per term)
     sel = np.concatenate([np.arange(a, b) for a, b in zip(i0s, i1s)])
     a_ = (ts[sel] - np.repeat(tbs, i1s - i0s)) / w
     A = np.empty((sel.size, terms))
     A[:, 0] = np.exp(-0.5 * a_ * a_)
     for p in range(1, terms):
-        np.multiply(A[:, p - 1], a_, out=A[:, p])
+        np.multiply(A[:, p - 1], a_ * (1.0 / p), out=A[:, p])
     arow = 0
     for i0, i1, j0, j1, jA, jB, hm, tb in zip(i0s, i1s, j0s, j1s, jAs, jBs, hmin, tbs):
         m = i1 - i0
@@ -791,11 +792,10 @@ def gauss_sum_1d(k, t, x, W, block_frac=0.5, direct_max=16, edge_pairs=GAUSS_EDG
             res[i0:i1] = 0.0
             continue
         s = (xs[j0:j1] - tb) / w
-        V = np.empty((terms, s.size))                # exp(-s^2/2) s^n / n!
+        V = np.empty((terms, s.size))                # exp(-s^2/2) s^n
         np.exp(-0.5 * s * s, out=V[0])
         for p in range(1, terms):
             np.multiply(V[p - 1], s, out=V[p])
-            V[p] *= 1.0 / p
         cA, cB = jA - j0, jB - j0
         Wb = Ws[j0:j1]
         core = (V[:, cA:cB] @ Wb[cA:cB]).reshape(TF) if cB > cA else np.zeros(TF)
