@@ -22,7 +22,9 @@ Timed per view, alternating, `--repeats` times after one warm-up of each:
     (`DepthProfile` / `PlaneXZ` / `Grid3D` at MercuryCG's own evaluation points: its cell centres,
     checked against its .stat file), with the defaults (kinetic_reference "view", which needs the CG velocity at
     every particle) and with "point" (thesis eq. 5.7, MercuryCG's definition).
-The ratio is median(ours) / median(MercuryCG) (< 1: ours faster).  The fields are checked too:
+The ratio is median(ours) / median(MercuryCG) (< 1: ours faster), by wall time and by CPU time (user +
+sys of MercuryCG's child process, `time.process_time` of ours: on a shared machine a process's wall
+time includes its waits for a core).  The fields are checked too:
 density and the contact stress of ours ("point") against MercuryCG's 6-digit output.
 """
 from __future__ import annotations
@@ -30,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -232,12 +235,14 @@ def run_mercury(exe, folder, name, view, w, n, zlim, lo, hi, out):
     if "Y" in coords:
         args += ["-y", repr(float(lo[1])), repr(float(hi[1])), "-ny", str(n[1])]
     args += ["-nz", str(n[2])]
+    u0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     r = subprocess.run(args, cwd=folder, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     dt = time.perf_counter() - t0
+    u1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode != 0:
         raise SystemExit("MercuryCG failed (%d): %s" % (r.returncode, r.stderr[-2000:]))
-    return dt
+    return dt, (u1.ru_utime + u1.ru_stime) - (u0.ru_utime + u0.ru_stime)
 
 
 def read_stat(path):
@@ -285,11 +290,11 @@ def make_view(view, pts, lo, hi, cfg):
 
 def ours_once(path, view, pts, lo, hi, cfg):
     from postproc.io import open_run
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with open_run(path) as run:
         fr = run.frame(0)
         v = make_view(view, pts, lo, hi, cfg).compute(fr)
-    return time.perf_counter() - t0, v
+    return time.perf_counter() - t0, time.process_time() - c0, v
 
 
 def main(argv=None):
@@ -343,15 +348,17 @@ def main(argv=None):
             cfgs = {"view": CGConfig(width=w, cutoff=3.0, gradients=True),
                     "point": CGConfig(width=w, cutoff=3.0, gradients=True, kinetic_reference="point")}
             tm, to = [], {k: [] for k in cfgs}
+            cm, co = [], {k: [] for k in cfgs}             # CPU times (user + sys)
             fields = {}
             with single_threaded_blas():
                 for k, cfg in cfgs.items():
                     ours_once(h5, view, pts, lo, hi, cfg)                             # warm-up
                 for _ in range(a.repeats):
-                    tm.append(run_mercury(a.mercury, folder, name, view, w, n, zlim, lo, hi, out))
+                    dt, dc = run_mercury(a.mercury, folder, name, view, w, n, zlim, lo, hi, out)
+                    tm.append(dt); cm.append(dc)
                     for k, cfg in cfgs.items():
-                        dt, v = ours_once(h5, view, pts, lo, hi, cfg)
-                        to[k].append(dt)
+                        dt, dc, v = ours_once(h5, view, pts, lo, hi, cfg)
+                        to[k].append(dt); co[k].append(dc)
                         fields[k] = v
             check = compare_fields(names, stat, fields["point"], view)
             row = {"tile": nt, "view": view, "particles": int(P["id"].size), "contacts": int(C["id1"].size),
@@ -360,11 +367,17 @@ def main(argv=None):
                    "ours_point_s": float(np.median(to["point"])),
                    "ratio_view": float(np.median(to["view"]) / np.median(tm)),
                    "ratio_point": float(np.median(to["point"]) / np.median(tm)),
-                   "mercury_all": tm, "ours_view_all": to["view"], "ours_point_all": to["point"], **check}
+                   "mercury_all": tm, "ours_view_all": to["view"], "ours_point_all": to["point"],
+                   "mercury_cpu_s": float(np.median(cm)), "ours_view_cpu_s": float(np.median(co["view"])),
+                   "ours_point_cpu_s": float(np.median(co["point"])),
+                   "cpu_ratio_view": float(np.median(co["view"]) / np.median(cm)),
+                   "cpu_ratio_point": float(np.median(co["point"]) / np.median(cm)), **check}
             results.append(row)
-            print("tile %d %-7s N=%6d  MercuryCG %.3f s  ours(view) %.3f s (%.2fx)  ours(point) %.3f s (%.2fx)  %s" % (
-                nt, view, row["particles"], row["mercury_s"], row["ours_view_s"], row["ratio_view"],
-                row["ours_point_s"], row["ratio_point"], check), flush=True)
+            print("tile %d %-7s N=%6d  MercuryCG %.3f s  ours(view) %.3f s (%.2fx)  ours(point) %.3f s (%.2fx)"
+                  "  CPU: %.2fx / %.2fx  %s" % (
+                      nt, view, row["particles"], row["mercury_s"], row["ours_view_s"], row["ratio_view"],
+                      row["ours_point_s"], row["ratio_point"], row["cpu_ratio_view"], row["cpu_ratio_point"], check),
+                  flush=True)
     if a.no_write:
         return 0
     cmd = "benchmarks/cg_mercury.py %s --mercury MercuryCG --frame %d --tile %s --width %g --repeats %d --views %s" % (
@@ -404,15 +417,17 @@ def page(rows, start, cmd, a):
              "Command: `%s` (MercuryCG built as the project's MercuryCG anchor says: kuwt/MercuryDPM_fork, "
              "Release).  Kernel: Gaussian, w = %g mm, cut at 3w; medians of %d alternating repeats after a "
              "warm-up.  MercuryCG: the whole process; ours: open the run file + read the frame + the CG, in one "
-             "process.  ratio = ours / MercuryCG (< 1: ours faster)." % (cmd, 1e3 * a.width, a.repeats), "",
-             "| frame | view | particles | points | MercuryCG [s] | ours, default (`view`) [s] | ratio | ours, `point` (eq. 5.7) [s] | ratio | density, contact stress zz: max diff / max |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "process.  ratio = ours / MercuryCG (< 1: ours faster), by wall time and by CPU time (user + sys: "
+             "MercuryCG's child process, ours `time.process_time`; medians)." % (cmd, 1e3 * a.width, a.repeats), "",
+             "| frame | view | particles | points | MercuryCG [s] | ours, default (`view`) [s] | ratio | ours, `point` (eq. 5.7) [s] | ratio | CPU ratio: default / `point` | density, contact stress zz: max diff / max |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         pts = " x ".join(map(str, r["points"]))
         chk = "%.1e, %.1e" % (r.get("maxdiff_Density", np.nan), r.get("maxdiff_ContactStress", np.nan))
-        lines.append("| %s | %s | %d | %s | %.4f | %.4f | **%.2f** | %.4f | **%.2f** | %s |" % (
+        lines.append("| %s | %s | %d | %s | %.4f | %.4f | **%.2f** | %.4f | **%.2f** | %.2f / %.2f | %s |" % (
             "as run" if r["tile"] == 1 else "tiled %dx%d" % (r["tile"], r["tile"]), r["view"], r["particles"], pts,
-            r["mercury_s"], r["ours_view_s"], r["ratio_view"], r["ours_point_s"], r["ratio_point"], chk))
+            r["mercury_s"], r["ours_view_s"], r["ratio_view"], r["ours_point_s"], r["ratio_point"],
+            r["cpu_ratio_view"], r["cpu_ratio_point"], chk))
     return "\n".join(lines)
 
 

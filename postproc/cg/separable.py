@@ -154,6 +154,7 @@ def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=
     jlo = np.stack([np.searchsorted(coords[j], lo[:, j], "left") for j in range(D)], 1)
     jhi = np.stack([np.searchsorted(coords[j], hi[:, j], "right") for j in range(D)], 1)
     ok = np.all(jhi > jlo, axis=1)
+    plain = widx is None                 # the sources' own rows of W, unscaled
     if widx is None:
         widx, wscale = np.arange(x.shape[0]), np.ones(x.shape[0])
     if not np.all(ok):
@@ -163,7 +164,7 @@ def grid_sum(k, coords, x, lo, hi, W, group, G, grad_cols=None, workers=1, widx=
         return np.zeros((M, G, nout))
 
     def weights(idx):
-        return W[widx[idx]] * wscale[idx, None]
+        return W[widx[idx]] if plain else W[widx[idx]] * wscale[idx, None]
 
     if D == 1:
         return _grid1(k, coords[0], x[:, 0], lo[:, 0], hi[:, 0], jlo[:, 0], jhi[:, 0], weights, F,
@@ -358,7 +359,7 @@ def _grid1(k, u, x, lo, hi, jlo, jhi, weights, F, group, G, gc, chunk=2048):
         own = (np.abs(lo - (x - c)) <= 1e-12 * c) & (np.abs(hi - (x + c)) <= 1e-12 * c)
         if own.sum() > 4 * n:
             sel = np.flatnonzero(own)
-            done = _grid1_uniform(k, u[0], h, n, x[sel], weights(sel), group[sel], G, gc)
+            done = _grid1_uniform(k, u[0], h, n, x[sel], lambda i: weights(sel[i]), group[sel], G, gc)
             if done is not None:
                 out += done
                 rest = np.flatnonzero(~own)
@@ -386,7 +387,8 @@ def _grid1(k, u, x, lo, hi, jlo, jhi, weights, F, group, G, gc, chunk=2048):
 
 
 def _grid1_uniform(k, u0, h, n, x, Wt, group, G, gc, tol=1e-16, max_terms=24):
-    """sum_s Wt_s g(u_j - x_s) on the uniform grid u_j = u0 + j h (and d/du for the columns gc),
+    """sum_s Wt_s g(u_j - x_s) (Wt (K, F), or a function of source indices giving their rows:
+    gathered once, in the order the cells need) on the uniform grid u_j = u0 + j h (and d/du for the columns gc),
     each source cut at its own reach |u_j - x_s| <= c: a grid-aligned fast Gauss transform
     (Greengard & Strain 1991).  With m_s the nearest grid index, delta_s = x_s - u_{m_s} and
     a_s = delta_s / w:  g(u_j - x_s) = N exp(-(n h)^2 / 2w^2) exp(-a^2/2) sum_p (n h / w)^p a^p / p!
@@ -396,7 +398,8 @@ def _grid1_uniform(k, u0, h, n, x, Wt, group, G, gc, tol=1e-16, max_terms=24):
     of their own.  All per-cell sums are small BLAS products.  Exact to ~1e-15; None if h is too
     coarse for the series."""
     w, c = k.width, k.reach
-    K, F = Wt.shape
+    wfun = Wt if callable(Wt) else Wt.__getitem__
+    F = wfun(np.zeros(0, np.int64)).shape[1]
     ng = len(gc)
     r = (c + h) / w * (0.5 * h / w)
     terms, rem = 1, 1.0
@@ -411,7 +414,8 @@ def _grid1_uniform(k, u0, h, n, x, Wt, group, G, gc, tol=1e-16, max_terms=24):
     bt = [nn for nn in range(-n_out, n_out + 1) if abs(nn) > n_in]
     m = np.rint((x - u0) / h).astype(np.int64)
     keep = (m >= -n_out) & (m <= n - 1 + n_out)        # cells some tap of which reaches the grid
-    m, x, group, Wt = m[keep], x[keep], group[keep], Wt[keep]
+    src = np.flatnonzero(keep)
+    m, x, group = m[src], x[src], group[src]
     delta = x - (u0 + m * h)
     a = delta / w
     nb = n + 2 * n_out
@@ -437,8 +441,9 @@ def _grid1_uniform(k, u0, h, n, x, Wt, group, G, gc, tol=1e-16, max_terms=24):
         V[P + i] = e
         if ng:
             V[P + len(bt) + i] = -d / w ** 2 * e
-    Wo = Wt[order]
-    H = np.zeros((G * nb, nrow, F))
+    Wo = wfun(src[order])
+    H = np.zeros((nb, nrow, G, F))              # the layout of the convolution's products
+    hm, hg = cs[starts] % nb, cs[starts] // nb
     cnt = ends - starts
     maxc = int(cnt.max())
     if starts.size * maxc <= 4 * cs.size + 4096:
@@ -449,16 +454,15 @@ def _grid1_uniform(k, u0, h, n, x, Wt, group, G, gc, tol=1e-16, max_terms=24):
         Vp[cid, :, at] = V.T
         Wp = np.zeros((starts.size, maxc, F))
         Wp[cid, at] = Wo
-        H[cs[starts]] = np.matmul(Vp, Wp)
+        H[hm, :, hg] = np.matmul(Vp, Wp)
     else:                                  # a few crowded cells: one product per cell
-        for a0, a1, cl in zip(starts, ends, cs[starts]):
-            H[cl] = V[:, a0:a1] @ Wo[a0:a1]
-    H = H.reshape(G, nb, nrow, F)
+        for a0, a1, m_, g_ in zip(starts, ends, hm, hg):
+            H[m_, :, g_] = V[:, a0:a1] @ Wo[a0:a1]
     jb = min(n, 32)
     Tb, Tg = _taps_matrix(N1, w, h, terms, P, n_in, n_out, tuple(bt), nrow, jb, bool(ng))
-    Hm = np.ascontiguousarray(H.transpose(1, 2, 0, 3)).reshape(nb * nrow, G * F)
+    Hm = H.reshape(nb * nrow, G * F)
     if ng:
-        Hg = np.ascontiguousarray(H[..., gc].transpose(1, 2, 0, 3)).reshape(nb * nrow, G * ng)
+        Hg = np.ascontiguousarray(H[..., gc]).reshape(nb * nrow, G * ng)
     for j0 in range(0, n, jb):
         r = min(n, j0 + jb) - j0
         mw = r + 2 * n_out
