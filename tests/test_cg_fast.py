@@ -244,3 +244,28 @@ def test_pair_by_pair_equals_dense_blocks(D):
         assert rel(pairs, direct) < 1e-12 and rel(dense, direct) < 1e-12
     with pytest.raises(ValueError, match="self_sources"):
         block_sum(k, t, x, W, g, 2, self_sources=5)
+
+
+@pytest.mark.parametrize("D", [2, 3])
+def test_pair_sum_in_many_chunks_equals_one(D, monkeypatch):
+    """pair_sum's candidate pairs come in chunks (separable._pairs, max_pairs): chunks of 64
+    candidates give the sums of one chunk, with and without each pair used both ways."""
+    from postproc.cg import GaussianKernel
+    from postproc.cg import separable
+    rng = np.random.default_rng(5 + D)
+    k = GaussianKernel(2e-3, 3.0)
+    t = rng.uniform(0, 1, (400, D)) * np.array([0.04, 0.01, 0.02])[:D]
+    W = rng.normal(size=(t.shape[0], 4))
+    g = rng.integers(0, 2, t.shape[0])
+    one = {ns: separable.block_sum(k, t, t, W, g, 2, self_sources=ns, pairs_max=float("inf")) for ns in (0, 400)}
+    pairs = separable._pairs
+    seen = []
+
+    def small(*a, **kw):
+        seen.append(1)
+        return pairs(*a, **{**kw, "max_pairs": 64})
+    monkeypatch.setattr(separable, "_pairs", small)
+    for ns in (0, 400):
+        many = separable.block_sum(k, t, t, W, g, 2, self_sources=ns, pairs_max=float("inf"))
+        assert rel(many, one[ns]) < 1e-13
+    assert seen
