@@ -923,32 +923,38 @@ class CoarseGrainer(Compute):
         ln = np.clip(np.maximum(t1, t2), 0.0, 1.0) - s0
         N1 = k.norm1d
         # exact part: the sub-interval in reach, with the segment's own node count (every node
-        # of every pair at once; summed per pair in node order)
+        # of every pair at once, (pairs, 4) padded with zero weights; summed per pair in node
+        # order)
         nn = nodes[p]
-        pair = np.repeat(np.arange(j.size), nn)
-        q = np.arange(pair.size) - np.repeat(np.cumsum(nn) - nn, nn)
-        nq = nn[pair]
-        pp, lp = p[pair], ln[pair]
-        t = s0[pair] + lp * _GL_NODES[nq, q]
-        e = d[pair] - t * Bz[pp]
-        corr = np.bincount(pair, weights=_GL_WEIGHTS[nq, q] * lp * N1 * np.exp(-0.5 * e * e / w2) * factor(pp, t),
-                           minlength=j.size)
-        # minus the main term's share: the nodes of segment p seen by u_j (main nodes are
-        # grouped by segment: first node of p at first[p], nodes[p] of them)
+        t = s0[:, None] + ln[:, None] * _GL_NODES[nn]
+        e = d[:, None] - t * Bz[p, None]
+        val = np.exp(e * e * (-0.5 / w2))
+        val *= _GL_WEIGHTS[nn]
+        val *= (ln * N1)[:, None]
+        if factor.const is None:
+            val *= factor(np.repeat(p, 4), t.ravel()).reshape(t.shape)
+        else:
+            val *= factor.const
+        corr = val.sum(1)
+        # minus the main term's share: the nodes of segment p seen by u_j, from (K, 4) tables of
+        # the main nodes' positions and weights (zero weight beyond a segment's node count)
         first = np.zeros(K + 1, np.int64)
         order = np.argsort(seg, kind="stable")
         first[1:] = np.cumsum(np.bincount(seg, minlength=K))
-        for q in range(4):
-            has = nodes[p] > q
-            pq, jq = p[has], np.flatnonzero(has)
-            nid = order[first[pq] + q]
-            e = u[j[jq]] - zq[nid]
-            corr[jq] -= wq[nid] * N1 * np.exp(-0.5 * e * e / w2) * (np.abs(e) <= c)
+        ZQ, WQ = np.zeros((K, 4)), np.zeros((K, 4))
+        qn = np.arange(seg.size) - first[seg[order]]
+        ZQ[seg[order], qn], WQ[seg[order], qn] = zq[order], wq[order]
+        e = u[j][:, None] - ZQ[p]
+        sub = np.exp(e * e * (-0.5 / w2))
+        sub *= WQ[p]
+        sub *= np.abs(e) <= c
+        corr -= N1 * sub.sum(1)
         idx = j * G + group[p]
-        F = W.shape[1]
-        cw = corr[:, None] * W[p]
-        add = np.stack([np.bincount(idx, weights=cw[:, f], minlength=nu * G) for f in range(F)], axis=1)
-        return res + add.reshape(nu, G, F)
+        WT = W.T[:, p]                               # (F, pairs): one gather, rows contiguous
+        WT *= corr
+        for f in range(W.shape[1]):
+            res[:, :, f] += np.bincount(idx, weights=WT[f], minlength=nu * G).reshape(nu, G)
+        return res
 
     def _split_segments(self, coords, start, B, W, group, G):
         """The 'split' rule on rectilinear points (any number of kept axes): contact line
@@ -1041,7 +1047,8 @@ class CoarseGrainer(Compute):
     def _window_factor_fn(self, start, B):
         """(factor(seg, t), inside, ins_axis): the window factor A of the averaged coordinates at
         start[seg] + t B[seg] (constant along an axis whose window holds the segment's whole
-        reach), and which segments are so inside (all averaged axes / per axis)."""
+        reach; factor.const: that constant if it holds for every segment, else None), and which
+        segments are so inside (all averaged axes / per axis)."""
         k = self.kernel
         c = k.reach
         K = start.shape[0]
@@ -1058,14 +1065,17 @@ class CoarseGrainer(Compute):
             cst /= (hi - lo)
         # (inside / ins_axis keep the whole-period axes: they set the node counts, as with images)
 
+        vary = [b for b in self.avg if b not in self._full and not np.all(ins_axis[b])]
+
         def factor(seg, t):
             A = np.full(seg.size, cst)
-            for b in (a for a in self.avg if a not in self._full):
+            for b in vary:                   # the axes along which some segment leaves its window
                 o = np.flatnonzero(~ins_axis[b][seg])
                 if o.size:
                     lo, hi = self.windows[b]
                     A[o] *= k.window(lo, hi, start[seg[o], b] + t[o] * B[seg[o], b])
             return A
+        factor.const = None if vary else cst     # every segment inside its windows: a constant
         return factor, inside, ins_axis
 
     # ---------------------------------------------------------------------------------
