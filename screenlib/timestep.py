@@ -16,6 +16,15 @@ an explicit integrator with damping ratio z the limit scales as sqrt(1 + z^2) - 
 used here is that scaling calibrated on the measured 1.0 x at e = 0.1 (conservative at high e:
 2.0 x at e = 0.9 where 4 x was measured stable).  The common "20-40 % of the Rayleigh time"
 rule (1.1-2.2 x PWave) is therefore unsafe for e = 0.1.
+
+Softened particles (issue 18's stiffness lever): the limit above was measured at Table 3.1's
+G = 23 MPa.  The P-wave step scales as G^-1/2, but a Hertz impact's duration only as E*^-2/5
+(t_c = 2.87 (m*^2 / (R* E*^2 v))^(1/5), Johnson 1985, eq. 11.24), so dt / t_c at a fixed dt / PWave
+grows as G^-1/10 when G is lowered: the limit in PWave units shrinks by (G / 23 MPa)^(1/10),
+0.79 at G / 10, 0.63 at G / 100.  Measured (docs/stiffness.md): YADE at G / 100 with
+dt = 0.7 PWave tripped the run guard in 2 of 3 seeds (a bead launched above the guard at t =
+0.45 and 1.25 s) and ran the same seeds to 3 s at 0.55; at G / 10, 0.7 ran on every seed of
+both engines.  Stiffer particles than the calibration keep its factor (not measured above it).
 """
 from __future__ import annotations
 
@@ -29,6 +38,7 @@ MEASURED = {  # restitution -> (largest stable factor, smallest unstable factor)
     0.9: (6.0, None),
 }
 _CAL_E, _CAL_FACTOR = 0.1, 1.0
+_CAL_G = 23e6          # Pa: the particle shear modulus the limit was measured at (Table 3.1)
 
 
 def young(shear_modulus, poisson):
@@ -58,9 +68,16 @@ def _scale(restitution):
     return math.sqrt(1.0 + z * z) - z
 
 
-def stability_factor(restitution):
-    """Largest safe dt / PWave for the smallest restitution in the scene (see module doc)."""
-    return _CAL_FACTOR * _scale(restitution) / _scale(_CAL_E)
+def softening_factor(shear_modulus):
+    """(G / G_cal)^(1/10), at most 1: the limit's shrinkage in PWave units for particles softer
+    than the calibration (Hertz impact time ~ E*^-2/5 against PWave ~ E^-1/2; module doc)."""
+    return min(1.0, (float(shear_modulus) / _CAL_G) ** 0.1)
+
+
+def stability_factor(restitution, shear_modulus=_CAL_G):
+    """Largest safe dt / PWave for the smallest restitution in the scene and the particles'
+    shear modulus (see module doc)."""
+    return _CAL_FACTOR * _scale(restitution) / _scale(_CAL_E) * softening_factor(shear_modulus)
 
 
 def scene_estimates(cfg):
@@ -70,9 +87,14 @@ def scene_estimates(cfg):
     pw = pwave_dt(r, m.particle_shear_modulus_pa, m.particle_poisson, m.particle_density_kg_m3)
     ry = rayleigh_dt(r, m.particle_shear_modulus_pa, m.particle_poisson, m.particle_density_kg_m3)
     e_min = min(m.restitution_pp, m.restitution_ps)
-    fac = stability_factor(e_min)
+    fac = stability_factor(e_min, m.particle_shear_modulus_pa)
     return {"pwave_dt": pw, "rayleigh_dt": ry, "restitution_min": e_min,
             "limit_factor": fac, "limit_dt": fac * pw, "default_dt": cfg.time.dt_safety * pw}
+
+
+def _softened_words(cfg):
+    G = cfg.material.particle_shear_modulus_pa
+    return "" if G >= _CAL_G else " and particles softened to G = %.3g Pa (limit x %.2f)" % (G, softening_factor(G))
 
 
 def refusal_message(dt, est, key="time.dt_s"):
@@ -99,9 +121,9 @@ def choose_dt(cfg):
         if key == "time.dt_safety":
             raise ConfigError(
                 "time.dt_safety = %g gives dt = %.4g s, above the stability limit %.4g s "
-                "(allowed: dt_safety <= %.2f for restitution %g); lower it or set "
+                "(allowed: dt_safety <= %.2f for restitution %g%s); lower it or set "
                 "time.force_dt = true" % (t.dt_safety, dt, est["limit_dt"], est["limit_factor"],
-                                          est["restitution_min"]))
+                                          est["restitution_min"], _softened_words(cfg)))
         raise ConfigError(refusal_message(dt, est, key))
     est["dt"] = dt
     est["forced"] = bool(dt > est["limit_dt"] * (1 + 1e-12))

@@ -66,3 +66,21 @@ def test_high_restitution_allows_larger_dt():
     dt, _ = ts.choose_dt(cfg)
     assert dt == 1.6e-5
     assert math.isclose(ts.scene_estimates(cfg)["limit_factor"], ts.stability_factor(0.9))
+
+
+def test_softened_particles_shrink_the_limit_as_the_hertz_impact_time():
+    """Hertz: t_c ~ E*^-2/5 (Johnson 1985), PWave ~ E^-1/2, so the limit in PWave units goes as
+    (G / G_cal)^(1/10): G / 100 refuses the 0.7 x PWave that made YADE's G / 100 runs blow up
+    (docs/stiffness.md) and takes the 0.55 that ran; G / 10 still takes 0.7."""
+    def cfg(G, safety):
+        return C.from_flat({"particle_shear_modulus_pa": repr(G), "dt_safety": repr(safety)}, validate_now=False)
+    # the scaling itself, from the two power laws: dt_pwave / t_c at fixed dt / PWave ~ G^(-1/2 + 2/5)
+    for G in (2.3e6, 2.3e5, 2.3e4):
+        assert ts.softening_factor(G) == pytest.approx((G / 23e6) ** (0.5 - 0.4))
+    assert ts.softening_factor(23e6) == 1.0 and ts.softening_factor(1e9) == 1.0   # not above the calibration
+    with pytest.raises(C.ConfigError, match="dt_safety <= 0.63 .*softened to G = 2.3e\\+05 Pa"):
+        ts.choose_dt(cfg(2.3e5, 0.7))
+    ts.choose_dt(cfg(2.3e5, 0.55))
+    ts.choose_dt(cfg(2.3e6, 0.7))
+    est = ts.scene_estimates(cfg(2.3e5, 0.55))
+    assert est["limit_factor"] == pytest.approx(0.631, abs=1e-3)
