@@ -63,6 +63,8 @@ def settings_of(path):
     with h5py.File(path, "r") as f:
         c = json.loads(f.attrs["config"])
     return {"friction_ps": c["material"]["friction_ps"], "rolling_friction": c["material"]["rolling_friction"],
+            "rolling_friction_ps": c["material"].get("rolling_friction_ps", -1.0),   # < 0: = rolling_friction
+            "rolling_model": c["material"].get("rolling_model", "mindlin"),
             "direction": c["vibration"]["direction"], "method": c["vibration"]["method"],
             "surface": c["screen"]["surface"], "G": c["material"]["particle_shear_modulus_pa"],
             "seed": c["feed"]["seed"]}
