@@ -7,6 +7,7 @@
     machine() / machine_header()         host, CPU, cores, load average, date: a dict / one sentence
     write_page(doc, section, text)       replace one generated section of a markdown page,
                                          keeping the hand-written rest
+    publish(doc, section, text, data)    print text, write_page, and data as DOC.json
     rel_l2(a, ref, mask)                 ||a - ref|| / ||ref|| over mask (NaNs left out)
     shown(path)                          a path as a page may print it: no machine's folders
 
@@ -81,6 +82,16 @@ def write_page(doc, section, text):
     old = open(doc).read() if os.path.exists(doc) else ""
     os.makedirs(os.path.dirname(os.path.abspath(doc)), exist_ok=True)
     return write_text_atomic(doc, replace_section(old, section, text))
+
+
+def publish(doc, section, text, data):
+    """Print `text`, write it as the generated section `section` of the page `doc`, and `data`
+    as the JSON beside it (doc with .json for .md)."""
+    import json
+    print(text)
+    write_page(doc, section, text)
+    with open(os.path.splitext(doc)[0] + ".json", "w") as fh:
+        json.dump(data, fh, indent=1)
 
 
 def shown(path):

@@ -11,7 +11,6 @@ against `tables=False`), `open_run` as a whole, and reading every frame (where t
 checked), and writes the figures to docs/open-run.md (generated section) and docs/open-run.json.
 """
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -19,7 +18,7 @@ import time
 import warnings
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))   # _harness, full_screen_accuracy
-from _harness import ROOT, machine, machine_header, shown, write_page
+from _harness import ROOT, machine, machine_header, publish, shown
 
 
 def _time(fn):
@@ -89,10 +88,7 @@ def main(argv=None):
     r = measure(a.run, a.repeats)
     r["machine"] = start
     text = page(r, machine_header(start, __file__), "benchmarks/open_run.py %s --repeats %d" % (shown(a.run), a.repeats))
-    print(text)
-    write_page(a.page, "open-run", text)
-    with open(os.path.splitext(a.page)[0] + ".json", "w") as fh:
-        json.dump(r, fh, indent=1)
+    publish(a.page, "open-run", text, r)
 
 
 if __name__ == "__main__":

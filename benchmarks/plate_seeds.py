@@ -20,7 +20,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))   # _harness, full_screen_accuracy
-from _harness import ROOT, machine_header, shown, write_page
+from _harness import ROOT, machine_header, publish, shown
 
 from postproc.seeds import group_stats, two_sample  # noqa: E402
 
@@ -121,10 +121,7 @@ def main(argv=None):
     cmd = "benchmarks/plate_seeds.py " + " ".join('--group "%s=%s"' % (n, ",".join(shown(s) if os.path.isfile(s) else s for s in ss))
                                                   for n, ss in groups) + " --t0 %g" % a.t0
     text = page(r, machine_header(None, __file__), cmd)
-    print(text)
-    write_page(a.page, "plate-seeds", text)
-    with open(os.path.splitext(a.page)[0] + ".json", "w") as fh:
-        json.dump(r, fh, indent=1)
+    publish(a.page, "plate-seeds", text, r)
 
 
 if __name__ == "__main__":

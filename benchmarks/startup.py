@@ -9,7 +9,6 @@ docs/startup.md (generated section) and docs/startup.json.  Pause other work on 
 the measurement (the figures are wall times of ~0.1 s).
 """
 import argparse
-import json
 import os
 import statistics
 import subprocess
@@ -17,7 +16,7 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _harness import ROOT, machine, machine_header, write_page  # noqa: E402
+from _harness import ROOT, machine, machine_header, publish  # noqa: E402
 
 PY = os.path.join(ROOT, ".venv", "bin", "python")
 CASES = (
@@ -58,10 +57,7 @@ def main(argv=None):
     L += ["", "Goal (issue 20): `post profile` start-up < 0.2 s wall before any work: **%s** (%.3f s)." % (
         "met" if r[CASES[0][0]]["median_s"] < 0.2 else "not met", r[CASES[0][0]]["median_s"])]
     text = "\n".join(L)
-    print(text)
-    write_page(a.page, "startup", text)
-    with open(os.path.splitext(a.page)[0] + ".json", "w") as fh:
-        json.dump(dict(r, machine=start, repeats=a.repeats), fh, indent=1)
+    publish(a.page, "startup", text, dict(r, machine=start, repeats=a.repeats))
 
 
 if __name__ == "__main__":

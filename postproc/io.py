@@ -85,12 +85,6 @@ class Frame:
                        screen_origin=np.zeros(3), screen_axes=np.eye(3))
 
 
-def _read_datasets(group, names):
-    """{name: array} of the whole datasets `names` of an h5py group (schema.read_whole: h5py's
-    low-level read, the same arrays as group[name][()] at a fraction of the cost)."""
-    return {k: schema.read_whole(group, k) for k in names}
-
-
 def _text(v):
     return v.decode() if isinstance(v, bytes) else str(v)
 
@@ -200,8 +194,7 @@ class Run:
         where = "frames/%s" % self._names[i]
         try:
             g = self._f["frames"][self._names[i]]
-            tables = {grp: _read_datasets(g[grp], [k for k in fields if k in g[grp]])
-                      for grp, fields in schema.FRAME_TABLES}
+            tables = schema.read_frame_tables(g)
         except (OSError, KeyError, RuntimeError, ValueError) as e:   # damaged, or changed under us
             raise schema.SchemaError("%s: %s: unreadable (%s)" % (self.path, where, e)) from None
         try:   # the contract on what was read (open_run checked the frame's marks only)

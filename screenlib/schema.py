@@ -472,15 +472,14 @@ def _validate(f, cut, allow_incomplete_last, tables=True):
         if len(name) != FRAME_DIGITS or not name.isdigit():
             raise SchemaError("%s: frame names must be %d digits" % (where, FRAME_DIGITS))
         try:
-            problem = _check_frame(f, name, ns, last_time, cut, tables)
+            problem, t = _check_frame(f, name, ns, last_time, cut, tables)
         except SchemaError:
             raise
         except Exception as e:             # noqa: BLE001 - damaged HDF5 objects
             problem = "unreadable (%s: %s)" % (type(e).__name__, str(e).splitlines()[0] if str(e) else "")
         if problem is None:
-            last_time = f["frames"][name].attrs["time"]
-            last_name = name
-            times.append(float(last_time))
+            last_time, last_name = t, name
+            times.append(float(t))
             continue
         # a damaged frame: acceptable only as the tail of a killed or cut run
         tail = cut is not None or i == len(names) - 1
@@ -545,36 +544,42 @@ FRAME_TABLES = (("particles", PARTICLE_FIELDS), ("contacts", CONTACT_FIELDS), ("
 
 
 def _check_frame(f, name, ns, last_time, cut, tables=True):
-    """None if frame `name` is complete and conforms; a short reason if it is damaged (killed
-    or cut while written); raises SchemaError for a frame that violates the contract.
-    tables=False: the marks only (complete, time, groups, the lost part of a cut file)."""
+    """(None, time) if frame `name` is complete and conforms; (a short reason, None) if it is
+    damaged (killed or cut while written); raises SchemaError for a frame that violates the
+    contract.  tables=False: the marks only (complete, time, groups, the lost part of a cut file)."""
     where = "frames/%s" % name
     g = f["frames"][name]
-    if not g.attrs.get("complete", 0):
-        return "incomplete frame (the run was killed while writing it)"
+    a = g.attrs
+    if not a.get("complete", 0):
+        return "incomplete frame (the run was killed while writing it)", None
     for k in ("time", "iteration"):
-        if k not in g.attrs:
+        if k not in a:
             raise SchemaError("%s: attribute %r is missing" % (where, k))
-    if not g.attrs["time"] > last_time:
-        raise SchemaError("%s: time %g does not increase (previous %g)" % (
-            where, g.attrs["time"], last_time))
-    read = {}
+    t = a["time"]
+    if not t > last_time:
+        raise SchemaError("%s: time %g does not increase (previous %g)" % (where, t, last_time))
     for grp, fields in FRAME_TABLES:
         if grp not in g:
             raise SchemaError("%s/%s is missing" % (where, grp))
-        if cut is None and not tables:
-            continue                     # the marks only: the subgroup's own header is not read
-        sub = g[grp]
         if cut is not None:
+            sub = g[grp]
             for k in fields:
                 if k in sub and _storage_end(sub[k]) > cut[0]:
-                    return "%s/%s lies in the lost part of the file" % (grp, k)
-        if tables:
-            present = set(sub)
-            read[grp] = {k: read_whole(sub, k) for k in fields if k in present}
+                    return "%s/%s lies in the lost part of the file" % (grp, k), None
     if tables:
-        check_frame_tables(where, read, ns)
-    return None
+        check_frame_tables(where, read_frame_tables(g), ns)
+    return None, t
+
+
+def read_frame_tables(g):
+    """{group: {dataset: array}} of one frame group's particles, contacts and screen (the
+    datasets present; check_frame_tables names a missing one), read through read_whole."""
+    out = {}
+    for grp, fields in FRAME_TABLES:
+        sub = g[grp]
+        present = set(sub)
+        out[grp] = {k: read_whole(sub, k) for k in fields if k in present}
+    return out
 
 
 def check_frame_tables(where, tables, ns):
