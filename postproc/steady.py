@@ -13,14 +13,20 @@ uses, moved here so both read one definition):
   (window area x 0.55), issue 11's depth; h/d with d = 4 mm (thesis Table 4.1);
 * <V>(x): the mass-weighted mean x velocity of those beads (nan in a window without one).
 
-The criterion: a window [t, t + T] (T = 0.5 s by default, one starting at every frame) is
-steady when, for every measure, |drift| <= tolerance, the drift being the least-squares slope
-over the window times T (with sin/cos terms at the vibration frequency when the frames resolve
-it, so that the vibration's cycle is not read as a drift), with its standard error.  The
-tolerance is the seed scatter (the standard deviation across runs of the measure's mean over
-the last window they share) when replicas are given, else SteadyConfig's defaults.  t_steady is
-the start of the first window after which every later window is steady; its range is the same
-rule with |drift| -+ 1 standard error.  Defaults and their reasons: SteadyConfig (one place).
+The criterion: a window [t, t + W] (W = fit_window, 2 s by default; one starting at every frame)
+is steady when, for every measure, |drift| <= tolerance, the drift over T (window, 0.5 s) being
+the least-squares slope over the fit window times T (with sin/cos terms at the vibration
+frequency when the frames resolve it, so that the vibration's cycle is not read as a drift),
+with its standard error.  The slope is fitted over W > T because a 45 mm window's h and <V>
+wander on a time scale comparable to T in a steady bed: fitted over T alone, that stationary
+wandering reads as a drift of several seed scatters (SteadyConfig).  The tolerance is the seed
+scatter when replicas are given (the standard deviation across runs of the measure's mean over
+T, pooled over the T-blocks of the fit window), else SteadyConfig's defaults.  With replicas the
+scene is assessed too: its drift is the mean of the runs' drifts, its standard error their
+spread / sqrt(k), so the drift common to the seeds (the filling) is told from each seed's own
+wandering.  t_steady is the start of the first window after which every later window is steady;
+its range is the same rule with |drift| -+ 1 standard error.  Defaults and their reasons:
+SteadyConfig (one place).
 """
 from __future__ import annotations
 
@@ -57,8 +63,15 @@ class SteadyConfig:
     scatter; <V> differs by 0.001-0.003 m/s where the bed is deep (x < 120 mm, <V> ~ 0.1 m/s) and
     by 2-7 % where the layer is thin and fast (x > 200 mm, 0.3-0.8 m/s), hence
     max(v_tol = 0.005 m/s, rel_tol_v = 2 % of |<V>|).  T = 0.5 s is the issue's window: two
-    periods of the 4 Hz base case, 25 frames at the 0.02 s export cadence."""
-    window: float = field(default=0.5, metadata=_opt("window duration T [s]"))
+    periods of the 4 Hz base case, 25 frames at the 0.02 s export cadence.  fit_window W = 2 s:
+    on three seeds of the thesis-depth strip (LIGGGHTS, G / 10, 10 s; docs/study.md, "Steady
+    state"), slopes fitted over 0.5 s read the filled bed's wandering as drifts of 2-5 seed
+    scatters in every window after 5 s, and the scene's drift had a standard error 1.4-1.7 x
+    the seed scatter (no window could be resolved); fitted over 2 s the standard error is
+    0.2-0.3 x the seed scatter, and the 5 s filling is still resolved (steady from 4.7 s)."""
+    window: float = field(default=0.5, metadata=_opt("T [s]: the drift is stated per T"))
+    fit_window: float = field(default=2.0, metadata=_opt(
+        "W [s]: the time over which each drift's trend is fitted (at least T); drift = slope x T"))
     rel_tol_inventory: float = field(default=0.02, metadata=_opt(
         "default tolerance of the deck inventory: fraction of its window mean (at least one bead)"))
     rel_tol_h: float = field(default=0.02, metadata=_opt(
@@ -72,7 +85,7 @@ class SteadyConfig:
     phi_bulk: float = PHI_BULK
 
     def __post_init__(self):
-        for name in ("window", "dx", "band", "phi_bulk"):
+        for name in ("window", "fit_window", "dx", "band", "phi_bulk"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError("%s: a finite number > 0, got %r" % (name, v))
@@ -83,6 +96,11 @@ class SteadyConfig:
         if not (isinstance(self.min_frames, int) and self.min_frames >= 5):
             raise ValueError("min_frames: an integer >= 5 (a trend and its error need them), got %r"
                              % (self.min_frames,))
+
+    @property
+    def fit_span(self):
+        """The fit window in use: max(fit_window, window)."""
+        return max(self.fit_window, self.window)
 
     def replace(self, **kw):
         bad = [k for k in kw if k not in self.__dataclass_fields__]
@@ -309,26 +327,36 @@ def default_tolerance(kinds, means, config=DEFAULTS):
     return tol
 
 
-def seed_tolerance(series, config=DEFAULTS):
-    """The seed scatter: per measure, the standard deviation (ddof 1) across the runs of the
-    measure's mean over the last window [t_c - T, t_c] they share (t_c the earliest last frame),
-    its standard error s / sqrt(2 (k - 1)) (normal samples: Ahn and Fessler 2003, eq. 6), and k.
-    nan where fewer than two runs have a value or the runs agree to rounding."""
-    t_c = min(float(s.times[-1]) for s in series)
-    means = []
-    for s in series:
-        _, _, _, vals = s.columns()
-        sel = (s.times >= t_c - config.window - 1e-9) & (s.times <= t_c + 1e-9)
+def block_means(times, vals, a, b, T):
+    """Means of vals (n, m) over the T-blocks [a + i T, a + (i + 1) T) that fit in [a, b]
+    (nan where a block holds no frame): (blocks, m)."""
+    edges = np.arange(a, b + 1e-9 * max(1.0, abs(b)), T)
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (times >= lo - 1e-9) & (times < hi - 1e-9)
         with np.errstate(invalid="ignore"), _quiet():
-            means.append(np.nanmean(vals[sel], axis=0) if sel.any() else np.full(vals.shape[1], np.nan))
-    M = np.array(means)
-    k = np.sum(np.isfinite(M), axis=0)
+            out.append(np.nanmean(vals[sel], axis=0) if sel.any() else np.full(vals.shape[1], np.nan))
+    return np.array(out).reshape(len(out), vals.shape[1])
+
+
+def seed_tolerance(series, a, b, config=DEFAULTS):
+    """The seed scatter over [a, b]: per measure, the standard deviation (ddof 1) across the runs
+    of the measure's mean over T, pooled (root mean square) over the T-blocks of [a, b]; its
+    standard error s / sqrt(2 (k - 1) blocks) (normal samples, pooled degrees of freedom: Ahn and
+    Fessler 2003, eq. 6), and k.  nan where fewer than two runs have a value or the runs agree to
+    rounding."""
+    M = np.array([block_means(s.times, s.columns()[3], a, b, config.window) for s in series])  # k, blocks, m
+    k = np.sum(np.isfinite(M), axis=0)                                                       # blocks, m
     with np.errstate(invalid="ignore"), _quiet():
-        sd = np.where(k >= 2, np.nanstd(M, axis=0, ddof=1), np.nan)
-        level = np.nanmax(np.abs(M), axis=0)
+        var = np.where(k >= 2, np.nanvar(M, axis=0, ddof=1), np.nan)
+        nb = np.sum(np.isfinite(var), axis=0)
+        sd = np.sqrt(np.nanmean(var, axis=0))
+        level = np.nanmax(np.abs(M), axis=(0, 1))
+        kk = np.nanmean(np.where(k >= 2, k, np.nan), axis=0)
     # replicas that agree to rounding (1e-9 of the level) carry no scatter: nan, the defaults apply
     sd = np.where(sd > 1e-9 * np.nan_to_num(level), sd, np.nan)
-    return sd, sd / np.sqrt(2.0 * np.maximum(k - 1, 1)), k, t_c
+    dof = np.maximum(np.nan_to_num(kk - 1) * nb, 1)
+    return sd, sd / np.sqrt(2.0 * dof), np.nan_to_num(kk).astype(int)
 
 
 class _quiet:
@@ -345,7 +373,8 @@ class _quiet:
 # ---------------------------------------------------------------- the criterion
 @dataclass
 class SteadyResult:
-    """What Steadiness found for one run (to_dict() for JSON, line() for one line)."""
+    """What Steadiness found for one run, or for the scene of several (to_dict() for JSON,
+    line() for one line)."""
     path: str
     status: str                 # "steady", "not steady", "too short", "too few frames"
     t_steady: float | None      # start of the first window after which every window is steady
@@ -358,6 +387,7 @@ class SteadyResult:
     worst: dict | None          # the measure of the largest ratio over the last window
     windows: dict               # start times and, per window, the largest ratio and its measure
     message: str = ""
+    fit_window: float = math.nan
 
     def line(self):
         return "%s: %s" % (self.path, self.message)
@@ -371,11 +401,121 @@ def _clean(v):
     return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
 
 
+def _drifts(series, config):
+    """(fit windows [(i0, i1)], their start times, drift D and its standard error S (windows, m),
+    the measures' means over each fit window (windows, m)) of one run, or None when the run is too
+    short / has too few frames (then the reason as a SteadyResult status and message)."""
+    cfg = config
+    T, Wf = cfg.window, cfg.fit_span
+    _, _, _, vals = series.columns()
+    t = series.times
+    n = t.size
+    span = float(t[-1] - t[0]) if n else 0.0
+    if n < 2 or span < Wf - 1e-9:
+        return ("too short", "too short: the run spans %.3g s (%d frame%s), shorter than the fit window "
+                "W = %g s (T = %g s)" % (span, n, "" if n == 1 else "s", Wf, T))
+    wins = window_starts(t, Wf)
+    few = min(i1 - i0 for i0, i1 in wins)
+    if few < cfg.min_frames:
+        spacing = float(np.median(np.diff(t)))
+        return ("too few frames", "too few frames: %d frames in a W = %g s fit window (frames every %.3g s), "
+                "need >= %d: a longer --fit-window or a finer export cadence" % (few, Wf, spacing, cfg.min_frames))
+    omega = vibration_omega(t, series.vibration_hz, Wf) if cfg.vibration_terms else None
+    m = vals.shape[1]
+    D = np.full((len(wins), m), math.nan)
+    S = np.full((len(wins), m), math.nan)
+    MEAN = np.full((len(wins), m), math.nan)
+    for w, (i0, i1) in enumerate(wins):
+        tw, Y = t[i0:i1], vals[i0:i1]
+        for j in range(m):
+            D[w, j], S[w, j], _ = drift(tw, Y[:, j], T, omega)
+        with _quiet():
+            MEAN[w] = np.nanmean(Y, axis=0)
+    return wins, t[[i0 for i0, _ in wins]], D, S, MEAN
+
+
+def _at(starts, other_starts, other, spacing):
+    """other's rows (windows of another run) at these window starts (nearest start within half
+    a frame spacing; nan rows where none)."""
+    out = np.full((len(starts), other.shape[1]), math.nan)
+    if len(other_starts) == 0:
+        return out
+    k = np.clip(np.searchsorted(other_starts, starts), 1, len(other_starts) - 1) if len(other_starts) > 1 \
+        else np.zeros(len(starts), int)
+    if len(other_starts) > 1:
+        k = np.where(np.abs(other_starts[k - 1] - starts) <= np.abs(other_starts[k] - starts), k - 1, k)
+    ok = np.abs(other_starts[k] - starts) <= 0.5 * spacing + 1e-9
+    out[ok] = other[k[ok]]
+    return out
+
+
+def _verdict(path, names, kinds, xs, starts, D, S, TOL, TOL_SE, base, source):
+    """The SteadyResult of drifts D +- S against tolerances TOL (windows x measures)."""
+    tested = np.isfinite(D)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(TOL > 0, np.abs(D) / np.where(TOL > 0, TOL, 1.0),
+                         np.where(np.abs(D) > 0, np.inf, 0.0))
+        ratio_se = np.where(TOL > 0, S / np.where(TOL > 0, TOL, 1.0), np.where(S > 0, np.inf, 0.0))
+    ratio = np.where(tested, ratio, 0.0)
+    m = len(names)
+
+    def first_steady(k):
+        ok = np.all(~tested | (np.abs(np.nan_to_num(D)) + k * np.nan_to_num(S) <= TOL * (1 + 1e-12)), axis=1)
+        if not ok[-1]:
+            return None
+        bad = np.nonzero(~ok)[0]
+        return float(starts[0] if bad.size == 0 else starts[bad[-1] + 1])
+
+    t_s, t_lo, t_hi = first_steady(0.0), first_steady(-1.0), first_steady(1.0)
+    last = []
+    for j in range(m):
+        last.append(dict(name=names[j], kind=kinds[j], x=_clean(float(xs[j])),
+                         drift=_clean(float(D[-1, j])), se=_clean(float(S[-1, j])),
+                         tol=_clean(float(TOL[-1, j])), tol_se=_clean(float(TOL_SE[-1, j])),
+                         ratio=_clean(float(ratio[-1, j])) if tested[-1, j] else None,
+                         ratio_se=_clean(float(ratio_se[-1, j])) if tested[-1, j] else None))
+    jw = int(np.argmax(ratio[-1]))
+    worst = last[jw]
+    jmax = np.argmax(ratio, axis=1)
+    T, Wf, spacing = base["window"], base["fit_window"], base["frame_spacing"]
+    base = dict(base, last=last, worst=worst, windows={
+        "start": starts.tolist(), "max_ratio": [_clean(float(ratio[w, j])) for w, j in enumerate(jmax)],
+        "measure": [names[j] for j in jmax]})
+    unresolved = [q["name"] for q in last if q["ratio_se"] is not None and q["ratio_se"] > 1]
+    note = ("; %d measure%s not resolved (drift SE > tolerance: %s%s)" % (
+        len(unresolved), "" if len(unresolved) == 1 else "s", ", ".join(unresolved[:3]),
+        ", ..." if len(unresolved) > 3 else "")) if unresolved else ""
+    rng = lambda a, b: "%s-%s s" % ("%.3g" % a if a is not None else "?",  # noqa: E731
+                                    "%.3g" % b if b is not None else "not by t_end")
+    fr = lambda r: "-" if r is None else "%.2f" % r                        # noqa: E731
+    per = "drift per T = %g s fitted over W = %g s" % (T, Wf)
+    if t_s is not None:
+        msg = ("steady from t = %.3g s (%s at -+1 SE of the drifts; windows every %.3g s), %s, "
+               "tolerance: %s; largest drift over the last window %s +- %s x its tolerance (%s)%s" % (
+                   t_s, rng(t_lo, t_hi), spacing, per, source, fr(worst["ratio"]), fr(worst["ratio_se"]),
+                   worst["name"], note))
+        status = "steady"
+    else:
+        msg = ("not steady by t_end = %.3g s: over the last window the largest drift is %s +- %s x "
+               "its tolerance (%s: drift %.3g +- %.2g against %.3g), %s, tolerance: %s%s%s" % (
+                   base["t_end"], fr(worst["ratio"]), fr(worst["ratio_se"]), worst["name"], worst["drift"],
+                   worst["se"] if worst["se"] is not None else math.nan, worst["tol"], per, source,
+                   "; within 1 SE it would be steady from t = %.3g s" % t_lo if t_lo is not None else "",
+                   note))
+        status = "not steady"
+    return SteadyResult(status=status, t_steady=t_s, t_steady_range=(t_lo, t_hi), message=msg, **base)
+
+
 class Steadiness(Compute):
     """When did a run become steady?  Configure, compute(series, replicas), read `result`.
 
         s = Steadiness(window=0.5).compute(deck_series(run), replicas=[deck_series(r2)])
         s.status, s.t_steady, s.result.line()
+
+    With replicas (the same scene, other seeds) the tolerance is their seed scatter, each drift's
+    standard error is at least the replicas' spread of that drift (a steady bed's slow wandering,
+    which one run's residuals underrate), and `scene` (compute_scene) assesses the mean drift of
+    all the runs: the drift the seeds share.
     """
 
     _results = "_result"
@@ -384,114 +524,92 @@ class Steadiness(Compute):
         self.config = (config or DEFAULTS).replace(**settings)
         self._result = None
 
-    def compute(self, series, replicas=()):
-        cfg = self.config
-        T = cfg.window
-        names, kinds, xs, vals = series.columns()
-        t = series.times
-        n = t.size
-        spacing = float(np.median(np.diff(t))) if n > 1 else math.nan
-        base = dict(path=series.path, t_end=float(t[-1]) if n else math.nan, window=T,
-                    frame_spacing=spacing, last=[], worst=None, windows={"start": [], "max_ratio": [],
-                                                                         "measure": []})
-        reps = list(replicas)
-        for r in reps:
+    def _prepare(self, runs):
+        names, kinds, xs, _ = runs[0].columns()
+        for r in runs[1:]:
             rn, _, _, _ = r.columns()
             if rn != names:
                 raise ValueError("%s: not a replica of %s (measures %d against %d: another deck, "
-                                 "species or window length)" % (r.path, series.path, len(rn), len(names)))
-        if reps:
-            tol_seed, tol_seed_se, k_runs, _ = seed_tolerance([series] + reps, cfg)
-            source = "seed scatter of %d runs" % (len(reps) + 1)
-        else:
-            tol_seed = tol_seed_se = None
-            source = "defaults (SteadyConfig)"
-        base["tolerance_source"] = source
-        span = float(t[-1] - t[0]) if n else 0.0
-        if n < 2 or span < T - 1e-9:
-            msg = "too short: the run spans %.3g s (%d frame%s), shorter than the window T = %g s" % (
-                span, n, "" if n == 1 else "s", T)
-            self._result = SteadyResult(status="too short", t_steady=None, t_steady_range=(None, None),
-                                        message=msg, **base)
-            return self
-        wins = window_starts(t, T)
-        few = min(i1 - i0 for i0, i1 in wins)
-        if few < cfg.min_frames:
-            msg = ("too few frames: %d frames in a T = %g s window (frames every %.3g s), need >= %d: "
-                   "a longer --window or a finer export cadence" % (few, T, spacing, cfg.min_frames))
-            self._result = SteadyResult(status="too few frames", t_steady=None,
-                                        t_steady_range=(None, None), message=msg, **base)
-            return self
-        omega = vibration_omega(t, series.vibration_hz, T) if cfg.vibration_terms else None
-        m = len(names)
-        D = np.full((len(wins), m), math.nan)
-        S = np.full((len(wins), m), math.nan)
-        TOL = np.full((len(wins), m), math.nan)
-        TOL_SE = np.zeros((len(wins), m))
-        for w, (i0, i1) in enumerate(wins):
-            tw, Y = t[i0:i1], vals[i0:i1]
-            for j in range(m):
-                D[w, j], S[w, j], _ = drift(tw, Y[:, j], T, omega)
-            with _quiet():
-                means = np.nanmean(Y, axis=0)
-            tol = default_tolerance(kinds, means, cfg)
-            if tol_seed is not None:
-                use = np.isfinite(tol_seed)                 # identical replicas: the defaults
-                tol = np.where(use, tol_seed, tol)
-                tol = np.where(np.asarray(kinds) == "inventory", np.maximum(tol, 1.0), tol)  # one bead
-                TOL_SE[w] = np.where(use, tol_seed_se, 0.0)
+                                 "species or window length)" % (r.path, runs[0].path, len(rn), len(names)))
+        return names, kinds, xs, [_drifts(r, self.config) for r in runs]
+
+    def _base(self, path, series, source):
+        t = series.times
+        return dict(path=path, t_end=float(t[-1]) if t.size else math.nan, window=self.config.window,
+                    fit_window=self.config.fit_span,
+                    frame_spacing=float(np.median(np.diff(t))) if t.size > 1 else math.nan,
+                    tolerance_source=source, last=[], worst=None,
+                    windows={"start": [], "max_ratio": [], "measure": []})
+
+    def _tolerances(self, runs, starts, kinds, MEAN):
+        """(TOL, TOL_SE) per window: the seed scatter over each fit window, else the defaults."""
+        cfg = self.config
+        TOL = np.full(MEAN.shape, math.nan)
+        TOL_SE = np.zeros(MEAN.shape)
+        inv = np.asarray(kinds) == "inventory"
+        for w, a in enumerate(starts):
+            tol = default_tolerance(kinds, MEAN[w], cfg)
+            if len(runs) > 1:
+                sd, sd_se, _ = seed_tolerance(runs, float(a), float(a) + cfg.fit_span, cfg)
+                use = np.isfinite(sd)                       # identical replicas: the defaults
+                tol = np.where(use, sd, tol)
+                tol = np.where(inv, np.maximum(tol, 1.0), tol)   # one bead
+                TOL_SE[w] = np.where(use, sd_se, 0.0)
             TOL[w] = tol
-        tested = np.isfinite(D)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.where(TOL > 0, np.abs(D) / np.where(TOL > 0, TOL, 1.0),
-                             np.where(np.abs(D) > 0, np.inf, 0.0))
-            ratio_se = np.where(TOL > 0, S / np.where(TOL > 0, TOL, 1.0), np.where(S > 0, np.inf, 0.0))
-        ratio = np.where(tested, ratio, 0.0)
-        starts = t[[i0 for i0, _ in wins]]
+        return TOL, TOL_SE
 
-        def first_steady(k):
-            ok = np.all(~tested | (np.abs(np.nan_to_num(D)) + k * np.nan_to_num(S) <= TOL * (1 + 1e-12)), axis=1)
-            if not ok[-1]:
-                return None
-            bad = np.nonzero(~ok)[0]
-            return float(starts[0] if bad.size == 0 else starts[bad[-1] + 1])
+    def compute(self, series, replicas=()):
+        runs = [series] + list(replicas)
+        names, kinds, xs, dr = self._prepare(runs)
+        source = ("seed scatter of %d runs" % len(runs)) if len(runs) > 1 else "defaults (SteadyConfig)"
+        base = self._base(series.path, series, source)
+        if isinstance(dr[0][0], str):
+            self._result = SteadyResult(status=dr[0][0], t_steady=None, t_steady_range=(None, None),
+                                        message=dr[0][1], **base)
+            return self
+        wins, starts, D, S, MEAN = dr[0]
+        others = [d for d in dr[1:] if not isinstance(d[0], str)]
+        if others:
+            # the replicas' spread of the same window's drift: a floor of the standard error
+            Ds = np.array([D] + [_at(starts, o[1], o[2], base["frame_spacing"]) for o in others])
+            with _quiet():
+                spread = np.nanstd(Ds, axis=0, ddof=1)
+            S = np.fmax(S, spread)
+        TOL, TOL_SE = self._tolerances(runs, starts, kinds, MEAN)
+        self._result = _verdict(series.path, names, kinds, xs, starts, D, S, TOL, TOL_SE, base, source)
+        return self
 
-        t_s, t_lo, t_hi = first_steady(0.0), first_steady(-1.0), first_steady(1.0)
-        last = []
-        for j in range(m):
-            last.append(dict(name=names[j], kind=kinds[j], x=_clean(float(xs[j])),
-                             drift=_clean(float(D[-1, j])), se=_clean(float(S[-1, j])),
-                             tol=_clean(float(TOL[-1, j])), tol_se=_clean(float(TOL_SE[-1, j])),
-                             ratio=_clean(float(ratio[-1, j])) if tested[-1, j] else None,
-                             ratio_se=_clean(float(ratio_se[-1, j])) if tested[-1, j] else None))
-        jw = int(np.argmax(ratio[-1]))
-        worst = last[jw]
-        jmax = np.argmax(ratio, axis=1)
-        base.update(last=last, worst=worst, windows={
-            "start": starts.tolist(), "max_ratio": [_clean(float(ratio[w, j])) for w, j in enumerate(jmax)],
-            "measure": [names[j] for j in jmax]})
-        unresolved = [q["name"] for q in last if q["ratio_se"] is not None and q["ratio_se"] > 1]
-        note = ("; %d measure%s not resolved over T (drift SE > tolerance: %s%s)" % (
-            len(unresolved), "" if len(unresolved) == 1 else "s", ", ".join(unresolved[:3]),
-            ", ..." if len(unresolved) > 3 else "")) if unresolved else ""
-        rng = lambda a, b: "%s-%s s" % ("%.3g" % a if a is not None else "?",  # noqa: E731
-                                        "%.3g" % b if b is not None else "not by t_end")
-        if t_s is not None:
-            msg = ("steady from t = %.3g s (%s at -+1 SE of the drifts; windows every %.3g s), T = %g s, "
-                   "tolerance: %s; largest drift over the last window %.2f +- %.2f x its tolerance (%s)%s" % (
-                       t_s, rng(t_lo, t_hi), spacing, T, source, worst["ratio"], worst["ratio_se"],
-                       worst["name"], note))
-            status = "steady"
-        else:
-            msg = ("not steady by t_end = %.3g s: over the last window the largest drift is %.2f +- %.2f x "
-                   "its tolerance (%s: drift %.3g +- %.2g against %.3g), T = %g s, tolerance: %s%s%s" % (
-                       float(t[-1]), worst["ratio"], worst["ratio_se"], worst["name"], worst["drift"],
-                       worst["se"], worst["tol"], T, source,
-                       "; within 1 SE it would be steady from t = %.3g s" % t_lo if t_lo is not None else "",
-                       note))
-            status = "not steady"
-        self._result = SteadyResult(status=status, t_steady=t_s, t_steady_range=(t_lo, t_hi),
-                                    message=msg, **base)
+    def compute_scene(self, runs):
+        """Assess the scene of several runs (replicas): the drift of each window is the mean of the
+        runs' drifts, its standard error the larger of their spread / sqrt(k) and the runs'
+        residual errors / sqrt(k); the tolerance is their seed scatter."""
+        runs = list(runs)
+        if len(runs) < 2:
+            raise ValueError("a scene needs at least two runs (replicas), got %d" % len(runs))
+        names, kinds, xs, dr = self._prepare(runs)
+        source = "seed scatter of %d runs" % len(runs)
+        path = "scene of %d runs" % len(runs)
+        base = self._base(path, runs[0], source)
+        short = [d for d in dr if isinstance(d[0], str)]
+        if short:
+            self._result = SteadyResult(status=short[0][0], t_steady=None, t_steady_range=(None, None),
+                                        message=short[0][1], **base)
+            return self
+        # the windows all runs share: those of the shortest run
+        i = int(np.argmin([len(d[1]) for d in dr]))
+        starts = dr[i][1]
+        base = self._base(path, runs[i], source)
+        Ds = np.array([_at(starts, d[1], d[2], base["frame_spacing"]) for d in dr])
+        Ss = np.array([_at(starts, d[1], d[3], base["frame_spacing"]) for d in dr])
+        Ms = np.array([_at(starts, d[1], d[4], base["frame_spacing"]) for d in dr])
+        with _quiet():
+            k = np.sum(np.isfinite(Ds), axis=0)
+            D = np.nanmean(Ds, axis=0)
+            spread = np.where(k >= 2, np.nanstd(Ds, axis=0, ddof=1), np.nan)
+            S = np.fmax(spread, np.sqrt(np.nanmean(Ss ** 2, axis=0))) / np.sqrt(np.maximum(k, 1))
+            MEAN = np.nanmean(Ms, axis=0)
+        TOL, TOL_SE = self._tolerances(runs, starts, kinds, MEAN)
+        self._result = _verdict(path, names, kinds, xs, starts, D, S, TOL, TOL_SE, base, source)
         return self
 
     @computed_property
@@ -524,6 +642,13 @@ def steady_from(run, replicas=(), config=None, **settings):
     return s.compute(_series(run, s.config), [_series(r, s.config) for r in replicas]).result
 
 
+def scene_steady_from(runs, config=None, **settings):
+    """The SteadyResult of the scene of several runs (replicas: the same scene, other seeds):
+    the drift the seeds share against their seed scatter (Steadiness.compute_scene)."""
+    s = Steadiness(config, **settings)
+    return s.compute_scene([_series(r, s.config) for r in runs]).result
+
+
 # ---------------------------------------------------------------- command
 def table(result):
     """Rows (measure, x, drift +- SE, tolerance, ratio) over the last window: each inventory,
@@ -552,8 +677,9 @@ def _fmt_rows(rows):
 
 def _add_args(ap):
     ap.add_argument("runs", nargs="+", metavar="RUN.h5",
-                    help="run files; several: replicas of one scene (other seeds), the tolerance "
-                         "is their seed scatter and each is assessed")
+                    help="run files; several: replicas of one scene (other seeds): the tolerance "
+                         "is their seed scatter, each run is assessed and so is the scene (the "
+                         "drift the runs share); the exit code is the scene's")
     for name, default, meta in SteadyConfig.cli_settings():
         ap.add_argument(meta.get("flag") or "--" + name.replace("_", "-"), dest="st_" + name,
                         type=type(default), default=default, metavar=name.split("_")[-1].upper(),
@@ -584,19 +710,22 @@ def cmd_steady(a):
         results = []
         for i, s in enumerate(series):
             results.append(Steadiness(cfg).compute(s, series[:i] + series[i + 1:]).result)
+        scene = Steadiness(cfg).compute_scene(series).result if len(series) > 1 else None
     except (ValueError, OSError, KeyError, pio.schema.SchemaError) as e:
         print("screenflow steady: error: %s" % e, file=sys.stderr)
         return 2
-    for r in results:
+    shown = results + ([scene] if scene is not None else [])
+    for r in shown:
         print(r.line())
-    for r in results:
+    for r in shown:
         if r.last:
             print("%s:" % r.path)
             print("\n".join(_fmt_rows(table(r))))
     if a.json:
         with open(a.json, "w") as fh:
-            json.dump([r.to_dict() for r in results], fh, indent=1)
-    return 0 if all(r.status == "steady" for r in results) else 1
+            json.dump([r.to_dict() for r in shown], fh, indent=1)
+    # several runs are replicas of one scene: the scene's verdict is the answer
+    return 0 if (scene.status == "steady" if scene is not None else results[0].status == "steady") else 1
 
 
 class _quiet_schema:

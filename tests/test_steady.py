@@ -12,8 +12,9 @@ from postproc.io import open_run
 from conftest import load_benchmark  # noqa: E402
 
 T = 0.5
+W = 2.0                                         # the default fit window
 DT_F = 0.02                                     # export cadence of the synthetic runs [s]
-TIMES = np.round(np.arange(DT_F, 2.0 + 1e-9, DT_F), 6)
+TIMES = np.round(np.arange(DT_F, 4.0 + 1e-9, DT_F), 6)
 BED = (45, 5, 5)                                # L = 90 mm: two 45 mm windows, 1125 beads
 
 
@@ -23,24 +24,32 @@ def _run(tmp_path, name, times=TIMES, **kw):
     return testing.make_run(tmp_path / (name + ".h5"), "full", times=times, **kw)
 
 
-def t_star_exponential(tau, T, rel):
-    """Where the drift of N(t) = N_inf (1 - exp(-t/tau)) over [t, t + T] falls to rel x its mean.
-    The least-squares slope of y over [t, t + T] is b = 12/T^3 int_0^T (v - T/2) y(t + v) dv;
-    with I = int_0^T (v - T/2) exp(-v/tau) dv = tau^2 (1 - q (1 + T/tau)) - (T/2) tau (1 - q),
-    q = exp(-T/tau): drift b T = -12 N_inf x I / T^2, x = exp(-t/tau); window mean
-    N_inf (1 - x tau (1 - q) / T).  drift = rel mean gives
-    x* = rel / (-12 I / T^2 + rel tau (1 - q) / T), t* = -tau ln x*."""
-    q = math.exp(-T / tau)
-    I = tau ** 2 * (1 - q * (1 + T / tau)) - 0.5 * T * tau * (1 - q)
-    x = rel / (-12 * I / T ** 2 + rel * tau * (1 - q) / T)
+def t_star_exponential(tau, W, T, rel):
+    """Where the drift over T of N(t) = N_inf (1 - exp(-t/tau)), its slope fitted over
+    [t, t + W], falls to rel x its mean over [t, t + W].  The least-squares slope of y over
+    [t, t + W] is b = 12/W^3 int_0^W (v - W/2) y(t + v) dv; with I = int_0^W (v - W/2)
+    exp(-v/tau) dv = tau^2 (1 - q (1 + W/tau)) - (W/2) tau (1 - q), q = exp(-W/tau): drift
+    b T = -12 N_inf x I T / W^3, x = exp(-t/tau); the mean N_inf (1 - x tau (1 - q) / W).
+    drift = rel mean gives x* = rel / (-12 I T / W^3 + rel tau (1 - q) / W), t* = -tau ln x*."""
+    q = math.exp(-W / tau)
+    I = tau ** 2 * (1 - q * (1 + W / tau)) - 0.5 * W * tau * (1 - q)
+    x = rel / (-12 * I * T / W ** 3 + rel * tau * (1 - q) / W)
     return -tau * math.log(x)
+
+
+def sine_drift_bound(A, omega, W, T):
+    """The largest |drift over T| a stationary wander A sin(omega t + phi) can show, its slope
+    fitted over W (any phase): T 12/W^3 |int_0^W (v - W/2) exp(i omega v) dv|."""
+    v = np.linspace(0.0, W, 20001)
+    f = (v - W / 2) * np.exp(1j * omega * v)
+    return A * T * 12 / W ** 3 * abs(np.sum((f[1:] + f[:-1]) / 2 * np.diff(v)))
 
 
 def test_exponential_fill_is_steady_where_the_drift_falls_below_the_tolerance(tmp_path):
     tau = 0.3
     p = _run(tmp_path, "exp", present=lambda t: 1 - math.exp(-t / tau))
-    r = steady.steady_from(p, vibration_terms=False)
-    t_star = t_star_exponential(tau, T, steady.DEFAULTS.rel_tol_inventory)   # 1.101 s
+    r = steady.steady_from(p, vibration_terms=False, fit_window=T)
+    t_star = t_star_exponential(tau, T, T, steady.DEFAULTS.rel_tol_inventory)   # 1.101 s
     assert 1.09 < t_star < 1.11
     # windows start at frames: the first frame at or after t*, within one frame spacing
     # (the sampled window's slope differs from the continuous one by O(dt_f / T))
@@ -58,7 +67,57 @@ def test_exponential_fill_is_steady_where_the_drift_falls_below_the_tolerance(tm
     f_end = 1 - math.exp(-TIMES[-1] / tau)
     expected = np.array([22, 23]) * 2.0 / 45.0 * 0.010 * (math.pi / 6) / 0.55 * f_end
     assert s.h[-1] == pytest.approx(expected, rel=0.01)
-    assert s.inventory[-1].sum() == pytest.approx(45 * 5 * 5 * (1 - math.exp(-2.0 / tau)), abs=1)
+    assert s.inventory[-1].sum() == pytest.approx(45 * 5 * 5 * f_end, abs=1)
+
+
+def test_exponential_fill_with_the_default_fit_window(tmp_path):
+    # the slope fitted over W = 2 s: the fill is judged over a longer span (t* from the formula)
+    tau = 0.6
+    p = _run(tmp_path, "exp2", present=lambda t: 1 - math.exp(-t / tau))
+    r = steady.steady_from(p, vibration_terms=False)
+    t_star = t_star_exponential(tau, W, T, steady.DEFAULTS.rel_tol_inventory)
+    assert 0.5 < t_star < 1.5, t_star
+    assert r.status == "steady" and r.fit_window == W
+    assert t_star - DT_F <= r.t_steady <= t_star + 2 * DT_F, (r.t_steady, t_star)
+    assert "fitted over W = 2 s" in r.line()
+
+
+def test_a_wandering_bed_is_steady_over_the_fit_window_not_over_T(tmp_path):
+    # a steady bed whose <V> wanders at 1.3 Hz (not the 4 Hz vibration), 0.01 m/s: fitted over
+    # T = 0.5 s the wander reads as a drift beyond the 0.005 m/s tolerance; over W = 2 s it
+    # averages out (the bounds are the least-squares slope of a sine, any phase)
+    A, om = 0.01, 2 * math.pi * 1.3
+    assert sine_drift_bound(A, om, T, T) > 0.005 > sine_drift_bound(A, om, W, T)
+    p = _run(tmp_path, "wander", ux=lambda t: A * math.sin(om * t + 0.4))
+    over_T = steady.steady_from(p, fit_window=T)
+    assert over_T.status == "not steady" and over_T.worst["kind"] == "V"
+    over_W = steady.steady_from(p)
+    assert over_W.status == "steady" and over_W.t_steady == pytest.approx(TIMES[0])
+    v = [q for q in over_W.last if q["kind"] == "V"]
+    # (sampled every 20 ms and fitted with the 4 Hz terms, the slope is within ~10 % of the bound's)
+    assert max(abs(q["drift"]) for q in v) <= sine_drift_bound(A, om, W, T) * 1.15
+
+
+def test_the_scene_tells_the_shared_drift_from_each_seeds_wander(tmp_path):
+    # three replicas: the same fill of the deck (tau = 0.3 s), each <V> wandering 0.01 m/s at
+    # 1.3 Hz with phases 0, 2 pi / 3, 4 pi / 3 (they sum to zero).  Fitted over T: every run is
+    # unsteady by its wander; the scene's drift is the mean of the runs' (the wander cancels), so
+    # it is steady where the fill's drift falls below its tolerance (the defaults: the seeds agree
+    # on N and h exactly), t* of the formula
+    A, om, tau = 0.01, 2 * math.pi * 1.3, 0.3
+    paths = [_run(tmp_path, "w%d" % k, present=lambda t: 1 - math.exp(-t / tau),
+                  ux=lambda t, k=k: A * math.sin(om * t + 2 * math.pi * k / 3)) for k in range(3)]
+    runs = [steady.steady_from(p, replicas=[q for q in paths if q != p], fit_window=T, vibration_terms=False)
+            for p in paths]
+    assert all(r.status == "not steady" and r.worst["kind"] == "V" for r in runs)
+    scene = steady.scene_steady_from(paths, fit_window=T, vibration_terms=False)
+    assert scene.path == "scene of 3 runs" and scene.status == "steady"
+    t_star = t_star_exponential(tau, T, T, steady.DEFAULTS.rel_tol_inventory)
+    assert t_star - DT_F <= scene.t_steady <= t_star + 2 * DT_F, (scene.t_steady, t_star)
+    v = [q for q in scene.last if q["kind"] == "V"]
+    assert max(abs(q["drift"]) for q in v) < 1e-3 * A * 12          # the wander cancels to rounding
+    with pytest.raises(ValueError, match="at least two runs"):
+        steady.scene_steady_from(paths[:1])
 
 
 def test_constant_bed_is_steady_from_the_first_window(tmp_path):
@@ -70,14 +129,15 @@ def test_constant_bed_is_steady_from_the_first_window(tmp_path):
 
 
 def test_linearly_growing_bed_is_never_steady(tmp_path):
-    # f = 0.2 + 0.4 t: the drift over T is 0.2 / (0.2 + 0.4 t) of the mean, > 2 % up to t = 2 s
-    r = steady.steady_from(_run(tmp_path, "lin", present=lambda t: 0.2 + 0.4 * t))
+    # f = 0.2 + 0.2 t (all beads at t = 4 s): the drift over T is 0.1 / (0.2 + 0.2 t) of the
+    # mean, > 2 % up to t = 4 s
+    r = steady.steady_from(_run(tmp_path, "lin", present=lambda t: 0.2 + 0.2 * t))
     assert r.status == "not steady" and r.t_steady is None
     assert r.worst["ratio"] > 1
-    expected = 0.4 * T / (0.2 + 0.4 * (2.0 - T / 2))        # drift / mean over the last window
+    expected = 0.2 * T / (0.2 + 0.2 * (4.0 - W / 2))        # drift / mean over the last fit window
     inv = [q for q in r.last if q["kind"] == "inventory"]
     assert max(q["drift"] / (q["tol"] / 0.02) for q in inv) == pytest.approx(expected, rel=0.05)
-    assert "not steady by t_end = 2 s" in r.line() and r.worst["name"] in r.line()
+    assert "not steady by t_end = 4 s" in r.line() and r.worst["name"] in r.line()
 
 
 def test_a_drifting_velocity_alone_is_not_steady_and_named(tmp_path):
@@ -92,9 +152,11 @@ def test_vibration_cycle_is_not_a_drift(tmp_path):
     # alone reads the cycle as drifts of up to ~ amplitude (sine phase); with the vibration terms
     # the drift is zero
     p = _run(tmp_path, "vib", ux=lambda t: 0.02 * math.sin(2 * math.pi * 4.0 * t + 0.3))
-    with_terms = steady.steady_from(p)
+    # (fitted over T = 0.5 s, two cycles: over the default 2 s the cycle averages out anyway)
+    with_terms = steady.steady_from(p, fit_window=T)
     assert with_terms.status == "steady" and with_terms.t_steady == pytest.approx(TIMES[0])
-    trend_only = steady.steady_from(p, vibration_terms=False)
+    assert steady.steady_from(p).status == "steady"
+    trend_only = steady.steady_from(p, vibration_terms=False, fit_window=T)
     assert trend_only.status == "not steady" and trend_only.worst["kind"] == "V"
 
 
@@ -102,8 +164,10 @@ def test_run_shorter_than_the_window_says_so(tmp_path):
     r = steady.steady_from(_run(tmp_path, "short", times=TIMES[:10]))
     assert r.status == "too short" and r.t_steady is None
     assert "too short" in r.line() and "0.18 s" in r.line()
-    r = steady.steady_from(_run(tmp_path, "sparse", times=[0.1, 0.4, 0.7, 1.0]))
-    assert r.status == "too few frames" and "need >= 8" in r.line()
+    r = steady.steady_from(_run(tmp_path, "sparse", times=np.round(np.arange(0.1, 3.0, 0.3), 6)))
+    assert r.status == "too few frames" and "need >= 8" in r.line()     # 7 frames in a 2 s fit window
+    r = steady.steady_from(_run(tmp_path, "short2", times=TIMES[:60]))
+    assert r.status == "too short" and "fit window W = 2 s" in r.line()
 
 
 def test_replicas_set_the_tolerance_to_the_seed_scatter(tmp_path):
@@ -114,17 +178,19 @@ def test_replicas_set_the_tolerance_to_the_seed_scatter(tmp_path):
     for r in res:
         assert r.tolerance_source == "seed scatter of 3 runs"
         assert r.status == "steady"
-    means = []
+    # the seed scatter of N[small]: per T-block of the last fit window the sd of the runs' block
+    # means, pooled (rms); nominally sd(0.90, 0.92, 0.94) x 562.5 beads = 11.25 (counts round it)
+    t0 = res[0].windows["start"][-1]
+    blocks = []
     for p in paths:
         with open_run(p) as run:
             s = steady.deck_series(run)
-        means.append(s.inventory[s.times >= TIMES[-1] - T - 1e-9, 0].mean())
+        blocks.append([s.inventory[(s.times >= a - 1e-9) & (s.times < a + T - 1e-9), 0].mean()
+                       for a in t0 + T * np.arange(4)])
     inv = [q for q in res[0].last if q["name"] == "N[small]"][0]
-    # the seed scatter of N[small]: sd of the last window's means, nominally sd(0.90, 0.92, 0.94)
-    # x 562.5 beads = 11.25 (the bead counts round it)
-    assert inv["tol"] == pytest.approx(np.std(means, ddof=1), rel=1e-9)
+    assert inv["tol"] == pytest.approx(np.sqrt(np.mean(np.var(blocks, axis=0, ddof=1))), rel=1e-9)
     assert inv["tol"] == pytest.approx(11.25, rel=0.1)
-    assert inv["tol_se"] == pytest.approx(inv["tol"] / 2, rel=1e-9)            # s / sqrt(2 (3 - 1))
+    assert inv["tol_se"] == pytest.approx(inv["tol"] / 4, rel=1e-9)            # s / sqrt(2 (3 - 1) 4 blocks)
     # <V> is the same in every seed (to rounding): no scatter, the default tolerance
     v = [q for q in res[0].last if q["kind"] == "V"][0]
     assert v["tol"] == pytest.approx(steady.DEFAULTS.v_tol) and v["tol_se"] == 0
@@ -140,7 +206,7 @@ def test_not_a_replica_is_refused(tmp_path):
 def test_the_command(tmp_path, capsys):
     from screenflow import cli
     good = _run(tmp_path, "good")
-    growing = _run(tmp_path, "grow", present=lambda t: 0.2 + 0.4 * t)
+    growing = _run(tmp_path, "grow", present=lambda t: 0.2 + 0.2 * t)
     out = tmp_path / "s.json"
     assert cli.main(["steady", good, "--json", str(out)]) == 0
     o = capsys.readouterr().out
@@ -152,6 +218,10 @@ def test_the_command(tmp_path, capsys):
     assert "not steady by t_end" in capsys.readouterr().out
     assert cli.main(["steady", growing, "--window", "1.0"]) == 1      # another T is taken
     capsys.readouterr()
+    # replicas: each run and the scene, the exit code the scene's
+    assert cli.main(["steady", good, growing, "--fit-window", "0.5"]) == 1
+    o = capsys.readouterr().out.splitlines()
+    assert o[0].startswith(good + ":") and o[2].startswith("scene of 2 runs: not steady")
 
 
 @pytest.mark.parametrize("args, says", [
@@ -266,7 +336,7 @@ def test_edge_case_runs_give_a_status_not_a_crash(tmp_path_factory, n_frames, wh
     kw = {"deck": {}, "empty": {"present": lambda t: 0.0},
           "beyond": {"bed_offset": (0.5, 0.0, 0.0)}, "below": {"bed_offset": (0.0, 0.0, -0.05)}}[where]
     p = _run(d, "e", times=TIMES[:n_frames], bed=(45, 3, 2), **kw)
-    r = steady.steady_from(p)
+    r = steady.steady_from(p, fit_window=T)
     assert r.status in ("steady", "not steady", "too short", "too few frames")
     if TIMES[n_frames - 1] - TIMES[0] < T - 1e-9:
         assert r.status == "too short"
