@@ -9,8 +9,10 @@ Per run (postproc.slip, the `screenflow slip` measurement; definitions in docs/s
 position: the basal large beads' x velocity relative to the deck u_base, the slip ratio
 u_base / u_surface, the fraction of holes holding a seated large bead and its residence.  For
 each condition: the difference from the base runs' seed mean in units of their seed scatter s
-(standard deviation over seeds), flagged (**) beyond 2 s sqrt(1 + 1/n) (a single run against n
-replicas: about a 95 % prediction bound).  A base that "moves with the deck" has u_base ~ 0.
+(standard deviation over seeds), flagged (**) beyond t s sqrt(1 + 1/n), t the 97.5 % quantile of
+Student's t with n - 1 degrees of freedom (a single run against n replicas: the 95 % prediction
+bound for normal scatter; 4.97 s with three seeds.  Before 2026-12-24 the bound was 2 s sqrt(1 +
+1/n), 2.31 s with three seeds, which flags a run of the base scene about one time in five).  A base that "moves with the deck" has u_base ~ 0.
 """
 import argparse
 import glob
@@ -45,17 +47,25 @@ def measure(path, t0, t1, stride, positions):
     return out, len(res.times)
 
 
+def prediction_bound(n, level=0.95):
+    """The half-width of the prediction interval of one new value, in units of the standard
+    deviation s of n replicas: t_{n-1, (1 + level)/2} sqrt(1 + 1/n) (normal scatter; e.g.
+    Hahn and Meeker 1991, Statistical Intervals, eq. 4.7).  4.97 for n = 3, 3.56 for n = 4."""
+    from scipy.stats import t
+    return float(t.ppf(0.5 + 0.5 * level, n - 1) * math.sqrt(1 + 1 / n))
+
+
 def prediction_flag(value, group):
-    """(z, flagged): |value - mean(group)| / s and whether it exceeds 2 sqrt(1 + 1/n), a single
-    run against n replicas (about a 95 % prediction bound for normal scatter)."""
+    """(z, flagged): |value - mean(group)| / s and whether it is beyond the 95 % prediction
+    bound of a single run against the n replicas of group (prediction_bound)."""
     g = np.array([v for v in group if v is not None and np.isfinite(v)], float)
     if value is None or not np.isfinite(value) or g.size < 2:
         return math.nan, False
     s = float(np.std(g, ddof=1))
     if s <= 0:
-        return math.inf if value != g.mean() else 0.0, value != g.mean()
+        return (math.inf, True) if value != g.mean() else (0.0, False)
     z = abs(value - float(g.mean())) / s
-    return z, bool(z > 2 * math.sqrt(1 + 1 / g.size))
+    return z, bool(z > prediction_bound(g.size))
 
 
 def settings_of(path):
@@ -105,10 +115,10 @@ def main():
              "u_base / u_surface; seated = fraction of holes holding a seated bead; residence = mean time "
              "a seated bead stays (docs/slip.md).  Base: %d seeds (mean, and s = seed-to-seed standard "
              "deviation).  Each condition: one run (seed 1); `z` = |run - base mean| / s, ** beyond "
-             "2 sqrt(1 + 1/n) (about a 95 %% prediction bound)." % (
+             "t_{n-1} sqrt(1 + 1/n) (the 95 %% prediction bound: %.2f s here)." % (
                  os.path.relpath(a.base, ROOT) if a.base.startswith(ROOT) else a.base,
                  " ".join("%s=%s" % (r["label"], r["path"]) for r in runs), a.t0, a.t1, a.stride,
-                 time.strftime("%Y-%m-%d %H:%M"), len(base)), ""]
+                 time.strftime("%Y-%m-%d %H:%M"), len(base), prediction_bound(len(base))), ""]
     hdr = "| x [mm] | " + " | ".join("%s [%s]" % (m, u) for m, u, _ in MEASURES) + " |"
     sep = "|---" * (1 + len(MEASURES)) + "|"
     lines += ["## Base (seeds %s)" % ", ".join(str(settings_of(p)["seed"]) for p in base_paths), "", hdr, sep]

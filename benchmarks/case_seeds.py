@@ -8,9 +8,9 @@ Both files are `screenflow study ... --positions ...` summaries (the same positi
 kernel width): --base over the base case's seeds (replicas), --cases over the sweep.  Per case,
 position and measure (steady-window profiles of kind "centre"): the difference from the seeds'
 mean in units of their seed scatter s (standard deviation over the seeds), flagged (**) beyond
-2 s sqrt(1 + 1/n), a single run against n replicas (about a 95 % prediction bound;
-benchmarks/base_causes.prediction_flag).  With the 8 x 5 x 5 tests of a sweep about 5 % are
-flagged by chance; a condition that matters shows as a run of flags, not one.
+the 95 % prediction bound of a single run against n replicas, t_{n-1} s sqrt(1 + 1/n) (4.97 s for
+three seeds; benchmarks/base_causes.prediction_flag).  About 5 % of the tests of a case that does
+not differ are flagged by chance; a condition that matters shows as a run of flags, not one.
 """
 import argparse
 import json
@@ -22,7 +22,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from base_causes import prediction_flag  # noqa: E402
+from base_causes import prediction_bound, prediction_flag  # noqa: E402
 from _harness import publish, shown  # noqa: E402
 
 # (key, label, unit scale, format); qs: the layer with I <= 0.018 (thesis Table 5.1's QS bound)
@@ -79,13 +79,24 @@ def seed_rows(base, xs):
 
 def page(args, base, xs, rows, seeds):
     n_flag = sum(c["flag"] for r in rows for c in r["cells"].values())
-    n_test = sum(c["z"] is not None for r in rows for c in r["cells"].values())
-    out = ["Written by `.venv/bin/python benchmarks/case_seeds.py --base %s --cases %s%s`. Base seeds: %s. "
-           "z = |case - seed mean| / seed scatter s; ** beyond 2 s sqrt(1 + 1/n) (a single run against "
-           "n seeds, about a 95 %% prediction bound). **%d of %d tests flagged** (about 5 %% expected "
-           "by chance)." % (shown(args.base), shown(args.cases),
-                            (" --exclude " + ",".join(args.exclude)) if args.exclude else "",
-                            ", ".join(sorted(base)), n_flag, n_test), "",
+    n_test = sum(c["z"] is not None or c["flag"] for r in rows for c in r["cells"].values())
+    nb = len(base)
+    out = ["Written by `.venv/bin/python benchmarks/case_seeds.py --base %s --cases %s%s`. Base seeds: %s "
+           "(the study's run names). z = |case - seed mean| / seed scatter s; ** beyond the 95 %% prediction "
+           "bound of one run against %d seeds, t_%d s sqrt(1 + 1/%d) = %.2f s. **%d of %d tests flagged** "
+           "(about 5 %% expected by chance where a case does not differ)." % (
+               shown(args.base), shown(args.cases), (" --exclude " + ",".join(args.exclude)) if args.exclude else "",
+               ", ".join(sorted(base)), nb, nb - 1, nb, prediction_bound(nb), n_flag, n_test), "",
+           "Per case: tests flagged / tests (five positions x five measures):", "",
+           "| case | flagged | largest z (measure, x [mm]) |", "|---|---|---|"]
+    for case in dict.fromkeys(r["case"] for r in rows):
+        cs = [(math.inf if c["z"] is None else c["z"], k, r["x_mm"], c["flag"]) for r in rows if r["case"] == case
+              for k, c in r["cells"].items() if c["z"] is not None or c["flag"]]
+        zmax = max(cs, key=lambda q: q[0]) if cs else None
+        out.append("| %s | %d / %d | %s |" % (case, sum(q[3] for q in cs), len(cs), "-" if zmax is None else
+                                               "%.1f (%s, %.0f)" % (zmax[0], zmax[1], zmax[2])
+                                               + ("; the seeds agree exactly there" if zmax[0] == math.inf else "")))
+    out += ["",
            "Seed mean +- scatter (s):", "",
            "| x [mm] | " + " | ".join(lbl for _, lbl, _, _ in MEASURES) + " |",
            "|---|" + "---|" * len(MEASURES)]
@@ -105,7 +116,7 @@ def page(args, base, xs, rows, seeds):
             if c["value"] is None:
                 cells.append("-")
                 continue
-            z = "-" if c["z"] is None else ("%.1f" % c["z"] if math.isfinite(c["z"]) else "inf")
+            z = ("inf" if c["flag"] else "-") if c["z"] is None else "%.1f" % c["z"]
             cells.append("%s (%s)%s" % (fmt % (c["value"] * sc), z, " **" if c["flag"] else ""))
         out.append("| %s | %.0f | %s |" % (r["case"], r["x_mm"], " | ".join(cells)))
     return "\n".join(out), n_flag, n_test
