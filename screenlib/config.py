@@ -22,6 +22,10 @@ SURFACES = ("facets", "boxes", "woven", "flat")   # how the deck (and walls) are
 # woven: a plain-weave wire mesh (geometry.woven_mesh) instead of the plate; its triangle count
 # grows with the deck's area, the full screen is refused above this many (docs/scene.md)
 WOVEN_MAX_TRIANGLES = 400000
+# screen.weave_wires: how the woven deck's wires are built on YADE: "facets" (triangulated tubes,
+# geometry.woven_mesh) or "cylinders" (round wires: chains of YADE GridConnection cylinders along
+# the same crimped centre lines, geometry.weave_polylines; one sphere-cylinder contact per wire)
+WEAVE_WIRES = ("facets", "cylinders")
 # "flat": a deck without holes (one box slab on YADE, two triangles on LIGGGHTS): a chute, nothing passes
 # rolling resistance: "mindlin" = YADE's Law2_ScGeom_MindlinPhys_Mindlin moment (elastic-plastic on
 # the pair's relative rotation, |M| <= eta R_mean |F_n|); "cdt" = EDEM's constant directional torque
@@ -53,6 +57,7 @@ class ScreenConfig:
     grid_step_m: float = 2e-5      # grid: the cross bars' top this far below the rows' (hides the crossings)
     weave_sides: int = 8           # woven: flat faces around a wire (a multiple of 4: faces on top and at the sides)
     weave_segments: int = 6        # woven: rings per pitch along a wire
+    weave_wires: str = "facets"    # woven on YADE: "facets" (triangulated tubes) or "cylinders" (round wires), docs/scene.md
 
 
 @dataclass
@@ -387,6 +392,16 @@ def validate(cfg: RunConfig):
     _need(4 <= s.weave_sides <= 64 and s.weave_sides % 4 == 0, "screen.weave_sides", s.weave_sides,
           "a multiple of 4 from 4 to 64")
     _need(2 <= s.weave_segments <= 64, "screen.weave_segments", s.weave_segments, "2..64")
+    _need(s.weave_wires in WEAVE_WIRES, "screen.weave_wires", s.weave_wires, "one of " + ", ".join(WEAVE_WIRES))
+    if s.weave_wires == "cylinders":
+        _need(s.surface == "woven", "screen.weave_wires", s.weave_wires,
+              "\"facets\" unless screen.surface = \"woven\" (round wires are the woven deck's)")
+        _need(cfg.engine == "yade", "screen.weave_wires", s.weave_wires,
+              "\"facets\" with engine = \"liggghts\" (LIGGGHTS's primitive cylinders are infinite and "
+              "straight; its woven deck is the triangulated mesh)")
+        _need(cfg.vibration.method == "frame", "screen.weave_wires", s.weave_wires,
+              "\"facets\" with vibration.method = \"moving\" (the round-wire deck is static in the "
+              "screen frame: use vibration.method = \"frame\")")
     for k in ("particle_shear_modulus_pa", "screen_shear_modulus_pa",
               "particle_density_kg_m3", "screen_density_kg_m3"):
         _need(getattr(m, k) > 0, "material." + k, getattr(m, k), "> 0")
@@ -469,12 +484,15 @@ def validate(cfg: RunConfig):
 def _woven_feasible(cfg):
     """screen.surface = "woven": the weave (2 wire diameters deep) must lie above the removal
     depth (2 large diameters, scene_spec.layout), and the deck's triangles must stay below
-    WOVEN_MAX_TRIANGLES (the full screen is ~1.3 million: a strip only)."""
+    WOVEN_MAX_TRIANGLES (the full screen is ~1.3 million: a strip only; round wires,
+    screen.weave_wires = "cylinders", have no such limit)."""
     from . import geometry as geo        # numpy: imported only when a woven deck is asked for
     s, fd = cfg.screen, cfg.feed
     _need(2 * s.bar_m < 2 * fd.d_large_m, "screen.bar_m", s.bar_m,
           "< feed.d_large_m with screen.surface = \"woven\" (the weave is 2 wires deep, beads are "
           "removed 2 large diameters below the deck)")
+    if s.weave_wires == "cylinders":     # round wires: no triangles (docs/scene.md: bodies and cost)
+        return
     L, W, px, py = geo.plate_extent(cfg)
     n = geo.woven_triangle_count(L, W, s.aperture_m, s.bar_m, s.weave_sides, s.weave_segments, px, py)
     if n > WOVEN_MAX_TRIANGLES:

@@ -641,6 +641,22 @@ def woven_mesh(length, width, aperture, wire, sides, segments, periodic_x=False,
     return np.concatenate(parts)
 
 
+def weave_polylines(length, width, aperture, wire, segments, periodic_x=False, periodic_y=False):
+    """The wires of weave_wires as polylines of their crimped centre lines (crimp_centre), one
+    (m, 3) array per wire in the plate frame (top of the weave at z = 0), nodes at woven_mesh's
+    ring stations (_ring_stations: every crossing, `segments` per pitch, and the two ends): the
+    round-wire deck (screen.weave_wires = "cylinders") is a chain of straight cylinders of
+    diameter `wire` between consecutive nodes, on the same centre lines as the facet tubes."""
+    p = aperture + wire
+    out = []
+    for axis, pos, sign, s0 in weave_wires(length, width, aperture, wire, periodic_x, periodic_y):
+        s = _ring_stations(length if axis == 0 else width, s0, p, segments)
+        z, _ = crimp_centre(s, s0, p, wire, sign)
+        q = np.full_like(s, pos)
+        out.append(np.c_[s, q, z] if axis == 0 else np.c_[q, s, z])
+    return out
+
+
 def woven_triangle_count(length, width, aperture, wire, sides, segments, periodic_x=False,
                          periodic_y=False):
     """The number of triangles woven_mesh builds, without building it."""

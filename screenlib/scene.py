@@ -3,7 +3,8 @@ and guard rules) built in YADE from a RunConfig; the LIGGGHTS engine is screenli
 
 Screen surface (screen.surface): "facets" (triangles, two per rectangle of the plate),
 "boxes" (Box bodies: full-length bar rows plus the pieces between holes, walls as slabs),
-"woven" (a plain-weave wire mesh as facets, walls as facets) or "flat" (a deck of Box bodies
+"woven" (a plain-weave wire mesh as facets, or with screen.weave_wires = "cylinders" as round
+wires: chains of GridConnection cylinders; walls as facets) or "flat" (a deck of Box bodies
 without holes, cut only where the periodic cell demands), see docs/scene.md and
 docs/facet-artefact.md.
 
@@ -34,7 +35,7 @@ from . import schema
 from . import timestep as ts
 from .scene_spec import (LARGE, SMALL, GuardStop, Layout, RunState, checkpoint_json,  # noqa: F401
                          config_difference, frame_gravity, gone_from_deck, gravity_period, plan_feed,
-                         reopen_for_resume,
+                         reopen_for_resume, round_wires,
                          guard_message, guard_reason, layout, remove_checkpoints, screen_boxes,
                          screen_triangles, species_table, wrap_shift)
 
@@ -47,6 +48,7 @@ GRAVITY_CMD = "import screenlib.scene as _s; _s.HOOKS.gravity()"
 SPEED_CMD = "import screenlib.scene as _s; _s.HOOKS.speed_check()"
 SPECIES_COLORS = ((0.20, 0.45, 0.80), (0.85, 0.45, 0.15))   # small, large: YADE's viewer only
 ROLLING_CMD = "import screenlib.scene as _s; _s.HOOKS.rolling()"
+WIRES_CMD = "import screenlib.scene as _s; _s.HOOKS.wire_duplicates()"
 
 
 def cdt_torques(mu_r, radius, fn_sum, angvel, inertia, t_update):
@@ -93,6 +95,7 @@ class Session:
         self.perf_last = {}
         self.wall_mark = time.time()
         self.sphere_ids = None        # {id: (radius, State)} of the live spheres (see _live)
+        self.wire_node1 = None        # round wires: {GridConnection id: its first node's id}
 
     # ---- helpers
     def log(self, msg):
@@ -210,6 +213,23 @@ class Session:
         for bid, t in zip(ids, T):
             O.forces.setPermT(bid, (float(t[0]), float(t[1]), float(t[2])))
         self._cdt_ids = set(ids)
+
+    def wire_duplicates(self):
+        """Round wires (screen.weave_wires = "cylinders"): erase the stale sphere-cylinder
+        interactions a contact leaves behind when it slides from one cylinder of a wire onto the
+        next.  YADE's Ig2_Sphere_GridConnection_ScGridCoGeom (pkg/common/Grid.cpp) hands the
+        contact over by sharing its geometry and physics with the new interaction and flags the
+        old one a duplicate; only the Law2_ScGridCoGeom_* laws (linear) skip and erase it,
+        Law2_ScGeom_MindlinPhys_Mindlin applies the shared force once per interaction (measured:
+        a bead sliding along two wires gained one extra contact per node it passed).  The stale
+        one is recognised by its geometry: last computed by the new cylinder, so its first node
+        (ScGridCoGeom.id3) is not the old cylinder's.  Run every guard.speed_check_steps steps
+        and before a frame is written."""
+        t0 = time.perf_counter()
+        if self.wire_node1 is None:
+            self.wire_node1 = wire_first_nodes(self.yade)
+        self.state.wire_duplicates_erased += erase_wire_duplicates(self.yade, self.wire_node1)
+        self.hook_time += time.perf_counter() - t0
 
     def gravity(self):
         """method = "frame": g(t) = g0 + a w^2 sin(w t) d (the inertial force of the screen's
@@ -391,7 +411,7 @@ class Session:
         i1, i2 = _lookup(ids, c[:, 0]), _lookup(ids, c[:, 1])
         cp, fvec = c[:, 2:5], c[:, 5:8]
         shift2 = c[:, 8:11] @ H.T                 # image of id2: pos2 + hSize * cellDist
-        wall = (i1 < 0) | (i2 < 0)                # a screen body (facet or box: id1 in YADE) on one side
+        wall = (i1 < 0) | (i2 < 0)                # a screen body (facet or box: id1; round wire: id2) on one side
         both = ~wall
         out = schema.empty_contacts(m)
         # sphere-sphere: force on id1 is -(Fn + Fs); the point lies at id1's (unwrapped) image
@@ -412,7 +432,9 @@ class Session:
         out["id1"][fw] = c[fw, 1].astype(np.int64)
         out["branch1"][fw] = b2[fw]
         out["point"][fw] = (cp - shift2)[fw] + shift[i2[fw]] + disp
-        fw1 = wall & (i1 >= 0) & (i2 < 0)        # (never in YADE's ordering; kept for safety)
+        # a round wire (GridConnection) is id2 (Ig2_Sphere_GridConnection_ScGridCoGeom: the sphere
+        # first, normal from it to the wire): force on the sphere = -(Fn + Fs)
+        fw1 = wall & (i1 >= 0) & (i2 < 0)
         out["id1"][fw1] = c[fw1, 0].astype(np.int64)
         out["force"][fw1] = -fvec[fw1]
         out["branch1"][fw1] = b1[fw1]
@@ -424,6 +446,8 @@ class Session:
         st = self.state
         if O.time <= st.last_frame_time + 0.5 * self.dt and st.frames > 0:
             return
+        if self.cfg.screen.weave_wires == "cylinders":
+            self.wire_duplicates()        # no doubled wire contact in the frame
         particles, contacts, screen = self.frame_arrays()
         if not (np.all(np.isfinite(particles["pos"])) and np.all(np.isfinite(particles["vel"]))
                 and np.all(np.isfinite(contacts["force"]))):
@@ -609,18 +633,75 @@ def mindlin_moment(m):
 
 def contact_engines(cfg, yade, ip2, verlet):
     W = yade.wrapper
+    wires = cfg.screen.weave_wires == "cylinders"
     # both screen surfaces' functors, whichever the scene holds (a functor is dispatched only for
     # its shape pair); YADE orders a Box-Sphere or Facet-Sphere interaction with the screen body
     # as id1 (their goReverse swaps the order: pkg/dem/Ig2_{Box,Facet}_Sphere_ScGeom.cpp)
-    collider = W.InsertionSortCollider([W.Bo1_Sphere_Aabb(), W.Bo1_Facet_Aabb(), W.Bo1_Box_Aabb()],
-                                       verletDist=verlet, label="collider")
+    bo1 = [W.Bo1_Sphere_Aabb(), W.Bo1_Facet_Aabb(), W.Bo1_Box_Aabb()]
+    ig2 = [W.Ig2_Sphere_Sphere_ScGeom(), W.Ig2_Facet_Sphere_ScGeom(), W.Ig2_Box_Sphere_ScGeom()]
+    if wires:      # round wires: sphere-cylinder contact, a CylScGeom-like ScGeom (ScGridCoGeom)
+        bo1.append(W.Bo1_GridConnection_Aabb())
+        ig2.append(W.Ig2_Sphere_GridConnection_ScGridCoGeom())
+    collider = W.InsertionSortCollider(bo1, verletDist=verlet, label="collider")
     collider.avoidSelfInteractionMask = AVOID_SELF_MASK
-    loop = W.InteractionLoop([W.Ig2_Sphere_Sphere_ScGeom(), W.Ig2_Facet_Sphere_ScGeom(),
-                              W.Ig2_Box_Sphere_ScGeom()], [ip2],
+    loop = W.InteractionLoop(ig2, [ip2],
                              [W.Law2_ScGeom_MindlinPhys_Mindlin(includeMoment=mindlin_moment(cfg.material),
                                                                 label="law")],
                              label="iloop")
     return collider, loop
+
+
+def wire_first_nodes(yade):
+    """{GridConnection id: the id of its first node} over the scene's bodies."""
+    GC = yade.wrapper.GridConnection
+    return {b.id: b.shape.node1.id for b in yade.wrapper.Omega().bodies if b.shape.__class__ is GC}
+
+
+def erase_wire_duplicates(yade, node1):
+    """Erase the stale sphere-cylinder interactions (Session.wire_duplicates); node1 from
+    wire_first_nodes.  Returns how many were erased."""
+    O = yade.wrapper.Omega()
+    stale = [(i.id1, i.id2) for i in O.interactions.all(True)
+             if i.id2 in node1 and i.geom.id3 != node1[i.id2]]
+    for a, b in stale:
+        O.interactions.erase(a, b)
+    return len(stale)
+
+
+def build_round_wires(polylines, radius, material, yade):
+    """The round-wire deck: per polyline (m, 3) m fixed GridNodes (YADE's gridNode: mask 0, no
+    bound, so they touch nothing themselves) and m - 1 GridConnection cylinders of `radius`
+    between consecutive nodes, mask SCREEN_MASK, the screen's material.  The nodes of a wire are
+    shared by its cylinders, so YADE's Ig2_Sphere_GridConnection_ScGridCoGeom keeps one contact
+    where a sphere touches a wire at a node (a convex kink): every cylinder checks its
+    neighbours through its nodes' connection lists (pkg/common/Grid.cpp).  The cylinders are
+    built as yade.gridpfacet.gridConnection builds them, without its node-node interaction (the
+    wire's own elasticity: not needed for a fixed wire).  Returns the cylinders' ids."""
+    import math as _m
+    from yade import gridpfacet, utils
+    from yade.minieigenHP import Vector3
+    W = yade.wrapper
+    O = W.Omega()
+    color = (0.6, 0.6, 0.6)
+    out = []
+    for line in polylines:
+        nodes = [O.bodies.append(gridpfacet.gridNode(tuple(map(float, p)), radius, fixed=True,
+                                                     material=material, color=color)) for p in line]
+        for a, b in zip(nodes[:-1], nodes[1:]):
+            n1, n2 = O.bodies[a], O.bodies[b]
+            c = W.Body()
+            c.shape = W.GridConnection(radius=radius, color=color)
+            c.shape.node1, c.shape.node2 = n1, n2
+            n1.shape.addConnection(c)
+            n2.shape.addConnection(c)
+            L = (n2.state.pos - n1.state.pos).norm()
+            V = 0.5 * L * _m.pi * radius ** 2
+            utils._commonBodySetup(c, V, Vector3(1.0, 1.0, 1.0) * (0.4 * V * radius ** 2), material,
+                                   pos=n1.state.pos, dynamic=False, fixed=True)
+            c.aspherical = False
+            c.mask = SCREEN_MASK
+            out.append(O.bodies.append(c))
+    return out
 
 
 def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
@@ -647,10 +728,15 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
         bodies = [utils.box(tuple(map(float, c)), tuple(map(float, h)), fixed=True, material=ms,
                             mask=SCREEN_MASK, color=(0.6, 0.6, 0.6)) for c, h in zip(centres, halves)]
     else:
-        tris, n_plate = screen_triangles(cfg, lay)
+        wires = cfg.screen.weave_wires == "cylinders"
+        tris, n_plate = screen_triangles(cfg, lay, deck=not wires)
         bodies = [utils.facet([tuple(map(float, v)) for v in t], fixed=True, material=ms,
                               mask=SCREEN_MASK, color=(0.6, 0.6, 0.6)) for t in tris]
     fids = list(O.bodies.append(bodies))
+    if cfg.screen.surface == "woven" and cfg.screen.weave_wires == "cylinders":
+        cyl = build_round_wires(round_wires(cfg, lay), 0.5 * cfg.screen.bar_m, ms, yade)
+        fids = cyl + fids            # the deck first, as the plate's facets or boxes
+        n_plate = len(cyl)
     sess.screen_ids = fids
     sess.n_plate = n_plate
     ref = O.bodies[fids[0]].state.pos
@@ -678,6 +764,9 @@ def build(cfg, out_path, yade, writer=None, quiet=False, mode="w"):
     if cfg.material.rolling_model == "cdt" and cfg.material.rolling_friction > 0:
         engines.append(W.PyRunner(iterPeriod=cfg.material.rolling_every_steps, command=ROLLING_CMD,
                                   label="sf_rolling"))
+    if cfg.screen.weave_wires == "cylinders":
+        engines.append(W.PyRunner(iterPeriod=cfg.guard.speed_check_steps, command=WIRES_CMD,
+                                  label="sf_wires"))
     engines.append(W.PyRunner(iterPeriod=cfg.guard.check_every_steps, command=TICK_CMD, label="sf_tick"))
     if cfg.guard.check_every_steps > cfg.guard.speed_check_steps:
         engines.append(W.PyRunner(iterPeriod=cfg.guard.speed_check_steps, command=SPEED_CMD,

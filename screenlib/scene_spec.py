@@ -149,10 +149,20 @@ def deck_triangles(cfg, lay: Layout):
                                 lay.periodic_x, lay.periodic_y)
 
 
-def screen_triangles(cfg, lay: Layout):
+def round_wires(cfg, lay: Layout):
+    """screen.weave_wires = "cylinders": the woven deck's wires as polylines of their crimped
+    centre lines (geometry.weave_polylines) in the global frame, one (m, 3) array per wire."""
+    s = cfg.screen
+    o = np.array([lay.ox, 0.0, lay.oz])
+    return [w + o for w in geo.weave_polylines(lay.plate_length, lay.plate_width, s.aperture_m, s.bar_m,
+                                               s.weave_segments, lay.periodic_x, lay.periodic_y)]
+
+
+def screen_triangles(cfg, lay: Layout, deck=True):
     """All facets of the screen (plate or woven deck + walls) as triangles (n, 3, 3) in the global
-    frame, and the number of deck triangles (they come first)."""
-    parts = [deck_triangles(cfg, lay)]
+    frame, and the number of deck triangles (they come first); deck=False: the walls only (the
+    round-wire deck is not facets)."""
+    parts = [deck_triangles(cfg, lay) if deck else np.zeros((0, 3, 3))]
     plate = parts[0]
     s = cfg.screen
     piece = 0.01 if lay.kind == "full" else min(0.01, 0.3 * lay.plate_width)
@@ -219,6 +229,7 @@ class RunState:
     feed_t_last: float = 0.0
     refeed: list = field(default_factory=lambda: [0, 0])     # periodic flow: queued re-feeds
     placement_failures: int = 0
+    wire_duplicates_erased: int = 0    # round wires: stale handed-over contacts erased (Session.wire_duplicates)
     rng_state: dict = field(default_factory=dict)
     frames: int = 0
     last_frame_time: float = -1.0

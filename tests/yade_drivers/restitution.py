@@ -21,7 +21,12 @@ geometry.woven_mesh over 4 x 4 pitches, the config's weave_sides / weave_segment
 the crest of a wire at a crossing ("crest": the top of the upper wire) and on the upper wire's top
 face 1/4 segment from the crossing and 0.1 mm across ("side"); "seat": a 5 mm bead settled under
 gravity along -z in an aperture (the centre's height above the top of the weave, against
-geometry.weave_seat on these triangles and on round wires, and the contacts it rests on)."""
+geometry.weave_seat on these triangles and on round wires, and the contacts it rests on).
+With `weave_wires=cylinders surface=woven method=frame` the wires are round (chains of YADE
+GridConnection cylinders along the same centre lines, scene.build_round_wires) and the seat is
+compared with the round wires' only ("mesh_seat" is then geometry.weave_seat on round wires);
+every impact also reports "kn_radius_m", the radius YADE's Ip2_FrictMat_FrictMat_MindlinPhys
+puts in the Hertz stiffness (from kno = 4/3 E* sqrt(R))."""
 import sys
 
 import numpy as np
@@ -50,19 +55,43 @@ def setup():
     return mp, ms
 
 
+OBS = {}
+
+
+def _observe():
+    n, kno = 0, 0.0
+    for i in O.interactions.all(True):
+        if i.phys.normalForce.norm() > 0:
+            n += 1
+            kno = max(kno, getattr(i.phys, "kno", 0.0))
+    OBS["nmax"] = max(OBS["nmax"], n)
+    OBS["kno"] = max(OBS["kno"], kno)
+    if n and not OBS["started"]:
+        OBS["started"] = True
+    elif OBS["started"] and n == 0:
+        O.pause()
+
+
 def run_contact(get_vn, max_steps=200000):
-    """Step until a contact has started and ended; returns (vn_in, vn_out, max contacts)."""
+    """Step until a contact has started and ended; returns (vn_in, vn_out, max contacts).  The
+    contacts are counted after every step by a PyRunner (one O.run, not one per step)."""
     vin = get_vn()
-    started, nmax = False, 0
-    for _ in range(max_steps):
-        O.run(1, True)
-        n = sum(1 for i in O.interactions.all(True) if i.phys.normalForce.norm() > 0)
-        nmax = max(nmax, n)
-        if n and not started:
-            started = True
-        elif started and n == 0:
-            break
-    return vin, get_vn(), nmax
+    OBS.update(nmax=0, kno=0.0, started=False)
+    O.engines = O.engines + [W.PyRunner(iterPeriod=1, command="_observe()", label="observe")]
+    O.run(max_steps, True)
+    O.engines = O.engines[:-1]
+    return vin, get_vn(), OBS["nmax"]
+
+
+def kn_radius():
+    """The radius in YADE's Hertz stiffness of the last impact: kno = 4/3 E* sqrt(R)
+    (Ip2_FrictMat_FrictMat_MindlinPhys, pkg/dem/HertzMindlin.cpp), E* of the pair."""
+    m = cfg.material
+    from screenlib import timestep as ts
+    e1, n1 = ts.young(m.particle_shear_modulus_pa, m.particle_poisson), m.particle_poisson
+    e2, n2 = ts.young(m.screen_shear_modulus_pa, m.screen_poisson), m.screen_poisson
+    estar = e1 * e2 / (e1 * (1 - n2 ** 2) + e2 * (1 - n1 ** 2))
+    return (3.0 * OBS["kno"] / (4.0 * estar)) ** 2
 
 
 def wall(xy, v=1.0, surface="facets"):
@@ -106,25 +135,49 @@ def woven_patch():
     return tris
 
 
+CYL = cfg.screen.weave_wires == "cylinders"
+NODE1 = {}
+
+
+def dedupe():
+    scene.erase_wire_duplicates(yade, NODE1)
+
+
 def woven_drop(xy, v, radius, gravity=None, t_settle=0.0):
     """A bead of `radius` at xy, its bottom 10 um above the top of the weave (or, with gravity,
     released at its seat + 0.05 mm and left t_settle s): (e of v_z, max contacts) or the final
     state."""
     mp, ms = setup()
-    tris = woven_patch()
-    O.bodies.append([utils.facet([tuple(map(float, q)) for q in t], fixed=True, material=ms,
-                                 mask=scene.SCREEN_MASK) for t in tris])
+    s_ = cfg.screen
+    if CYL:
+        L = 4 * (s_.aperture_m + s_.bar_m)
+        O.periodic = True          # the 2 x 2 weave periods repeat, as woven_patch's triangles
+        O.cell.setBox(L, L, 0.05)
+        lines = geo.weave_polylines(L, L, s_.aperture_m, s_.bar_m, s_.weave_segments, True, True)
+        scene.build_round_wires(lines, 0.5 * s_.bar_m, ms, yade)
+        NODE1.clear()
+        NODE1.update(scene.wire_first_nodes(yade))
+        O.engines = O.engines + [W.PyRunner(iterPeriod=cfg.guard.speed_check_steps, command="dedupe()")]
+        tris = None
+        top = float(max(l[:, 2].max() for l in lines)) + 0.5 * s_.bar_m
+    else:
+        tris = woven_patch()
+        O.bodies.append([utils.facet([tuple(map(float, q)) for q in t], fixed=True, material=ms,
+                                     mask=scene.SCREEN_MASK) for t in tris])
+        top = float(np.max(tris[:, :, 2]))
     if gravity is None:
-        z0 = radius + 1e-5 + float(np.max(tris[:, :, 2]))
+        z0 = radius + 1e-5 + top
     else:
         z0 = geo.weave_seat(radius, cfg.screen.aperture_m, cfg.screen.bar_m, tris, tol=1e-8) + 5e-5
     s = O.bodies.append(utils.sphere((xy[0], xy[1], z0), radius, material=mp, mask=scene.SPHERE_MASK))
     O.bodies[s].state.vel = (0, 0, -v)
-    O.dt = cfg.time.dt_safety * utils.PWaveTimeStep()
+    # the bead's P-wave step (utils.PWaveTimeStep, which also scans the massless GridNodes: 0)
+    mat = O.bodies[s].material
+    O.dt = cfg.time.dt_safety * radius * (mat.density / mat.young) ** 0.5
     if gravity is None:
         vin, vout, nmax = run_contact(lambda: O.bodies[s].state.vel[2])
         return abs(vout / vin), nmax
-    O.engines[-1].gravity = gravity
+    [e for e in O.engines if isinstance(e, W.NewtonIntegrator)][0].gravity = gravity
     O.run(int(t_settle / O.dt), True)
     b = O.bodies[s]
     contacts = [i for i in O.interactions.all(True) if i.phys.normalForce.norm() > 0]
@@ -145,11 +198,11 @@ if WOVEN:
     pts = {"crest": (xs[2], xs[2]),                         # warp 2 over weft 2: its top at z = 0
            "side": (xs[2] + 0.25 * h, xs[2] + 1e-4)}
     res = {"dt_safety": cfg.time.dt_safety, "weave_sides": s.weave_sides,
-           "weave_segments": s.weave_segments, "woven": {}}
+           "weave_segments": s.weave_segments, "weave_wires": s.weave_wires, "woven": {}}
     for name, xy in pts.items():
         for v, suffix in ((0.2, ""), (1.0, "_1m_s")):
             e, n = woven_drop(xy, v, Rw)
-            res["woven"][name + suffix] = {"e": e, "contacts": n}
+            res["woven"][name + suffix] = {"e": e, "contacts": n, "kn_radius_m": kn_radius()}
     res["woven"]["seat"] = woven_drop((xs[1] + 0.5 * p, xs[1] + 0.5 * p), 0.0, Rw,
                                       gravity=(0.0, 0.0, -9.81), t_settle=0.3)
     result.emit(res)
