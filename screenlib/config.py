@@ -399,6 +399,10 @@ def validate(cfg: RunConfig):
         _need(cfg.engine == "yade", "screen.weave_wires", s.weave_wires,
               "\"facets\" with engine = \"liggghts\" (LIGGGHTS's primitive cylinders are infinite and "
               "straight; its woven deck is the triangulated mesh)")
+        _need(cfg.scene.kind == "full", "screen.weave_wires", s.weave_wires,
+              "\"facets\" with scene.kind = \"strip\" (a periodic cell: YADE 2023.02a's sphere-cylinder "
+              "contact puts the contact point at the wire's periodic image, and Hertz-Mindlin's relative "
+              "velocity then gets a lever arm of whole cells, docs/scene.md; use scene.kind = \"full\")")
         _need(cfg.vibration.method == "frame", "screen.weave_wires", s.weave_wires,
               "\"facets\" with vibration.method = \"moving\" (the round-wire deck is static in the "
               "screen frame: use vibration.method = \"frame\")")

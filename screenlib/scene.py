@@ -223,8 +223,12 @@ class Session:
         Law2_ScGeom_MindlinPhys_Mindlin applies the shared force once per interaction (measured:
         a bead sliding along two wires gained one extra contact per node it passed).  The stale
         one is recognised by its geometry: last computed by the new cylinder, so its first node
-        (ScGridCoGeom.id3) is not the old cylinder's.  Run every guard.speed_check_steps steps
-        and before a frame is written."""
+        (ScGridCoGeom.id3) is not the old cylinder's; or by its duplicate flag: a contact whose
+        sphere has moved past the cylinder's end into the next one's range keeps its last
+        geometry, un-updated (isDuplicate = 1, trueInt = -1), and would keep its force for
+        ever if the next cylinder does not take it over (measured: a 3 mm bead thrown at
+        270 m/s by such a frozen contact in the base-case strip at 0.39 s).  Run every
+        guard.speed_check_steps steps and before a frame is written."""
         t0 = time.perf_counter()
         if self.wire_node1 is None:
             self.wire_node1 = wire_first_nodes(self.yade)
@@ -661,8 +665,17 @@ def erase_wire_duplicates(yade, node1):
     """Erase the stale sphere-cylinder interactions (Session.wire_duplicates); node1 from
     wire_first_nodes.  Returns how many were erased."""
     O = yade.wrapper.Omega()
-    stale = [(i.id1, i.id2) for i in O.interactions.all(True)
-             if i.id2 in node1 and i.geom.id3 != node1[i.id2]]
+    stale = []
+    for i in O.interactions.all(True):
+        n = node1.get(i.id2)
+        if n is None:
+            continue
+        g = i.geom
+        # handed over (geometry last computed by the next cylinder), or flagged a duplicate of
+        # another cylinder's contact (isDuplicate 1 with trueInt -1: its geometry was not updated
+        # this step, pkg/common/Grid.cpp; Mindlin would apply that frozen force)
+        if g.id3 != n or (g.isDuplicate and g.trueInt != i.id2):
+            stale.append((i.id1, i.id2))
     for a, b in stale:
         O.interactions.erase(a, b)
     return len(stale)

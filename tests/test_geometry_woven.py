@@ -148,3 +148,37 @@ def test_a_run_from_before_the_woven_deck_still_resumes():
     assert scene_spec.config_difference(old, new) is None
     old["screen"]["weave_sides"] = 16
     assert scene_spec.config_difference(old, new) == "screen.weave_sides"
+
+
+def test_round_wires_follow_the_crimped_centre_lines_at_the_ring_stations():
+    # screen.weave_wires = "cylinders": one polyline per wire of weave_wires, nodes on
+    # crimp_centre at woven_mesh's ring stations, so the tubes and the cylinders share centre lines
+    L, W = 10 * P, 6 * P
+    lines = g.weave_polylines(L, W, A, D, 6, False, True)
+    wires = g.weave_wires(L, W, A, D, False, True)
+    assert len(lines) == len(wires)
+    for line, (axis, pos, sign, s0) in zip(lines, wires):
+        s = line[:, axis]
+        assert np.all(np.diff(s) > 0) and s[0] == 0.0 and s[-1] == pytest.approx(L if axis == 0 else W)
+        assert np.allclose(line[:, 1 - axis], pos)
+        assert np.allclose(line[:, 2], g.crimp_centre(s, s0, P, D, sign)[0])
+        # a crossing every pitch, 6 segments a pitch: the top of an over-wire is a node at z = -d/2
+        k = np.round((s - s0) / (P / 6), 9)
+        assert np.all(k[1:-1] == np.round(k[1:-1]))
+    tri_nodes = sum(len(x) - 1 for x in lines)
+    assert 2 * 8 * tri_nodes == g.woven_triangle_count(L, W, A, D, 8, 6, False, True)
+    assert max(x[:, 2].max() for x in lines) == pytest.approx(-0.5 * D)   # the crests at z = 0
+
+
+def test_round_wires_config_one_line_refusals():
+    full = {"surface": "woven", "weave_wires": "cylinders", "method": "frame", "kind": "full"}
+    cfg = C.from_flat(full)
+    assert cfg.screen.weave_wires == "cylinders"        # and the full screen is not refused:
+    assert C.RunConfig().screen.weave_wires == "facets"  # no triangles (WOVEN_MAX_TRIANGLES)
+    for bad, word in (({"surface": "boxes"}, "screen.surface"), ({"engine": "liggghts"}, "liggghts"),
+                      ({"method": "moving"}, "vibration.method"), ({"kind": "strip"}, "periodic"),
+                      ({"weave_wires": "tubes"}, "one of facets, cylinders")):
+        with pytest.raises(C.ConfigError) as ei:
+            C.from_flat({**full, **bad})
+        msg = str(ei.value)
+        assert "screen.weave_wires" in msg and word in msg and "\n" not in msg

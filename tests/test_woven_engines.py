@@ -1,7 +1,9 @@
 """The woven wire-mesh deck (screen.surface = "woven") on the real engines: a 5 mm bead's impact on
 a wire's crest (restitution and contact count) and its seat in an aperture, and a small strip run
 that passes fines and writes a valid file, on YADE and on LIGGGHTS (small scenes: seconds to a
-minute each)."""
+minute each); and the round wires (screen.weave_wires = "cylinders", YADE only, a non-periodic
+deck): one contact and the pair's restitution, the seat on four wires, the hand-over clean-up,
+why a periodic cell is refused, and a small deck run."""
 import json
 import os
 import subprocess
@@ -84,3 +86,47 @@ def test_woven_deck_on_liggghts(tmp_path):
     h5 = tmp_path / "small_strip.h5"
     _validate(h5)
     _passed_fines_only(h5)
+
+
+# the round-wire deck needs a non-periodic scene: a 27 x 27 mm "full" deck (side and back walls)
+ROUND_SETS = ("kind=full", "length_m=0.027", "width_m=0.027", "surface=woven", "weave_wires=cylinders",
+              "initial_particles=40", "rate_per_s=0", "duration_s=0.09", "every_s=0.03",
+              "checkpoint_every_frames=0", "method=frame")
+
+
+@pytest.mark.yade
+def test_round_wires_on_yade(yade_driver, run_screen, tmp_path):
+    res = yade_driver("restitution.py", "0.5", "woven", "weave_wires=cylinders", "surface=woven",
+                      "method=frame", "kind=full", timeout=300)
+    w = res["woven"]
+    for k in ("crest", "crest_1m_s", "side", "side_1m_s"):
+        # one sphere-cylinder contact, the pair's restitution (Table 3.1: 0.2; 0.194 on the plate
+        # at this dt), against 0.05-0.12 on 2-10 triangles of the facet tubes
+        assert w[k]["contacts"] == 1 and abs(w[k]["e"] - 0.2) < 0.012, (k, w[k])
+        # YADE's Hertz radius: R1 R2 / (R1 + R2) of bead and wire (Ip2_FrictMat_FrictMat_MindlinPhys)
+        assert w[k]["kn_radius_m"] == pytest.approx(2.5e-3 * 0.5e-3 / 3.0e-3, rel=1e-9)
+    seat = w["seat"]
+    assert seat["contacts"] == 4 and seat["speed"] < 1e-3
+    assert seat["z"] == pytest.approx(seat["round_wire_seat"], abs=1e-5)      # 1.095 mm
+    r = yade_driver("round_wires.py", timeout=300)
+    # a bead sliding along two wires keeps 2 contacts (+ at most the hand-overs since the last
+    # clean-up); without the clean-up the stale ones pile up
+    assert r["slide_clean"]["contacts_max"] <= 4 and r["slide_raw"]["contacts_max"] >= 6
+    assert r["slide_clean"]["x_travel_m"] > 3e-3
+    # through a periodic image a spinning bead's rebound is wrong (hence the refusal of strips)
+    assert abs(r["image_direct"]["e"] - 0.2) < 0.012 and r["image_1_cell"]["e"] > 0.4
+    p = run_screen(SMALL, tmp_path, *ROUND_SETS, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    h5 = tmp_path / "small_strip.h5"
+    _validate(h5)
+    with h5py.File(h5, "r") as f:
+        kind, sp = f["passage"]["kind"][...], f["passage"]["species"][...]
+        last = f["frames"][sorted(f["frames"])[-1]]
+        n_particles = len(last["particles"]["id"][...])
+        radius = last["particles"]["radius"][...]
+        c = last["contacts"]
+        deck = c["id2"][...] == -1                  # schema.WALL_ID: a contact with the screen
+    assert np.sum(kind == 0) > 0 and np.all(sp[kind == 0] == 0)      # fines through, no large bead
+    # the wires are the deck, not particles: only the beads are exported
+    assert n_particles > 0 and np.all(np.isin(radius, (1.5e-3, 2.5e-3)))
+    assert deck.sum() > 0

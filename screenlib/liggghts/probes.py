@@ -41,7 +41,9 @@ def _instance(cfg, dt, box, plate=None, periodic="f f f"):
     if plate is not None:
         path = os.path.join(work, "plate.stl")
         mesh.write_stl(path, plate)
-        lines += ["fix plate all mesh/surface file %s type 2" % path,
+        # liggghts.curvature_tolerant: as the scene's mesh (session.py, mesh.curvature_keyword)
+        tol = " curvature_tolerant yes" if cfg.liggghts.curvature_tolerant else ""
+        lines += ["fix plate all mesh/surface file %s type 2%s" % (path, tol),
                   "fix wall all wall/gran %s mesh n_meshes 1 meshes plate%s" % (contact_model(cfg), model_settings(cfg))]
     lines += ["fix integr all nve/sphere", "thermo_modify lost ignore norm no", "thermo 1000000000"]
     lm.commands(lines)

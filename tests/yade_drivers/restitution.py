@@ -150,10 +150,10 @@ def woven_drop(xy, v, radius, gravity=None, t_settle=0.0):
     mp, ms = setup()
     s_ = cfg.screen
     if CYL:
-        L = 4 * (s_.aperture_m + s_.bar_m)
-        O.periodic = True          # the 2 x 2 weave periods repeat, as woven_patch's triangles
-        O.cell.setBox(L, L, 0.05)
-        lines = geo.weave_polylines(L, L, s_.aperture_m, s_.bar_m, s_.weave_segments, True, True)
+        # not periodic (round wires need a non-periodic scene, config.validate): 4 x 4 apertures
+        # and their 5 x 5 wires, the same interior crest and aperture as woven_patch's
+        L = 4 * (s_.aperture_m + s_.bar_m) + s_.bar_m
+        lines = geo.weave_polylines(L, L, s_.aperture_m, s_.bar_m, s_.weave_segments, False, False)
         scene.build_round_wires(lines, 0.5 * s_.bar_m, ms, yade)
         NODE1.clear()
         NODE1.update(scene.wire_first_nodes(yade))
@@ -192,7 +192,8 @@ def woven_drop(xy, v, radius, gravity=None, t_settle=0.0):
 if WOVEN:
     s = cfg.screen
     p = s.aperture_m + s.bar_m
-    xs = geo.weave_wire_positions(4 * p, s.aperture_m, s.bar_m, True)
+    xs = (geo.weave_wire_positions(4 * p + s.bar_m, s.aperture_m, s.bar_m, False) if CYL
+          else geo.weave_wire_positions(4 * p, s.aperture_m, s.bar_m, True))
     Rw = cfg.feed.d_large_m / 2
     h = p / s.weave_segments
     pts = {"crest": (xs[2], xs[2]),                         # warp 2 over weft 2: its top at z = 0
