@@ -226,8 +226,7 @@ class Session:
         (ScGridCoGeom.id3) is not the old cylinder's; or by its duplicate flag: a contact whose
         sphere has moved past the cylinder's end into the next one's range keeps its last
         geometry, un-updated (isDuplicate = 1, trueInt = -1), and would keep its force for
-        ever if the next cylinder does not take it over (measured: a 3 mm bead thrown at
-        270 m/s by such a frozen contact in the base-case strip at 0.39 s).  Run every
+        ever if the next cylinder does not take it over.  Run every
         guard.speed_check_steps steps and before a frame is written."""
         t0 = time.perf_counter()
         if self.wire_node1 is None:
