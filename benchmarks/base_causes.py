@@ -62,8 +62,8 @@ def prediction_flag(value, group):
     if value is None or not np.isfinite(value) or g.size < 2:
         return math.nan, False
     s = float(np.std(g, ddof=1))
-    if s <= 0:
-        return (math.inf, True) if value != g.mean() else (0.0, False)
+    if s <= 1e-12 * abs(float(g.mean())):          # replicas that agree to rounding: no scatter
+        return (math.inf, True) if not math.isclose(value, float(g.mean()), rel_tol=1e-12) else (0.0, False)
     z = abs(value - float(g.mean())) / s
     return z, bool(z > prediction_bound(g.size))
 
