@@ -105,7 +105,7 @@ def run_row(run, info, probes, config):
              "fed": None if fed is None else [int(v) for v in fed]}
     ts0, ts1 = rinfo["t_steady_s"]
     if passage is not None and fed is not None and len(fed) >= 2 and min(fed[:2]) > 0:
-        rinfo.update(asdict(screening.screening_summary(passage, fed)))
+        rinfo.update(asdict(screening.screening_summary(passage, fed, until=float(times[idx_s[-1]]))))
     edges = np.linspace(0.0, L, 11)
     rinfo["passage_along_x"] = {
         "x_edges_m": edges.tolist(),

@@ -187,11 +187,15 @@ class ScreeningSummary:
     newton_efficiency: float       # recovery - misplacement
 
 
-def screening_summary(log, fed):
+def screening_summary(log, fed, until=None):
     """Undersize recovery, oversize misplacement and Newton's efficiency
-    E_N = R_fines_to_underflow - R_coarse_to_underflow (Wills & Finch 2016)."""
+    E_N = R_fines_to_underflow - R_coarse_to_underflow (Wills & Finch 2016).
+    until: count only the passages up to this time [s], the time at which `fed` was counted (a
+    window that ends before the run does: passed and fed over the same span)."""
     log = _as_log(log)
     thr = log.kind == THROUGH
+    if until is not None:
+        thr &= log.time <= float(until)
     r = np.sum(thr & (log.species == SMALL)) / _fed(fed, SMALL)
     m = np.sum(thr & (log.species == LARGE)) / _fed(fed, LARGE)
     # Newton efficiency (Wills' Mineral Processing Technology)

@@ -156,7 +156,7 @@ class ProfileAnalysis(Compute):
                 R.partition_fit = None
         passage = info.passage
         if passage is not None and fed is not None and len(fed) >= 2 and min(fed[:2]) > 0:
-            R.screening = screening.screening_summary(passage, fed)
+            R.screening = screening.screening_summary(passage, fed, until=float(times[-1]))
         # passage rate of undersize through the apertures under the probe (its x and y windows,
         # screen coordinates) in the window's time span, per deck area under the probe: the
         # screening rate of that part of the deck; meaningful also for periodic strips, where

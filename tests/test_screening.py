@@ -44,6 +44,15 @@ def test_screening_summary_newton_efficiency():
     assert s.newton_efficiency == pytest.approx(0.55)
 
 
+def test_screening_summary_counts_passages_up_to_the_time_fed_was_counted():
+    # ten fines through at t = 0..9 s, one large at t = 9 s; by t = 4 s, 8 fines and 5 large fed:
+    # a window ending at 4 s passed 5 of its 8 fines (the later passages belong to later feed)
+    log = _log([0.1] * 11, [0] * 10 + [1], [0] * 11, t=np.r_[np.arange(10.0), 9.0])
+    s = sc.screening_summary(log, {0: 8, 1: 5}, until=4.0)
+    assert s.undersize_recovery == pytest.approx(5 / 8) and s.oversize_misplacement == 0.0
+    assert sc.screening_summary(log, {0: 20, 1: 5}).undersize_recovery == pytest.approx(0.5)   # the whole log
+
+
 def test_partition_curve_by_class_and_bins():
     log = _log([0.1] * 6, [0, 0, 0, 1, 1, 1], [0, 0, 1, 1, 1, 0])
     size, frac, n = sc.partition_curve(log)
