@@ -79,6 +79,9 @@ class SteadyConfig:
     v_tol: float = field(default=0.005, metadata=_opt("default tolerance of <V>(x) [m/s] (absolute floor)"))
     rel_tol_v: float = field(default=0.02, metadata=_opt("default tolerance of <V>(x): fraction of |<V>|"))
     min_frames: int = field(default=8, metadata=_opt("fewest frames a window must hold"))
+    x_max: float = field(default=math.inf, metadata=_opt(
+        "h(x) and <V>(x) only in the 45 mm windows that end by this x [m] (leave out a thin, sparse "
+        "deck end whose drifts cannot be resolved); the inventory is always the whole deck's"))
     vibration_terms: bool = True     # fit sin/cos at the vibration frequency along with the trend
     dx: float = DX
     band: float = BAND
@@ -93,6 +96,8 @@ class SteadyConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError("%s: a finite number >= 0, got %r" % (name, v))
+        if not (isinstance(self.x_max, (int, float)) and self.x_max > 0 and not math.isnan(self.x_max)):
+            raise ValueError("x_max: a number > 0 (inf: the whole deck), got %r" % (self.x_max,))
         if not (isinstance(self.min_frames, int) and self.min_frames >= 5):
             raise ValueError("min_frames: an integer >= 5 (a trend and its error need them), got %r"
                              % (self.min_frames,))
@@ -209,6 +214,9 @@ def deck_series(run, config=DEFAULTS):
     if len(edges) < 2:
         raise ValueError("%s: the deck (%.1f mm) is shorter than one %.0f mm window" % (
             run.path, 1e3 * L, 1e3 * config.dx))
+    edges = edges[edges <= config.x_max + 1e-12]
+    if len(edges) < 2:
+        raise ValueError("x_max = %g m leaves no whole %.0f mm window on the deck" % (config.x_max, 1e3 * config.dx))
     ns = len(run.species["name"])
     rows = [frame_measures(fr.particles, L, W, edges, ns, config.band, config.phi_bulk)
             for fr in run.frames(screen=True)]

@@ -366,3 +366,19 @@ def test_drift_properties(n, a, b, seed):
     assert d2 == pytest.approx(-d, rel=1e-9, abs=1e-9)
     d3, se3, _ = steady.drift(t, y + 5.0, 1.0)                 # blind to an offset
     assert d3 == pytest.approx(d, rel=1e-6, abs=1e-6) and se3 == pytest.approx(se, rel=1e-6, abs=1e-6)
+
+
+def test_x_max_leaves_out_the_deck_end_but_not_the_inventory(tmp_path, capsys):
+    from screenflow import cli
+    p = _run(tmp_path, "xmax")
+    with open_run(p) as run:
+        whole = steady.deck_series(run)
+        first = steady.deck_series(run, steady.DEFAULTS.replace(x_max=0.045))
+        with pytest.raises(ValueError, match="x_max = 0.01 m leaves no whole 45 mm window"):
+            steady.deck_series(run, steady.DEFAULTS.replace(x_max=0.01))
+    assert whole.x.size == 2 and first.x.size == 1 and first.x[0] == pytest.approx(0.0225)
+    assert np.array_equal(first.inventory, whole.inventory) and np.array_equal(first.h[:, 0], whole.h[:, 0])
+    assert cli.main(["steady", p, "--x-max", "0.045"]) == 0
+    assert "h[x=67.5 mm]" not in capsys.readouterr().out
+    with pytest.raises(ValueError, match="x_max"):
+        steady.SteadyConfig(x_max=0)
