@@ -31,6 +31,7 @@ SteadyConfig (one place).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -202,9 +203,13 @@ class DeckSeries:
                 names.append("%s[x=%.1f mm]" % (q, 1e3 * xc))
                 kinds.append(q)
                 xs.append(float(xc))
-        vals = np.column_stack([self.inventory, self.h, self.V]) if len(self.times) else \
-            np.zeros((0, len(names)))
-        return names, kinds, np.array(xs), vals
+        return names, kinds, np.array(xs), self.values
+
+    @functools.cached_property
+    def values(self):
+        """(n, m): every measure per frame, in columns()' order (stacked once)."""
+        m = len(self.species) + 2 * len(self.x)
+        return np.column_stack([self.inventory, self.h, self.V]) if len(self.times) else np.zeros((0, m))
 
 
 def deck_series(run, config=DEFAULTS):
@@ -353,7 +358,7 @@ def seed_tolerance(series, a, b, config=DEFAULTS):
     standard error s / sqrt(2 (k - 1) blocks) (normal samples, pooled degrees of freedom: Ahn and
     Fessler 2003, eq. 6), and k.  nan where fewer than two runs have a value or the runs agree to
     rounding."""
-    M = np.array([block_means(s.times, s.columns()[3], a, b, config.window) for s in series])  # k, blocks, m
+    M = np.array([block_means(s.times, s.values, a, b, config.window) for s in series])  # k, blocks, m
     k = np.sum(np.isfinite(M), axis=0)                                                       # blocks, m
     with np.errstate(invalid="ignore"), _quiet():
         var = np.where(k >= 2, np.nanvar(M, axis=0, ddof=1), np.nan)
@@ -411,8 +416,8 @@ def _clean(v):
 
 def _drifts(series, config):
     """(fit windows [(i0, i1)], their start times, drift D and its standard error S (windows, m),
-    the measures' means over each fit window (windows, m)) of one run, or None when the run is too
-    short / has too few frames (then the reason as a SteadyResult status and message)."""
+    the measures' means over each fit window (windows, m)) of one run; a run too short or with too
+    few frames gives (status, message) instead, the SteadyResult's."""
     cfg = config
     T, Wf = cfg.window, cfg.fit_span
     _, _, _, vals = series.columns()
@@ -531,6 +536,8 @@ class Steadiness(Compute):
     def __init__(self, config=None, **settings):
         self.config = (config or DEFAULTS).replace(**settings)
         self._result = None
+        self._drift_cache = {}      # id(series) -> (series, its _drifts): per instance
+        self._seed_cache = {}       # (ids of the runs, window start) -> seed_tolerance
 
     def _prepare(self, runs):
         names, kinds, xs, _ = runs[0].columns()
@@ -539,7 +546,11 @@ class Steadiness(Compute):
             if rn != names:
                 raise ValueError("%s: not a replica of %s (measures %d against %d: another deck, "
                                  "species or window length)" % (r.path, runs[0].path, len(rn), len(names)))
-        return names, kinds, xs, [_drifts(r, self.config) for r in runs]
+        # one instance assessing the same runs again (each as the run, then the scene) fits each once
+        for r in runs:
+            if id(r) not in self._drift_cache:
+                self._drift_cache[id(r)] = (r, _drifts(r, self.config))
+        return names, kinds, xs, [self._drift_cache[id(r)][1] for r in runs]
 
     def _base(self, path, series, source):
         t = series.times
@@ -558,7 +569,10 @@ class Steadiness(Compute):
         for w, a in enumerate(starts):
             tol = default_tolerance(kinds, MEAN[w], cfg)
             if len(runs) > 1:
-                sd, sd_se, _ = seed_tolerance(runs, float(a), float(a) + cfg.fit_span, cfg)
+                key = (frozenset(id(r) for r in runs), round(float(a), 9))
+                if key not in self._seed_cache:
+                    self._seed_cache[key] = seed_tolerance(runs, float(a), float(a) + cfg.fit_span, cfg)
+                sd, sd_se, _ = self._seed_cache[key]
                 use = np.isfinite(sd)                       # identical replicas: the defaults
                 tol = np.where(use, sd, tol)
                 tol = np.where(inv, np.maximum(tol, 1.0), tol)   # one bead
@@ -650,6 +664,15 @@ def steady_from(run, replicas=(), config=None, **settings):
     return s.compute(_series(run, s.config), [_series(r, s.config) for r in replicas]).result
 
 
+def assess(series, config=None, **settings):
+    """(each run's SteadyResult, the others its replicas; the scene's, or None for one run) of a
+    list of DeckSeries, every run's drifts and the seed scatter computed once."""
+    s = Steadiness(config, **settings)
+    series = list(series)
+    results = [s.compute(x, series[:i] + series[i + 1:]).result for i, x in enumerate(series)]
+    return results, (s.compute_scene(series).result if len(series) > 1 else None)
+
+
 def scene_steady_from(runs, config=None, **settings):
     """The SteadyResult of the scene of several runs (replicas: the same scene, other seeds):
     the drift the seeds share against their seed scatter (Steadiness.compute_scene)."""
@@ -715,10 +738,7 @@ def cmd_steady(a):
             with _quiet_schema():
                 with pio.open_run(p) as run:
                     series.append(deck_series(run, cfg))
-        results = []
-        for i, s in enumerate(series):
-            results.append(Steadiness(cfg).compute(s, series[:i] + series[i + 1:]).result)
-        scene = Steadiness(cfg).compute_scene(series).result if len(series) > 1 else None
+        results, scene = assess(series, cfg)
     except (ValueError, OSError, KeyError, pio.schema.SchemaError) as e:
         print("screenflow steady: error: %s" % e, file=sys.stderr)
         return 2
